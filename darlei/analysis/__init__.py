@@ -1,0 +1,1 @@
+"""Figures, pictures and reports made from a run's population store."""

@@ -1,0 +1,35 @@
+"""The exceptions darlei raises for problems a user can fix.
+
+The CLI turns every `DarleiError` into a one-line message and a non-zero exit; anything else is
+a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class DarleiError(Exception):
+    """A problem with the user's input, files or settings, explained in one line."""
+
+
+class ConfigError(DarleiError):
+    """A config file, preset name or override that does not fit the typed config."""
+
+
+class GenomeError(DarleiError):
+    """A genome that is malformed or violates the UNIMAL rules."""
+
+
+class ModelError(DarleiError):
+    """An MJCF model that does not compile or does not fit the task (no free root, no motors)."""
+
+
+class SimulationError(DarleiError):
+    """A simulation that went unstable beyond what the task can absorb by resetting."""
+
+
+class CheckpointError(DarleiError):
+    """A checkpoint file that is truncated, foreign or from an incompatible version."""
+
+
+class RunError(DarleiError):
+    """A run directory that is missing, locked by another engine, or inconsistent."""

@@ -1,0 +1,1 @@
+"""Asynchronous tournament evolution over an aging window."""

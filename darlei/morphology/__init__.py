@@ -1,0 +1,1 @@
+"""UNIMAL morphologies: genomes as plain data, growth, mutation, validation and MJCF output."""

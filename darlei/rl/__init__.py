@@ -1,0 +1,1 @@
+"""PPO training of one creature on a batched task."""

@@ -1,0 +1,1 @@
+"""Batched physics backends behind one protocol (`darlei.sim.base.BatchedPhysics`)."""

@@ -1,0 +1,1 @@
+"""The population store of a run (SQLite) and its run-directory artifacts."""

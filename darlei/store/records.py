@@ -1,0 +1,57 @@
+"""The record of one agent in a run's population store, shared by the engine and the analysis.
+
+The store (`darlei.store.db`) reads and writes these; analysis code works on lists of them and
+never touches SQL, so figures can be tested on populations built by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+STATUSES = ("pending", "running", "done", "failed")
+
+
+@dataclass(frozen=True)
+class AgentRecord:
+    """One creature of a run: its genome, lineage, training figures and bookkeeping."""
+
+    id: str
+    """Unique id within the run (also the genome's id)."""
+    created: int
+    """Creation sequence number (0, 1, 2, ... in the order the engine made agents)."""
+    generation: int
+    """0 for the initial population; a child made while the window's generation was G is G + 1."""
+    parent_id: str | None
+    """The tournament winner this agent was mutated from (None for the initial population)."""
+    mutation: str | None
+    """Name of the mutation operator that made it from its parent."""
+    genome_json: str
+    """The genome, as `Genome.to_json()` wrote it."""
+    status: str
+    """One of STATUSES."""
+    order: int | None = None
+    """Completion order among finished ('done') agents, 0-based: the age used by the window."""
+    fitness: float | None = None
+    """Mean reward over the final fitness window of training (the selection criterion)."""
+    mean_return: float | None = None
+    """Mean undiscounted episode return at the end of training."""
+    mean_episode_length: float | None = None
+    """Mean episode length (control steps) at the end of training."""
+    forward_speed: float | None = None
+    """Mean speed towards the target (m/s) over the fitness window."""
+    env_steps: int | None = None
+    """Env steps of training."""
+    train_wall_s: float | None = None
+    """Wall time of the training (s)."""
+    failure: str | None = None
+    """Why the agent failed (status 'failed'), one line."""
+    attempts: int = 0
+    """Trainings started for this agent (retries included)."""
+    worker: str | None = None
+    """Worker that trained it (e.g. 'cpu:1', 'cuda:0/2')."""
+    created_at: float | None = None
+    """Unix time of creation."""
+    started_at: float | None = None
+    """Unix time the (last) training started."""
+    finished_at: float | None = None
+    """Unix time the agent was done or failed."""

@@ -1,0 +1,1 @@
+"""Batched tasks: the flat-terrain locomotion task and its arena."""
