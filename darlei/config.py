@@ -52,6 +52,10 @@ class MorphologyConfig:
     """Attempts of one mutation before the child is reported as not mutable."""
     candidate_factor: int = 10
     """The initial pool draws candidate_factor x P candidates and keeps P unique ones."""
+    settle_time: float = 1.0
+    """Seconds a new creature is simulated on the floor with zero control to check stability."""
+    settle_max_velocity: float = 100.0
+    """Largest generalized velocity allowed during the settle check."""
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,8 @@ class TaskConfig:
     """Reward of the step in which the creature falls (replaces the others)."""
     max_velocity: float = 100.0
     """A world whose generalized velocity exceeds this (or is NaN) is unstable and is reset."""
+    max_unstable_fraction: float = 0.05
+    """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
 
 
 @dataclass(frozen=True)
@@ -172,14 +178,16 @@ class PPOConfig:
     """Use autocast where the device supports it (CUDA); ignored on the CPU."""
     value_bootstrap: bool = True
     """Bootstrap the value of time-limit truncations."""
+    normalize_advantage: bool = True
+    """Standardize advantages over each batch (rl_games' normalize_advantage, on for the Ant)."""
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     """How long one creature is trained and how its fitness is measured."""
 
-    total_steps: int = 30_000_000
-    """Env steps of training per creature."""
+    total_steps: int = 26_345_472
+    """Env steps of training per creature (default: DARLEI's 201 epochs of 8192 x 16)."""
     fitness_window: int = 100_000
     """Fitness is the mean reward over this many final env steps of training."""
     device: str = "auto"
@@ -208,6 +216,8 @@ class EvolutionConfig:
     """Workers per GPU when gpus is set."""
     max_retries: int = 2
     """Retries of a training whose worker died or raised, before the agent is marked failed."""
+    job_timeout_s: float = 0.0
+    """A training running longer than this (s) is killed and retried (0: no limit)."""
 
 
 @dataclass(frozen=True)
@@ -225,10 +235,11 @@ class RunConfig:
 
 def _paper() -> RunConfig:
     return RunConfig(
-        task=TaskConfig(num_envs=8192),
+        task=TaskConfig(num_envs=8192, backend="auto"),
         ppo=PPOConfig(horizon=16),
-        train=TrainConfig(total_steps=30_000_000),
-        evolution=EvolutionConfig(population=100, tournaments_per_generation=50, generations=10),
+        train=TrainConfig(total_steps=201 * 8192 * 16),  # DARLEI's 201 epochs (spec §3.3)
+        evolution=EvolutionConfig(population=100, tournaments_per_generation=50, generations=10,
+                                  workers_per_gpu=5),
     )
 
 
@@ -237,7 +248,8 @@ def _demo() -> RunConfig:
         task=TaskConfig(num_envs=256),
         ppo=PPOConfig(horizon=32),
         train=TrainConfig(total_steps=750_000, fitness_window=100_000),
-        evolution=EvolutionConfig(population=8, tournaments_per_generation=4, generations=3),
+        evolution=EvolutionConfig(population=8, tournaments_per_generation=4, generations=3,
+                                  workers=2),
     )
 
 
@@ -246,7 +258,8 @@ def _smoke() -> RunConfig:
         task=TaskConfig(num_envs=64, episode_length=200),
         ppo=PPOConfig(horizon=16, minibatch_size=1024),
         train=TrainConfig(total_steps=16_384, fitness_window=4096),
-        evolution=EvolutionConfig(population=3, tournaments_per_generation=2, generations=1),
+        evolution=EvolutionConfig(population=4, tournaments_per_generation=2, generations=2,
+                                  workers=2),
     )
 
 

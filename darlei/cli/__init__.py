@@ -26,6 +26,7 @@ app.add_typer(bench_app, name="bench")
 
 # Each module defines register(app, bench_app); listed in the order of `darlei --help`.
 COMMAND_MODULES = [
+    "darlei.cli.morphology",
     "darlei.cli.config_cmd",
 ]
 
