@@ -28,6 +28,8 @@ app.add_typer(bench_app, name="bench")
 COMMAND_MODULES = [
     "darlei.cli.morphology",
     "darlei.cli.config_cmd",
+    "darlei.cli.sim",
+    "darlei.cli.train",
 ]
 
 for _name in COMMAND_MODULES:

@@ -16,6 +16,13 @@ Contract:
   the backend's limit). Their state is meaningless until the caller resets them.
 - `set_state(ids, qpos, qvel)` overwrites the listed worlds (ids: (k,) int64) and zeroes their
   controls; other worlds are untouched.
+
+Addition (CPU backend, `make_physics(..., current_outputs=False)`): a caller that reads only
+qpos, qvel and acceleration-stage sensors (force, torque: these lag one substep in every mode,
+as after `mj_step`) may let sensordata, xpos and xquat describe the state before the last
+substep, exactly as MjData does after a plain `mj_step`; that saves the final position and
+velocity stages (~10 % of the CPU step). The locomotion task asks for this. Backends that
+keep their outputs current satisfy such callers as well, so they may ignore the flag.
 """
 
 from __future__ import annotations

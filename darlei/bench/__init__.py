@@ -1,0 +1,1 @@
+"""Benchmarks shared by the `darlei bench` commands and the scripts under benchmarks/."""

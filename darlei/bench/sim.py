@@ -1,0 +1,180 @@
+"""`darlei bench sim`: the batched task against the physics ceiling and a gymnasium peer.
+
+All three are measured in one run on the same creature with the same timestep and substeps,
+driven by the same kind of random actions (uniform in [-1, 1], falls reset as in the task):
+
+- task: `LocomotionTask` env steps/s, observations, rewards and resets included;
+- ceiling: cores x 1 / (single-thread `mj_step` time) / substeps, what perfect scaling of bare
+  MuJoCo would give, timed on snapshots of the task's own states right after the task run;
+- peer: `CreatureEnv` in gymnasium's SyncVectorEnv and AsyncVectorEnv (one process per core),
+  the faster of the two. The peer does not depend on N, so it is measured once.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+
+import mujoco
+import torch
+
+from darlei.config import TaskConfig
+from darlei.seeding import derive_seed, rng
+from darlei.tasks.locomotion import LocomotionTask
+
+
+@dataclass(frozen=True)
+class SimBenchRow:
+    """One env count's figures."""
+
+    num_envs: int
+    env_steps_per_s: float
+    ceiling_env_steps_per_s: float
+    frac_of_ceiling: float
+    peer_env_steps_per_s: float
+    speedup_vs_peer: float
+    mj_step_us: float
+    unstable_resets: int
+    cpu_env_steps_per_s: float
+    """Task env steps per process CPU-second x cores: less sensitive to other jobs' load."""
+    cpu_ceiling_env_steps_per_s: float
+    """Ceiling from the thread CPU time of mj_step (likewise)."""
+
+
+def cores() -> int:
+    """CPU cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def task_rate(xml: str, cfg: TaskConfig, seconds: float, seed: int = 0, warmup: int = 30
+              ) -> tuple[float, int, float, LocomotionTask]:
+    """(env steps/s of the full task, unstable resets, CPU-time rate, the task) with random
+    actions, timed after `warmup` control steps; the task is returned for `ceiling`."""
+    task = LocomotionTask(xml, cfg, seed)
+    gen = torch.Generator().manual_seed(derive_seed(seed, "bench", "actions"))
+    pool = [torch.rand(cfg.num_envs, task.act_dim, generator=gen) * 2 - 1 for _ in range(8)]
+    task.reset()
+    for i in range(warmup):  # away from the resting start pose, which is cheaper to simulate
+        task.step(pool[i % len(pool)])
+    steps, start, cpu0 = 0, time.perf_counter(), time.process_time()
+    while steps < 3 or time.perf_counter() - start < seconds:
+        task.step(pool[steps % len(pool)])
+        steps += 1
+    rate = steps * cfg.num_envs / (time.perf_counter() - start)
+    cpu_rate = steps * cfg.num_envs / (time.process_time() - cpu0) * cores()
+    return rate, task.unstable_resets, cpu_rate, task
+
+
+def ceiling(task: LocomotionTask, seconds: float, seed: int = 0,
+            sample: int = 256) -> tuple[float, float, float]:
+    """(ceiling env steps/s on all cores, us per single-thread mj_step, CPU-time ceiling).
+
+    Single-thread `mj_step` on one MjData, timed from snapshots of the task's own worlds (the
+    states the task is visiting) under random controls, so both sides simulate the same
+    contacts; a world of K agents counts K env steps per step.
+    """
+    model, batch = task.arena.model, task.physics.batch
+    substeps, k = task.cfg.substeps, task.arena.agents_per_world
+    gen = rng(seed, "bench", "ceiling")
+    worlds = gen.choice(task.arena.num_worlds, min(sample, task.arena.num_worlds), replace=False)
+    data = mujoco.MjData(model)
+    controls = gen.uniform(-1, 1, (8, model.nu))
+    wall = cpu = 0.0
+    steps = 0
+    while steps == 0 or wall < seconds:
+        for w in worlds:
+            batch.get_data(int(w), data)
+            t0, c0 = time.perf_counter(), time.thread_time()
+            for c in controls:
+                data.ctrl[:] = c
+                mujoco.mj_step(model, data, nstep=substeps)
+            wall += time.perf_counter() - t0
+            cpu += time.thread_time() - c0
+            steps += len(controls) * substeps
+    per_step, cpu_step = wall / steps, cpu / steps
+    return (cores() * k / per_step / substeps, per_step * 1e6, cores() * k / cpu_step / substeps)
+
+
+def peer_rate(xml: str, cfg: TaskConfig, seconds: float, num_envs: int,
+              seed: int = 0) -> dict[str, float]:
+    """Env steps/s of CreatureEnv in SyncVectorEnv (num_envs) and AsyncVectorEnv (one per core)."""
+    import gymnasium as gym
+
+    from darlei.bench.gym_env import CreatureEnv
+
+    out: dict[str, float] = {}
+    gen = rng(seed, "bench", "peer")
+
+    def make() -> Callable[[], CreatureEnv]:
+        return lambda: CreatureEnv(xml, cfg)
+
+    for name, n, cls in (("sync", num_envs, gym.vector.SyncVectorEnv),
+                         ("async", cores(), gym.vector.AsyncVectorEnv)):
+        env = cls([make() for _ in range(n)])
+        try:
+            env.reset(seed=int(derive_seed(seed, "bench", name) % 2**31))
+            actions = gen.uniform(-1, 1, (8, n, env.single_action_space.shape[0]))
+            for a in actions[:2]:
+                env.step(a)
+            steps, start, cpu0 = 0, time.perf_counter(), time.process_time()
+            while steps < 3 or time.perf_counter() - start < seconds:
+                env.step(actions[steps % len(actions)])
+                steps += 1
+            out[name] = steps * n / (time.perf_counter() - start)
+            if name == "sync":  # one process on one core: its CPU time is the whole cost
+                out["sync_cpu"] = steps * n / (time.process_time() - cpu0)
+        finally:
+            env.close()
+    return out
+
+
+def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: float = 5.0,
+              peer_envs: int = 16, seed: int = 0,
+              progress: Callable[[str], None] | None = None) -> dict:
+    """Measure every N (ceiling right before each task run) and the peer; a JSON-ready dict."""
+    say = progress or (lambda _msg: None)
+    say("gymnasium peer")
+    peer = peer_rate(xml, cfg, seconds, peer_envs, seed)
+    best_peer = max(peer["sync"], peer["async"])
+    rows = []
+    for n in env_counts:
+        say(f"task N={n}")
+        rate, unstable, cpu_rate, task = task_rate(xml, replace(cfg, num_envs=n), seconds, seed)
+        say(f"ceiling (single-thread mj_step on the task's states) for N={n}")
+        ceil, us, cpu_ceil = ceiling(task, seconds / 2, seed)
+        task.close()
+        rows.append(SimBenchRow(n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us,
+                                unstable, cpu_rate, cpu_ceil))
+    return {
+        "machine": {"cores": cores(), "mujoco": mujoco.__version__, "torch": torch.__version__,
+                    "cpu": _cpu_name()},
+        "substeps": cfg.substeps, "timestep": cfg.timestep, "seconds_per_measure": seconds,
+        "peer": {"sync_env_steps_per_s": peer["sync"], "sync_envs": peer_envs,
+                 "sync_cpu_env_steps_per_s": peer["sync_cpu"],
+                 "async_env_steps_per_s": peer["async"], "async_envs": cores()},
+        "rows": [asdict(r) for r in rows],
+    }
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+def format_table(result: dict) -> list[tuple[str, ...]]:
+    """Rows of strings for a printed table (header first)."""
+    head = ("N", "task env/s", "ceiling env/s", "of ceiling", "peer env/s", "vs peer")
+    body = [(str(r["num_envs"]), f"{r['env_steps_per_s']:,.0f}",
+             f"{r['ceiling_env_steps_per_s']:,.0f}", f"{r['frac_of_ceiling']:.0%}",
+             f"{r['peer_env_steps_per_s']:,.0f}", f"{r['speedup_vs_peer']:.1f}x")
+            for r in result["rows"]]
+    return [head, *body]
+

@@ -1,0 +1,130 @@
+"""`darlei train`, `darlei play` and `darlei bench train`: PPO on one creature."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+
+# Idle OpenMP threads of torch must sleep, not spin, or they stall the simulator's threads on a
+# small CPU (10-30x slower learning, calibration.md). libgomp reads this once, when torch is
+# first imported; this module imports torch only inside commands, so the default set here takes
+# effect as long as no module listed before it in COMMAND_MODULES imports torch at import time.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
+                            "(default: train.device of the config).")
+
+
+def _fmt(x: float | None, digits: int = 3) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    @app.command("train")
+    def train(
+        model: Annotated[Path, typer.Argument(help="Genome JSON or MJCF file of the creature.")],
+        steps: Annotated[int | None, typer.Option(
+            "--steps", help="Env steps of training (train.total_steps).")] = None,
+        num_envs: Annotated[int | None, typer.Option(
+            "--num-envs", help="Parallel envs (task.num_envs).")] = None,
+        seed: Annotated[int | None, typer.Option("--seed", help="Run seed (seed).")] = None,
+        out: Annotated[Path | None, typer.Option(
+            "--out", help="Output directory (default: ./train-<model name>).")] = None,
+        preset: str = PresetOption,
+        config: Path | None = ConfigOption,
+        set_: list[str] | None = SetOption,
+        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        device: str | None = DeviceOption,
+    ) -> None:
+        """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
+        from darlei.rl.api import TrainingInterrupted, load_model_file, train_creature
+
+        run = build_config(preset, config, set_, train__total_steps=steps,
+                           task__num_envs=num_envs, seed=seed, train__device=device)
+        name, xml = load_model_file(model, run.morphology)
+        out_dir = out if out is not None else Path(f"train-{name}")
+        try:
+            result = train_creature(xml, run, run.seed, out_dir, progress=True)
+        except TrainingInterrupted as e:
+            typer.echo(f"darlei: training interrupted after {e.result.env_steps} env steps; "
+                       f"checkpoint saved to {e.checkpoint}", err=True)
+            raise typer.Exit(130) from None
+        if json_:
+            typer.echo(json.dumps(result.summary()))
+            return
+        typer.echo(f"{name}: fitness {_fmt(result.fitness)}  return {_fmt(result.mean_return, 1)}"
+                   f"  episode length {_fmt(result.mean_episode_length, 1)}  "
+                   f"speed {_fmt(result.forward_speed)} m/s")
+        typer.echo(f"{result.env_steps} env steps in {result.wall_s:.1f} s "
+                   f"({result.env_steps_per_s:,.0f}/s; sim {result.sim_fraction:.0%}, learn "
+                   f"{result.learn_fraction:.0%}, other {result.other_fraction:.0%}); "
+                   f"checkpoint {result.checkpoint}")
+
+    @app.command("play")
+    def play(
+        checkpoint: Annotated[Path, typer.Argument(help="checkpoint.pt written by `darlei train`.")],
+        episodes: int = typer.Option(8, "--episodes", "-k", min=1, help="Episodes to run "
+                                     "(in parallel envs)."),
+        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        device: str | None = DeviceOption,
+    ) -> None:
+        """Run a checkpoint's deterministic policy; print mean return, length and speed."""
+        from darlei.errors import CheckpointError
+        from darlei.rl.api import resolve_device
+        from darlei.rl.checkpoint import load_policy
+        from darlei.rl.evaluate import evaluate
+
+        dev = resolve_device(device)
+        net, run, raw = load_policy(checkpoint, device=dev)
+        from darlei.tasks.locomotion import LocomotionTask  # after the checks: imports MuJoCo
+
+        task_cfg = replace(run.task, num_envs=episodes)
+        task = LocomotionTask(raw["xml"], task_cfg, int(raw["seed"]), device=dev)
+        try:
+            if (task.obs_dim, task.act_dim) != (net.obs_dim, net.act_dim):
+                raise CheckpointError(
+                    f"checkpoint {checkpoint} does not fit the task rebuilt from its own MJCF "
+                    f"(obs/act dims {net.obs_dim}/{net.act_dim} vs {task.obs_dim}/{task.act_dim})")
+            stats = evaluate(net, task, max_steps=task_cfg.episode_length)
+        finally:
+            task.close()
+        if json_:
+            typer.echo(json.dumps(stats))
+            return
+        typer.echo(f"{int(stats['episodes'])} episodes: return {stats['mean_return']:.1f}  "
+                   f"length {stats['mean_episode_length']:.1f}  "
+                   f"speed {stats['forward_speed']:.3f} m/s")
+
+    @bench_app.command("train")
+    def bench_train(
+        json_: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+        steps: int = typer.Option(300_000, "--steps", help="Env steps per trainer."),
+        envs: int = typer.Option(256, "--envs", help="Parallel envs of both trainers."),
+        horizon: int = typer.Option(32, "--horizon", help="Rollout length of both trainers."),
+        seed: int = typer.Option(0, "--seed", help="Seed of both trainers."),
+        out: Annotated[Path | None, typer.Option(
+            "--out", help="Also write the JSON report here.")] = None,
+        model: Annotated[Path | None, typer.Option(
+            "--model", help="Creature (default: the bundled quadruped).")] = None,
+        vec_env: str = typer.Option("auto", "--vec-env", help="SB3 vector env: auto (probe "
+                                    "both, take the faster), dummy or subproc."),
+    ) -> None:
+        """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget."""
+        from darlei.bench.train import print_report, run_bench
+
+        report = run_bench(steps=steps, envs=envs, horizon=horizon, seed=seed, model=model,
+                           progress=not json_, vec_env=vec_env)
+        if out is not None:
+            out.write_text(json.dumps(report, indent=1))
+        if json_:
+            typer.echo(json.dumps(report))
+        else:
+            print_report(report)

@@ -1,0 +1,92 @@
+"""Checkpoints: the policy with its normalizer statistics, the config and the MJCF text.
+
+A checkpoint is a plain dict of tensors, numbers, strings and lists, written with `torch.save`
+and read with `torch.load(weights_only=True)`, so loading never runs pickled code. It holds what
+`darlei play` and `darlei render` need to rebuild the task and the policy without other files.
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from darlei import config as cfg
+from darlei.errors import CheckpointError, ConfigError
+from darlei.rl.networks import ActorCritic
+
+FORMAT = "darlei-ppo-checkpoint"
+VERSION = 1
+_KEYS = ("format", "version", "model", "config", "obs_dim", "act_dim", "xml", "env_steps", "seed")
+
+
+def save_checkpoint(path: Path, net: ActorCritic, config: cfg.RunConfig, xml: str, *,
+                    env_steps: int, seed: int, extra: dict[str, Any] | None = None) -> Path:
+    """Write the checkpoint atomically (temporary file, then rename) and return its path."""
+    data = {
+        "format": FORMAT, "version": VERSION,
+        "model": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+        "config": cfg.to_dict(config), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
+        "xml": xml, "env_steps": int(env_steps), "seed": int(seed), "extra": extra or {},
+    }
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(data, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The checkpoint's dict; CheckpointError if it is missing, truncated or foreign."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    with path.open("rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":  # torch.save writes a zip archive
+        raise CheckpointError(f"{path} is not a darlei checkpoint (foreign file: not a torch zip)")
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(f"checkpoint {path} is truncated (its zip directory is missing)")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError, ValueError, OSError,
+            zipfile.BadZipFile) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupt ({first[:120]})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a darlei checkpoint (foreign file)")
+    if data.get("version") != VERSION:
+        raise CheckpointError(f"checkpoint {path} has version {data.get('version')!r}, "
+                              f"this darlei reads version {VERSION}")
+    missing = [k for k in _KEYS if k not in data]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}")
+    return data
+
+
+def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None = None,
+                device: str | torch.device = "cpu") -> tuple[ActorCritic, cfg.RunConfig, dict]:
+    """(network with its normalizers, the run config, the raw dict) from a checkpoint.
+
+    With `obs_dim`/`act_dim` given (from the task it will drive), a checkpoint of another
+    creature raises CheckpointError instead of failing later on a shape error.
+    """
+    data = read_checkpoint(path)
+    for name, want in (("obs_dim", obs_dim), ("act_dim", act_dim)):
+        if want is not None and data[name] != want:
+            raise CheckpointError(f"checkpoint {path} has {name} {data[name]}, the task has {want}"
+                                  " (a checkpoint of another creature?)")
+    try:
+        config = cfg.from_dict(data["config"])
+    except ConfigError as e:
+        raise CheckpointError(f"checkpoint {path} holds a config this darlei cannot read: {e}") from None
+    net = ActorCritic(int(data["obs_dim"]), int(data["act_dim"]), config.ppo)
+    try:
+        net.load_state_dict(data["model"])
+    except (RuntimeError, KeyError, TypeError) as e:
+        first = str(e).strip().splitlines()[0]
+        raise CheckpointError(f"checkpoint {path} does not match its network: {first[:160]}") from None
+    return net.to(device), config, data

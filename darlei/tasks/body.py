@@ -1,0 +1,154 @@
+"""Turn any creature MJCF into the task's body: free root, motors, feet with force sensors, floor.
+
+The task accepts a UNIMAL from darlei.morphology or any user MJCF whose one free-jointed root
+body holds the creature. Feet are the leaf bodies of the creature's body tree; each gets a site
+"B/foot" at its frame origin and sensors "B/force" and "B/torque" on it unless the file already
+has them, so the observation layout is the same for every source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from darlei.errors import ModelError
+
+QUADRUPED_PATH = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
+"""darlei's fixed four-legged creature (tests, bring-your-own-body example, learning checks)."""
+
+
+def quadruped_xml() -> str:
+    """The MJCF text of the packaged quadruped."""
+    return QUADRUPED_PATH.read_text()
+
+
+_FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+_HINGE_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+_JOINT_TRN = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A prepared creature: its spec (one agent, floor included) and what the task reads from it."""
+
+    spec: mujoco.MjSpec
+    """The edited spec; `arena` copies it into worlds of one or several agents."""
+    root: str
+    """Name of the free-jointed root (torso) body."""
+    feet: tuple[str, ...]
+    """Names of the foot bodies (leaves of the body tree), in body order."""
+    init_height: float
+    """Initial torso height: the root body's pos z in the MJCF (m)."""
+
+
+def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else "unknown error"
+        raise ModelError(f"{what} does not compile: {first}") from e
+
+
+def _name_of(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(model, kind, i) or ""
+
+
+def load_body(xml: str, timestep: float) -> Body:
+    """Parse, check and complete a creature MJCF; ModelError (one line) when it does not fit."""
+    try:
+        spec = mujoco.MjSpec.from_string(xml)
+    except ValueError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else "unknown error"
+        raise ModelError(f"MJCF does not parse: {first}") from e
+    model = _compile(spec, "MJCF")
+    roots = [j for j in range(model.njnt)
+             if model.jnt_type[j] == _FREE and model.body_parentid[model.jnt_bodyid[j]] == 0]
+    if not roots:
+        raise ModelError("MJCF has no free-jointed root body (a child of worldbody with a "
+                         "<freejoint/>)")
+    if len(roots) > 1:
+        raise ModelError(f"MJCF has {len(roots)} free-jointed root bodies; the task needs exactly one")
+    free_elsewhere = [j for j in range(model.njnt) if model.jnt_type[j] == _FREE and j != roots[0]]
+    if free_elsewhere:
+        raise ModelError("MJCF has a free joint below the root body; only the root may be free")
+    for j in range(model.njnt):
+        if j != roots[0] and model.jnt_type[j] not in _HINGE_SLIDE:
+            raise ModelError(f"joint {_name_of(model, mujoco.mjtObj.mjOBJ_JOINT, j)!r} is a ball "
+                             "joint; below the free root the task supports hinge and slide joints")
+    root_id = int(model.jnt_bodyid[roots[0]])
+    if model.jnt_qposadr[roots[0]] != 0:
+        raise ModelError("the root's free joint must be the first joint of the model")
+    if model.nu == 0:
+        raise ModelError("MJCF has no actuators: add one <motor> per hinge joint")
+    for a in range(model.nu):
+        joint = int(model.actuator_trnid[a, 0])
+        if model.actuator_trntype[a] not in _JOINT_TRN or model.jnt_type[joint] not in _HINGE_SLIDE:
+            raise ModelError(f"actuator {_name_of(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)!r} "
+                             "must drive a hinge or slide joint")
+    creature = [b for b in range(model.nbody) if model.body_rootid[b] == root_id]
+    others = [b for b in range(1, model.nbody) if model.body_rootid[b] != root_id]
+    if others:
+        raise ModelError("MJCF has bodies outside the creature's tree; worldbody must hold one "
+                         "creature (static geoms such as the floor go on worldbody itself)")
+    has_child = set(int(model.body_parentid[b]) for b in creature if b != root_id)
+    leaves = [b for b in creature if b not in has_child and b != root_id]
+    if not leaves:
+        raise ModelError("the creature has no limbs: its root body has no child bodies")
+
+    # name unnamed bodies so that their sites and sensors can be named after them
+    spec_bodies = list(spec.bodies)  # worldbody first, then depth-first as compiled
+    for b in creature:
+        if not spec_bodies[b].name:
+            spec_bodies[b].name = f"body{b}"
+    root = spec_bodies[root_id].name
+    feet = tuple(spec_bodies[b].name for b in leaves)
+    sensors = {s.name for s in spec.sensors}
+    sites = {s.name for s in spec.sites}
+    for b, foot in zip(leaves, feet, strict=True):
+        site = f"{foot}/foot"
+        if site not in sites:
+            spec_bodies[b].add_site(name=site, pos=[0.0, 0.0, 0.0], size=[0.01, 0.01, 0.01])
+        for kind, suffix in ((mujoco.mjtSensor.mjSENS_FORCE, "force"),
+                             (mujoco.mjtSensor.mjSENS_TORQUE, "torque")):
+            if f"{foot}/{suffix}" not in sensors:
+                spec.add_sensor(name=f"{foot}/{suffix}", type=kind,
+                                objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site)
+    planes = [g for g in range(model.ngeom)
+              if model.geom_bodyid[g] == 0 and model.geom_type[g] == _PLANE]
+    if not planes:
+        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                size=[0.0, 0.0, 0.1], rgba=[0.8, 0.8, 0.8, 1.0])
+    spec.option.timestep = timestep
+    init_height = float(model.body_pos[root_id, 2])
+    if init_height <= 0.0:
+        raise ModelError(f"root body pos z is {init_height:g}; it must be the torso's initial "
+                         "height above the floor (> 0)")
+    body = Body(spec=spec, root=root, feet=feet, init_height=init_height)
+    check = _compile(spec, "MJCF with the task's sites and sensors")
+    _check_sensors(check, feet)
+    return body
+
+
+def _check_sensors(model: mujoco.MjModel, feet: tuple[str, ...]) -> None:
+    """The foot sensors must be 3-D force/torque sensors on sites of the feet (a user's own
+    sensors of those names included)."""
+    for foot in feet:
+        for suffix, kind in (("force", mujoco.mjtSensor.mjSENS_FORCE),
+                             ("torque", mujoco.mjtSensor.mjSENS_TORQUE)):
+            s = model.sensor(f"{foot}/{suffix}")
+            if s.type[0] != int(kind) or s.dim[0] != 3:
+                raise ModelError(f"sensor {foot}/{suffix} must be a {suffix} sensor")
+
+
+def foot_sensor_columns(model: mujoco.MjModel, feet: tuple[str, ...], prefix: str = "") -> np.ndarray:
+    """(F, 2, 3) sensordata columns of each foot's force (0) and torque (1)."""
+    cols = np.empty((len(feet), 2, 3), dtype=np.int64)
+    for i, foot in enumerate(feet):
+        for k, suffix in enumerate(("force", "torque")):
+            adr = int(model.sensor(f"{prefix}{foot}/{suffix}").adr[0])
+            cols[i, k] = np.arange(adr, adr + 3)
+    return cols

@@ -1,0 +1,262 @@
+"""The batched flat-terrain locomotion task: walk towards a target 1000 m along +x.
+
+Isaac-Gym style: `reset() -> obs`, `step(actions) -> obs, reward, terminated, truncated, info`,
+everything a (N, ...) torch tensor and nothing looping over envs in Python. Envs that end are
+reset inside `step`; the returned observation of a reset env is computed from the state actually
+applied, `info["final_obs"]` holds the observation that ended the episode, and `truncated` is set
+on the very transition that hit the time limit (spec/darlei.md §2.7, rough edge 4, fixed).
+
+Simulation and learning must not overlap on a small CPU: `step` returns only after the physics
+threads are idle. For the same reason the task's own tensor math runs with one torch thread
+(the caller's setting is restored on return): its tensors are small, and torch's OpenMP
+workers, which spin after each parallel op, would otherwise hold the cores the simulator
+threads need next (measured on 2 busy cores: 4 ms instead of 60-75 ms of CPU per 4096-env step).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import mujoco
+import numpy as np
+import torch
+
+from darlei.config import TaskConfig
+from darlei.errors import ConfigError, SimulationError
+from darlei.seeding import derive_seed
+from darlei.sim import make_physics
+from darlei.tasks.arena import build_arena
+from darlei.tasks.body import foot_sensor_columns, load_body
+from darlei.tasks.observation import obs_dim, observe, scale_to_unit
+from darlei.tasks.reward import reward_terms, total_reward
+
+UNSTABLE_WINDOW = 100
+"""Control steps over which the unstable fraction is judged (see `max_unstable_fraction`)."""
+_MIN_STEPS_FOR_ERROR = 10
+
+
+@contextmanager
+def _one_torch_thread(enabled: bool) -> Iterator[None]:
+    """Run the block with torch.set_num_threads(1), restoring the caller's count after."""
+    previous = torch.get_num_threads()
+    if not enabled or previous == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+class LocomotionTask:
+    """N envs of one creature (MJCF text) walking to a target fixed relative to each env origin."""
+
+    def __init__(self, xml: str, cfg: TaskConfig, seed: int,
+                 device: str | torch.device = "cpu") -> None:
+        if cfg.substeps < 1 or cfg.episode_length < 1 or cfg.timestep <= 0:
+            raise ConfigError("task needs substeps >= 1, episode_length >= 1 and timestep > 0")
+        self.cfg = cfg
+        self.device = torch.device(device)
+        self.num_envs = cfg.num_envs
+        body = load_body(xml, cfg.timestep)
+        self.body = body
+        arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions)
+        self.arena = arena
+        self.physics = make_physics(arena.model, arena.num_worlds, backend=cfg.backend,
+                                    nthread=cfg.nthread, max_velocity=cfg.max_velocity,
+                                    device=self.device, current_outputs=False)
+        m = arena.agent_model
+        self._k = arena.agents_per_world
+        self._nq, self._nv, self._nu = m.nq, m.nv, m.nu
+        self.act_dim = m.nu
+        self.num_feet = len(body.feet)
+        self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench)
+        self.dt = cfg.substeps * cfg.timestep
+        self.termination_height = cfg.termination_fraction * body.init_height
+        self.unstable_resets = 0
+        self._setup_indices(m)
+        self._setup_state(arena)
+        self._gen = torch.Generator(device="cpu")
+        self._gen.manual_seed(derive_seed(seed, "task", "reset"))
+        self._unstable_history: deque[int] = deque(maxlen=UNSTABLE_WINDOW)
+        self._obs = torch.zeros(self.num_envs, self.obs_dim, dtype=torch.float32,
+                                device=self.device)
+
+    # --- setup --------------------------------------------------------------------------------
+
+    def _setup_indices(self, m: mujoco.MjModel) -> None:
+        dev, f64 = self.device, torch.float64
+        joints = m.actuator_trnid[:, 0]
+        self._act_qadr = torch.as_tensor(m.jnt_qposadr[joints], device=dev)
+        self._act_vadr = torch.as_tensor(m.jnt_dofadr[joints], device=dev)
+        limited = m.jnt_limited[joints].astype(bool)
+        rng = np.where(limited[:, None], m.jnt_range[joints], np.array([-np.pi, np.pi]))
+        self._act_low = torch.as_tensor(rng[:, 0], dtype=f64, device=dev)
+        self._act_high = torch.as_tensor(rng[:, 1], dtype=f64, device=dev)
+        self._foot_cols = torch.as_tensor(foot_sensor_columns(m, self.body.feet).reshape(-1),
+                                          device=dev)
+        # every non-root joint is reset to 0 + noise, clamped into its range
+        j = np.arange(1, m.njnt)
+        self._jq = torch.as_tensor(m.jnt_qposadr[j], device=dev)
+        self._jv = torch.as_tensor(m.jnt_dofadr[j], device=dev)
+        jl = m.jnt_limited[j].astype(bool)
+        self._j_low = torch.as_tensor(np.where(jl, m.jnt_range[j, 0], -np.inf), dtype=f64, device=dev)
+        self._j_high = torch.as_tensor(np.where(jl, m.jnt_range[j, 1], np.inf), dtype=f64, device=dev)
+
+    def _setup_state(self, arena) -> None:
+        n, k, dev, f64 = self.num_envs, self._k, self.device, torch.float64
+        qpos0 = torch.as_tensor(arena.model.qpos0, dtype=f64).view(k, self._nq)
+        self._init_qpos = qpos0.repeat(arena.num_worlds, 1).to(dev)  # (N, nq): root at MJCF pose
+        self._init_qpos[:, self._jq] = 0.0
+        origins = torch.as_tensor(arena.origins, dtype=f64).repeat(arena.num_worlds, 1).to(dev)
+        self.origins = origins  # (N, 2) each env's origin in its world
+        self.targets = origins + torch.tensor([self.cfg.target_distance, 0.0], dtype=f64,
+                                              device=dev)
+        self._qpos = torch.zeros(n, self._nq, dtype=f64, device=dev)
+        self._qvel = torch.zeros(n, self._nv, dtype=f64, device=dev)
+        self._sens = torch.zeros(n, arena.agent_model.nsensordata, dtype=f64, device=dev)
+        self._potential = torch.zeros(n, dtype=f64, device=dev)
+        self._actions = torch.zeros(n, self._nu, dtype=f64, device=dev)
+        self._ep_len = torch.zeros(n, dtype=torch.int64, device=dev)
+        self._world_of_env = torch.arange(n, device=dev) // k
+
+    # --- state transfer -----------------------------------------------------------------------
+
+    def _read_state(self) -> None:
+        """Copy the physics state into the task's (N, .) float64 buffers (one copy per field)."""
+        w, k, p = self.arena.num_worlds, self._k, self.physics
+        self._qpos.view(w, k, self._nq).copy_(p.qpos.view(w, k, self._nq))
+        self._qvel.view(w, k, self._nv).copy_(p.qvel.view(w, k, self._nv))
+        ns = self._sens.shape[1]
+        self._sens.view(w, k, ns).copy_(p.sensordata.view(w, k, ns))
+
+    def _write_ctrl(self, actions: torch.Tensor) -> None:
+        w, k = self.arena.num_worlds, self._k
+        self.physics.ctrl.view(w, k, self._nu).copy_(actions.view(w, k, self._nu))
+
+    def _reset_envs(self, ids: torch.Tensor) -> None:
+        """Put envs `ids` at the start pose (plus noise) and apply it in their worlds."""
+        if ids.numel() == 0:
+            return
+        cfg, f64 = self.cfg, torch.float64
+        nj = self._jq.numel()
+        noise_q = (torch.rand(ids.numel(), nj, generator=self._gen, dtype=f64) * 2 - 1)
+        noise_v = (torch.rand(ids.numel(), nj, generator=self._gen, dtype=f64) * 2 - 1)
+        qpos = self._init_qpos[ids].clone()
+        qpos[:, self._jq] = torch.clamp(noise_q.to(self.device) * cfg.reset_joint_noise,
+                                        self._j_low, self._j_high)
+        qvel = torch.zeros(ids.numel(), self._nv, dtype=f64, device=self.device)
+        qvel[:, self._jv] = noise_v.to(self.device) * cfg.reset_velocity_noise
+        # worlds shared with agents that keep going are written whole, their agents unchanged
+        self._qpos[ids] = qpos
+        self._qvel[ids] = qvel
+        worlds = torch.unique(self._world_of_env[ids])
+        k = self._k
+        q_w = self._qpos.view(-1, k * self._nq)[worlds]
+        v_w = self._qvel.view(-1, k * self._nv)[worlds]
+        self.physics.set_state(worlds.to(self.physics.device), q_w.to(self.physics.device),
+                               v_w.to(self.physics.device))
+        self._actions[ids] = 0.0
+        self._ep_len[ids] = 0
+
+    # --- observation, reward ------------------------------------------------------------------
+
+    def _observe(self) -> tuple[torch.Tensor, ...]:
+        """(obs float64, up, heading, joint_pos_unit, joint_vel_scaled) from the buffers."""
+        q, v, cfg = self._qpos, self._qvel, self.cfg
+        pos = q[:, 0:3].clone()
+        pos[:, 0:2] -= self.origins
+        to_target = self.targets - q[:, 0:2]
+        jpos = scale_to_unit(q[:, self._act_qadr], self._act_low, self._act_high)
+        jvel = v[:, self._act_vadr] * cfg.dof_velocity_scale
+        wrench = self._sens[:, self._foot_cols].view(-1, self.num_feet, 2, 3)
+        obs, up, heading = observe(pos, q[:, 3:7], v[:, 0:3], v[:, 3:6], to_target, jpos, jvel,
+                                   wrench, self._actions, cfg.contact_force_scale,
+                                   cfg.full_foot_wrench)
+        return obs, up, heading, jpos, jvel
+
+    def _potential_now(self) -> torch.Tensor:
+        return -torch.linalg.vector_norm(self.targets - self._qpos[:, 0:2], dim=-1) / self.dt
+
+    # --- public API ---------------------------------------------------------------------------
+
+    def reset(self) -> torch.Tensor:
+        """Reset every env; (N, obs_dim) float32 first observations."""
+        with _one_torch_thread(self.device.type == "cpu"):
+            return self._reset_all()
+
+    def _reset_all(self) -> torch.Tensor:
+        self._reset_envs(torch.arange(self.num_envs, device=self.device))
+        self._read_state()
+        self._potential = self._potential_now()
+        obs = self._observe()[0]
+        self._obs.copy_(obs)
+        return self._obs.clone()
+
+    def step(self, actions: torch.Tensor
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """Apply clipped actions for `substeps` physics steps; see the module docstring."""
+        if actions.shape != (self.num_envs, self.act_dim):
+            raise ValueError(f"actions must be ({self.num_envs}, {self.act_dim}), got "
+                             f"{tuple(actions.shape)}")
+        with _one_torch_thread(self.device.type == "cpu"):
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor
+              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        cfg = self.cfg
+        self._actions.copy_(actions.detach().to(self._actions).clamp(-1.0, 1.0))
+        self._write_ctrl(self._actions)
+        bad_worlds = self.physics.step(cfg.substeps)
+        unstable = bad_worlds.to(self.device)[self._world_of_env]
+        self._read_state()
+        obs, up, heading, jpos, jvel = self._observe()
+        potential = self._potential_now()
+        progress = potential - self._potential
+        self._potential = potential
+        terms = reward_terms(progress, up, heading, self._actions, jvel, jpos, cfg)
+        fallen = self._qpos[:, 2] < self.termination_height
+        reward = total_reward(terms, fallen, cfg)
+        self._ep_len += 1
+        terminated = fallen & ~unstable
+        truncated = ((self._ep_len >= cfg.episode_length) & ~terminated) | unstable
+        # an unstable env's last transition is meaningless: no reward, and it bootstraps from
+        # the last observation that was still sound
+        final_obs = torch.where(unstable.unsqueeze(-1), self._obs.to(obs.dtype), obs)
+        reward = torch.where(unstable, torch.zeros_like(reward), reward)
+        progress = torch.where(unstable, torch.zeros_like(progress), progress)
+        done = terminated | truncated
+        n_unstable = int(unstable.sum())
+        if n_unstable:
+            self.unstable_resets += n_unstable
+        self._check_unstable(n_unstable)
+        if bool(done.any()):
+            ids = done.nonzero().squeeze(-1)
+            self._reset_envs(ids)
+            self._read_state()
+            pot = self._potential_now()
+            self._potential = torch.where(done, pot, self._potential)
+            obs = self._observe()[0]
+        self._obs.copy_(obs)
+        info = {"final_obs": final_obs.to(torch.float32), "progress": progress.to(torch.float32),
+                "unstable": unstable, "terms": terms}
+        return self._obs.clone(), reward.to(torch.float32), terminated, truncated, info
+
+    def _check_unstable(self, n_unstable: int) -> None:
+        hist = self._unstable_history
+        hist.append(n_unstable)
+        if len(hist) < _MIN_STEPS_FOR_ERROR:
+            return
+        frac = sum(hist) / (len(hist) * self.num_envs)
+        if frac > self.cfg.max_unstable_fraction:
+            raise SimulationError(
+                f"simulation unstable: {frac:.1%} of the last {len(hist)} steps' env steps blew "
+                f"up (limit {self.cfg.max_unstable_fraction:.1%}); {self.unstable_resets} "
+                "unstable resets so far")
+
+    def close(self) -> None:
+        """Release the physics backend."""
+        self.physics.close()

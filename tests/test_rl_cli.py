@@ -1,0 +1,91 @@
+"""`darlei train` / `darlei play` error paths: one-line messages and exit status 2."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from darlei.cli import main
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    return code, capsys.readouterr().err
+
+
+def test_train_missing_model(capsys, tmp_path):
+    code, err = _run(capsys, "train", str(tmp_path / "none.xml"), "--out", str(tmp_path / "o"))
+    assert code == 2 and "does not exist" in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_file_that_is_no_model(capsys, tmp_path):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("just some text")
+    code, err = _run(capsys, "train", str(bad))
+    assert code == 2 and "neither a genome JSON nor an MJCF" in err
+
+
+def test_train_bad_preset_and_override(capsys, tmp_path):
+    model = tmp_path / "m.xml"
+    model.write_text("<mujoco/>")
+    code, err = _run(capsys, "train", str(model), "--preset", "demoo")
+    assert code == 2 and "did you mean 'demo'" in err
+    code, err = _run(capsys, "train", str(model), "--set", "ppo.horizn=3")
+    assert code == 2 and "did you mean 'horizon'" in err
+
+
+def test_train_unavailable_device(capsys, tmp_path):
+    model = tmp_path / "m.xml"
+    model.write_text("<mujoco/>")
+    if torch.cuda.is_available():
+        return
+    code, err = _run(capsys, "train", str(model), "--device", "cuda")
+    assert code == 2 and "CUDA is not available" in err
+
+
+def test_play_bad_checkpoints(capsys, tmp_path):
+    code, err = _run(capsys, "play", str(tmp_path / "none.pt"))
+    assert code == 2 and "does not exist" in err
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"\x00" * 100)
+    code, err = _run(capsys, "play", str(junk))
+    assert code == 2 and "foreign file" in err
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(1)}, other)
+    code, err = _run(capsys, "play", str(other))
+    assert code == 2 and "not a darlei checkpoint" in err
+
+
+@pytest.mark.slow
+def test_train_then_play_quadruped_and_genome(capsys, tmp_path):
+    """End to end on the real task: a 512-step training writes all outputs; play reads them."""
+    quad = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
+    out = tmp_path / "q"
+    code = main(["train", str(quad), "--preset", "smoke", "--steps", "512", "--num-envs", "16",
+                 "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    result = json.loads(captured.out)
+    for key in ("fitness", "mean_return", "forward_speed", "env_steps", "wall_s",
+                "env_steps_per_s", "sim_fraction", "learn_fraction"):
+        assert key in result
+    assert result["env_steps"] == 512
+    assert {p.name for p in out.iterdir()} >= {"checkpoint.pt", "curve.json", "result.json", "tb"}
+    code = main(["play", str(out / "checkpoint.pt"), "--episodes", "2", "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["episodes"] == 2
+
+    from darlei.config import MorphologyConfig
+    from darlei.morphology.sample import sample_genome
+    from darlei.seeding import rng
+
+    genome = sample_genome(MorphologyConfig(), rng(0, "test"), "g0")
+    gfile = tmp_path / "g0.json"
+    gfile.write_text(genome.to_json())
+    code = main(["train", str(gfile), "--preset", "smoke", "--steps", "256", "--num-envs", "8",
+                 "--out", str(tmp_path / "g"), "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["env_steps"] == 256

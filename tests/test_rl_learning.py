@@ -1,0 +1,51 @@
+"""Fixed-seed learning test: the bundled quadruped learns to walk towards the target."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from darlei import config as cfg
+from darlei.rl.api import torch_threads
+from darlei.rl.evaluate import evaluate
+from darlei.rl.runner import Runner
+
+QUADRUPED = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
+STEPS = 500_000
+THRESHOLD = 0.4  # m/s, see the docstring
+
+
+@pytest.mark.slow
+def test_quadruped_walks_towards_target_after_500k_steps():
+    """256 envs x 32 steps (the demo preset), 500k env steps, seed 0: ~25 s on an idle 2-core
+    machine, ~90-135 s when other jobs share it.
+
+    Measured before setting the threshold (docs/training.md has the table), seeds 0/1/2:
+    untrained policy: deterministic -0.004 to 0.005 m/s over whole 64-env episodes (it stands
+    still for 1000 steps), stochastic -0.01 to 0.05 m/s in the first rollout; after 500k steps:
+    stochastic speed over the last 100k training steps 0.63-0.78 m/s, deterministic
+    evaluation 0.78-0.98 m/s (wall 87-135 s on the shared machine). At 300k steps the seeds
+    were still apart (deterministic 0.02-0.13 m/s), so 500k is the smallest budget measured
+    with a clear margin. THRESHOLD = 0.4 m/s is 8x the fastest untrained measurement and
+    > 0.2 m/s below the slowest trained seed, so the test fails when learning breaks and
+    tolerates seed-to-seed noise.
+    """
+    from darlei.tasks.locomotion import LocomotionTask
+
+    config = cfg.preset("demo")
+    xml = QUADRUPED.read_text()
+    with torch_threads(config.train.torch_threads):
+        task = LocomotionTask(xml, config.task, 0)
+        eval_task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=64), 7)
+        try:
+            runner = Runner(task, config.ppo, config.train, seed=0)
+            before = evaluate(runner.net, eval_task, max_steps=config.task.episode_length)
+            runner.train(STEPS)
+            after = evaluate(runner.net, eval_task, max_steps=config.task.episode_length)
+        finally:
+            task.close()
+            eval_task.close()
+    first_rollout = runner.curve[0]["update_speed"]
+    assert before["forward_speed"] < 0.1 and first_rollout < 0.1
+    assert runner.forward_speed() > THRESHOLD, runner.curve[-1]
+    assert after["forward_speed"] > THRESHOLD, after

@@ -1,0 +1,36 @@
+"""`darlei bench sim` end to end, tiny (the figures themselves are measured by the benchmark)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from darlei.cli import main
+from darlei.cli.sim import parse_counts
+from darlei.errors import ConfigError
+
+KEYS = {"env_steps_per_s", "ceiling_env_steps_per_s", "frac_of_ceiling", "peer_env_steps_per_s",
+        "speedup_vs_peer"}
+
+
+def test_bench_sim_json(capsys, tmp_path):
+    pytest.importorskip("gymnasium")
+    out = tmp_path / "sim.json"
+    code = main(["bench", "sim", "--envs", "4,8", "--seconds", "0.05", "--peer-envs", "2",
+                 "--json", "-o", str(out)])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [r["num_envs"] for r in result["rows"]] == [4, 8]
+    for row in result["rows"]:
+        assert row.keys() >= KEYS and all(row[k] > 0 for k in KEYS)
+        assert row["frac_of_ceiling"] == pytest.approx(
+            row["env_steps_per_s"] / row["ceiling_env_steps_per_s"])
+    assert json.loads(out.read_text()) == result
+
+
+def test_bench_sim_rejects_bad_counts(capsys):
+    assert main(["bench", "sim", "--envs", "4,x"]) == 2
+    assert "--envs" in capsys.readouterr().err
+    with pytest.raises(ConfigError):
+        parse_counts("0")
