@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "darlei.cli.config_cmd",
     "darlei.cli.sim",
     "darlei.cli.train",
+    "darlei.cli.evolve",
 ]
 
 for _name in COMMAND_MODULES:

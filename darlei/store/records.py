@@ -55,3 +55,11 @@ class AgentRecord:
     """Unix time the (last) training started."""
     finished_at: float | None = None
     """Unix time the agent was done or failed."""
+    env_steps_per_s: float | None = None
+    """Training throughput (env steps per second of wall time)."""
+    sim_fraction: float | None = None
+    """Fraction of the training's wall time spent in physics."""
+    learn_fraction: float | None = None
+    """Fraction of the training's wall time spent in PPO updates."""
+    unstable_resets: int | None = None
+    """Worlds reset during training because the simulation blew up."""

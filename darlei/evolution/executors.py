@@ -1,0 +1,270 @@
+"""Where trainings run: the Executor interface and its local worker-process implementation.
+
+The engine drives an executor from one thread: `submit` a job to a free slot, `wait` for
+outcomes. An outcome is always delivered for every submitted job — a result, a training that
+raised, a worker process that died (SIGKILL, out of memory), or a job past its time limit — so
+the engine never waits forever on a lost worker (spec/darlei.md §5.6). A Ray executor can
+implement the same four methods over `ray.remote` tasks and `ray.wait`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
+from typing import Any
+
+from darlei.errors import RunError
+from darlei.evolution.worker import TRAIN_JOB, worker_main
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything one training needs; workers share nothing else."""
+
+    agent_id: str
+    """Agent being trained."""
+    payload: dict[str, Any]
+    """Arguments of the job function (for training: genome_json, config, seed, agent_dir, ...)."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How one submitted job ended."""
+
+    agent_id: str
+    """Agent the job trained."""
+    worker: str
+    """Slot that ran it."""
+    ok: bool
+    """The job function returned normally."""
+    result: dict[str, Any] | None = None
+    """What it returned (ok only)."""
+    error: str | None = None
+    """One-line reason (not ok)."""
+    retry: bool = False
+    """The failure is of the attempt (crash, dead worker, timeout), not of the creature."""
+    started_at: float = 0.0
+    """Unix time the job was sent to its worker."""
+    finished_at: float = field(default_factory=time.time)
+    """Unix time the outcome was seen."""
+
+
+@dataclass(frozen=True)
+class Handle:
+    """A submitted job: which slot runs it and since when."""
+
+    job: Job
+    worker: str
+    device: str | None
+    started_at: float
+
+
+class Executor(ABC):
+    """Runs jobs on a fixed number of slots."""
+
+    @property
+    @abstractmethod
+    def slots(self) -> int:
+        """How many jobs can run at once."""
+
+    @abstractmethod
+    def free_slots(self) -> int:
+        """Slots without a job."""
+
+    @abstractmethod
+    def submit(self, job: Job) -> Handle:
+        """Start `job` on a free slot (RunError if none is free)."""
+
+    @abstractmethod
+    def wait(self, timeout: float) -> list[Outcome]:
+        """Outcomes of jobs that ended, waiting up to `timeout` seconds for the first one."""
+
+    @abstractmethod
+    def cancel(self, agent_id: str) -> bool:
+        """Stop the job of `agent_id` without an outcome; False if it is not running."""
+
+    @abstractmethod
+    def shutdown(self) -> None:
+        """Stop every worker (running jobs are abandoned)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+
+@dataclass
+class _Slot:
+    name: str
+    device: str | None
+    env: dict[str, str]
+    process: BaseProcess | None = None
+    conn: Connection | None = None
+    handle: Handle | None = None
+
+
+def placements(workers: int, gpus: tuple[int, ...], workers_per_gpu: int
+               ) -> list[tuple[str, str | None, dict[str, str]]]:
+    """(slot name, torch device, extra env) per slot: round-robin over GPUs, or CPU workers.
+
+    With GPUs each worker sees only its own GPU (CUDA_VISIBLE_DEVICES), as in DARLEI, and
+    trains on "cuda:0" inside its process; `workers` is then len(gpus) x workers_per_gpu.
+    """
+    if gpus:
+        if workers_per_gpu < 1:
+            raise RunError(f"workers per GPU must be >= 1, got {workers_per_gpu}")
+        out = []
+        for i in range(len(gpus) * workers_per_gpu):
+            gpu = gpus[i % len(gpus)]
+            out.append((f"cuda:{gpu}/{i // len(gpus)}", "cuda:0",
+                        {"CUDA_VISIBLE_DEVICES": str(gpu)}))
+        return out
+    if workers < 1:
+        raise RunError(f"workers must be >= 1, got {workers}")
+    return [(f"cpu:{i}", None, {}) for i in range(workers)]
+
+
+class LocalExecutor(Executor):
+    """W persistent worker processes (spawned, so no torch or MuJoCo state is forked).
+
+    A worker that dies is noticed through its process sentinel and replaced on the next submit;
+    its job is reported with retry=True. `job_timeout_s` > 0 kills a job that runs longer.
+    """
+
+    def __init__(self, workers: int = 1, *, gpus: tuple[int, ...] = (), workers_per_gpu: int = 1,
+                 job_timeout_s: float = 0.0, target: str = TRAIN_JOB) -> None:
+        self._ctx = mp.get_context("spawn")
+        self._target = target
+        self._timeout = job_timeout_s
+        base = {"OMP_WAIT_POLICY": "PASSIVE"}
+        self._slots = [_Slot(name, device, {**base, **env})
+                       for name, device, env in placements(workers, gpus, workers_per_gpu)]
+
+    @property
+    def slots(self) -> int:
+        return len(self._slots)
+
+    @property
+    def threads_per_worker(self) -> int:
+        """CPU cores per worker (at least 1): the torch and simulation threads of each."""
+        return max(1, (os.cpu_count() or 1) // len(self._slots))
+
+    def free_slots(self) -> int:
+        return sum(1 for s in self._slots if s.handle is None)
+
+    def pids(self) -> dict[str, int]:
+        """Process id of each slot's live worker, by agent id of the job it runs."""
+        return {s.handle.job.agent_id: s.process.pid for s in self._slots
+                if s.handle is not None and s.process is not None and s.process.pid is not None}
+
+    def submit(self, job: Job) -> Handle:
+        slot = next((s for s in self._slots if s.handle is None), None)
+        if slot is None:
+            raise RunError("no free worker slot")
+        if slot.process is None or not slot.process.is_alive():
+            self._start(slot)
+        assert slot.conn is not None
+        payload = {**job.payload, "device": slot.device or job.payload.get("device")}
+        slot.handle = Handle(job, slot.name, slot.device, time.time())
+        with contextlib.suppress(BrokenPipeError, OSError):
+            slot.conn.send(payload)  # if the worker died already, its sentinel tells wait()
+        return slot.handle
+
+    def _start(self, slot: _Slot) -> None:
+        self._stop(slot, graceful=False)
+        parent, child = self._ctx.Pipe(duplex=True)
+        proc = self._ctx.Process(target=worker_main, name=f"darlei-worker-{slot.name}",
+                                 args=(child, slot.env, self._target, os.getpid()), daemon=True)
+        proc.start()
+        child.close()
+        slot.process, slot.conn = proc, parent
+
+    def wait(self, timeout: float) -> list[Outcome]:
+        busy = [s for s in self._slots if s.handle is not None]
+        if not busy:
+            time.sleep(max(0.0, timeout))
+            return []
+        limit = timeout
+        if self._timeout > 0:
+            first_end = min(s.handle.started_at for s in busy) + self._timeout  # type: ignore[union-attr]
+            limit = max(0.0, min(timeout, first_end - time.time()))
+        objs: list[Any] = [s.conn for s in busy] + [s.process.sentinel for s in busy]  # type: ignore[union-attr]
+        wait(objs, limit)
+        return [o for s in busy if (o := self._check(s)) is not None]
+
+    def _check(self, slot: _Slot) -> Outcome | None:
+        handle = slot.handle
+        assert handle is not None and slot.conn is not None and slot.process is not None
+        reply = None
+        try:
+            if slot.conn.poll():
+                reply = slot.conn.recv()
+        except (EOFError, OSError):
+            reply = None
+        base = {"agent_id": handle.job.agent_id, "worker": slot.name,
+                "started_at": handle.started_at}
+        if reply is not None:
+            slot.handle = None
+            if reply["ok"]:
+                return Outcome(ok=True, result=reply["result"], **base)
+            return Outcome(ok=False, error=reply["error"], retry=bool(reply["retry"]), **base)
+        if not slot.process.is_alive():
+            code = slot.process.exitcode
+            slot.handle = None
+            self._stop(slot, graceful=False)
+            return Outcome(ok=False, retry=True, error=f"worker {slot.name} died ({_exit(code)})",
+                           **base)
+        if self._timeout > 0 and time.time() - handle.started_at > self._timeout:
+            slot.handle = None
+            self._stop(slot, graceful=False)
+            return Outcome(ok=False, retry=True,
+                           error=f"training ran past job_timeout_s={self._timeout:g} s", **base)
+        return None
+
+    def cancel(self, agent_id: str) -> bool:
+        for s in self._slots:
+            if s.handle is not None and s.handle.job.agent_id == agent_id:
+                s.handle = None
+                self._stop(s, graceful=False)
+                return True
+        return False
+
+    def _stop(self, slot: _Slot, *, graceful: bool) -> None:
+        proc, conn = slot.process, slot.conn
+        slot.process = slot.conn = None
+        if proc is None:
+            return
+        if graceful and proc.is_alive() and conn is not None:
+            with contextlib.suppress(BrokenPipeError, OSError):
+                conn.send(None)
+            proc.join(5.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5.0)
+        if conn is not None:
+            conn.close()
+
+    def shutdown(self) -> None:
+        for s in self._slots:
+            self._stop(s, graceful=s.handle is None)
+            s.handle = None
+
+
+def _exit(code: int | None) -> str:
+    if code is None:
+        return "no exit code"
+    if code < 0:
+        try:
+            import signal
+
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"

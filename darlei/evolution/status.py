@@ -1,0 +1,88 @@
+"""A summary of a run read from its store: counts, generation, best agents and their lineage.
+
+`darlei status` prints it; it works on a running run (the store is opened read-only, which WAL
+allows while the engine writes) and on a finished one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from darlei.evolution import selection
+from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.db import Store
+from darlei.store.records import STATUSES, AgentRecord
+
+
+def lineage(by_id: Mapping[str, AgentRecord], id: str) -> list[str]:
+    """Ids from `id` back to its initial ancestor (the agent first)."""
+    chain, seen = [id], {id}
+    parent = by_id[id].parent_id if id in by_id else None
+    while parent is not None and parent not in seen:
+        chain.append(parent)
+        seen.add(parent)
+        parent = by_id[parent].parent_id if parent in by_id else None
+    return chain
+
+
+def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
+    """Everything `darlei status` shows, as plain data (the --json output)."""
+    with Store.open(run_dir, readonly=True) as store:
+        config = store.config()
+        records = store.agents()
+        created_at = store.created_at()
+    return summarize_records(records, config.evolution, created_at, top=top) | {
+        "run_dir": str(run_dir), "seed": config.seed,
+        "engine_running": EngineLock(RunLayout(run_dir)).held(),
+    }
+
+
+def summarize_records(records: Sequence[AgentRecord], ev: Any, created_at: float,
+                      top: int = 5) -> dict[str, Any]:
+    """The summary of a list of records under evolution config `ev`."""
+    counts = dict.fromkeys(STATUSES, 0)
+    for r in records:
+        counts[r.status] += 1
+    by_id = {r.id: r for r in records}
+    g, win = selection.window(records, ev.population, ev.tournaments_per_generation)
+    done = [r for r in records if r.status == "done" and r.fitness is not None
+            and math.isfinite(r.fitness)]
+    best = sorted(done, key=lambda r: -r.fitness)[:top]  # type: ignore[operator]
+    per_gen: dict[int, dict[str, Any]] = {}
+    for r in records:
+        entry = per_gen.setdefault(r.generation, {"generation": r.generation, "agents": 0,
+                                                  "done": 0, "failed": 0, "best_fitness": None})
+        entry["agents"] += 1
+        if r.status in ("done", "failed"):
+            entry[r.status] += 1
+        if r in done and (entry["best_fitness"] is None or r.fitness > entry["best_fitness"]):
+            entry["best_fitness"] = r.fitness
+    walls = [r.train_wall_s for r in done if r.train_wall_s is not None]
+    finished = [r.finished_at for r in records
+                if r.status in ("done", "failed") and r.finished_at is not None]
+    span = (max(finished) - created_at) if finished else None
+    n_fin = counts["done"] + counts["failed"]
+    return {
+        "total": selection.total_agents(ev),
+        "counts": counts,
+        "generation": g,
+        "generations": ev.generations,
+        "window": [r.id for r in win],
+        "workers": _workers(ev),
+        "mean_train_s": sum(walls) / len(walls) if walls else None,
+        "wall_s": span,
+        "wall_per_agent_per_worker_s": (span * _workers(ev) / n_fin) if span and n_fin else None,
+        "per_generation": [per_gen[k] for k in sorted(per_gen)],
+        "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.forward_speed,
+                  "mean_return": r.mean_return, "generation": r.generation,
+                  "mutation": r.mutation, "lineage": lineage(by_id, r.id)} for r in best],
+        "failures": [{"id": r.id, "failure": r.failure} for r in records
+                     if r.status == "failed"],
+    }
+
+
+def _workers(ev: Any) -> int:
+    return len(ev.gpus) * ev.workers_per_gpu if ev.gpus else ev.workers

@@ -1,0 +1,104 @@
+"""The layout of a run directory, and the lock that keeps a second engine out of it.
+
+```
+run_dir/
+  population.sqlite        the store (WAL: -wal and -shm files beside it)
+  engine.lock              flock-ed by the running engine
+  config.yaml              the run's config, for reading by eye (the store holds the real one)
+  agents/<id>/genome.json  the genome as stored
+              model.xml    its MJCF (written by the worker that trains it)
+              checkpoint.pt, curve.json, result.json, tb/   written by the trainer
+```
+
+Upstream DARLEI used this directory as its database (file counts and modification times); here
+files are artifacts only: what an agent is and where it stands lives in the store.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from pathlib import Path
+from types import TracebackType
+
+from darlei.errors import RunError
+
+TRAINING_ARTIFACTS = ("checkpoint.pt", "curve.json", "result.json", "model.xml")
+"""Files a training writes; removed before a retry so nothing of a lost attempt survives."""
+
+
+class RunLayout:
+    """Paths inside a run directory."""
+
+    def __init__(self, run_dir: Path | str) -> None:
+        self.run_dir = Path(run_dir)
+        self.db = self.run_dir / "population.sqlite"
+        self.lock = self.run_dir / "engine.lock"
+        self.config = self.run_dir / "config.yaml"
+        self.agents = self.run_dir / "agents"
+
+    def agent_dir(self, id: str) -> Path:
+        """run_dir/agents/<id>: the agent's genome, MJCF, checkpoint, curve and TensorBoard logs."""
+        if not id or "/" in id or id in (".", ".."):
+            raise RunError(f"agent id {id!r} cannot name a directory")
+        return self.agents / id
+
+    def genome_file(self, id: str) -> Path:
+        return self.agent_dir(id) / "genome.json"
+
+    def model_file(self, id: str) -> Path:
+        return self.agent_dir(id) / "model.xml"
+
+
+class EngineLock:
+    """An exclusive flock on run_dir/engine.lock for the engine's lifetime.
+
+    The kernel drops the lock when the process dies, SIGKILL included, so a killed engine never
+    leaves a stale lock behind; the file itself may stay. The descriptor is not inherited by
+    worker processes (Python opens files non-inheritable), so workers cannot keep it alive.
+    """
+
+    def __init__(self, layout: RunLayout) -> None:
+        self.path = layout.lock
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise RunError(f"another engine is running on {self.path.parent} "
+                           f"(it holds {self.path.name})") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+
+    def held(self) -> bool:
+        """Whether some engine holds the lock now (probed without blocking or creating it)."""
+        try:
+            fd = os.open(self.path, os.O_RDONLY)
+        except FileNotFoundError:
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        finally:
+            os.close(fd)  # closing drops the probe's own shared lock
+        return False
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> EngineLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.release()

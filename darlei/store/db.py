@@ -1,0 +1,264 @@
+"""The population store of a run: one SQLite file, written by the engine alone.
+
+Schema (version 1):
+
+- `meta(key, value)`: `schema_version`, `config` (the run's full RunConfig as YAML), `seed`,
+  `created_at` (Unix time), `darlei_version`.
+- `agents`: one row per `AgentRecord`, one column per field (the names of the dataclass fields,
+  so adding a field to the record adds a column: `open` adds columns a store lacks).
+
+The file is in WAL mode, so `darlei status` and the analysis read a running run while the
+engine writes; every change is one transaction, so a killed engine leaves the store as it was
+after the last recorded change. A completion order is assigned in the same transaction that
+records the result, so two finished agents can never share an age.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sqlite3
+import time
+import types
+import typing
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+import darlei
+from darlei import config as cfg
+from darlei.errors import ConfigError, RunError
+from darlei.store.artifacts import RunLayout
+from darlei.store.records import STATUSES, AgentRecord
+
+SCHEMA_VERSION = 1
+
+_FIELDS = [f.name for f in dataclasses.fields(AgentRecord)]
+_RESULT_FIELDS = {  # TrainResult key -> AgentRecord field
+    "fitness": "fitness", "mean_return": "mean_return",
+    "mean_episode_length": "mean_episode_length", "forward_speed": "forward_speed",
+    "env_steps": "env_steps", "wall_s": "train_wall_s", "env_steps_per_s": "env_steps_per_s",
+    "sim_fraction": "sim_fraction", "learn_fraction": "learn_fraction",
+    "unstable_resets": "unstable_resets",
+}
+
+
+def _sql_type(tp: Any) -> str:
+    args = typing.get_args(tp) if typing.get_origin(tp) in (typing.Union, types.UnionType) else (tp,)
+    base = next(a for a in args if a is not type(None))
+    return {int: "INTEGER", float: "REAL", str: "TEXT"}[base]
+
+
+_TYPES = {name: _sql_type(tp) for name, tp in typing.get_type_hints(AgentRecord).items()}
+
+
+def _q(name: str) -> str:
+    return f'"{name}"'  # `order` is an SQL keyword
+
+
+class Store:
+    """The agents of one run and its config; open with `create` (new run) or `open`."""
+
+    def __init__(self, conn: sqlite3.Connection, layout: RunLayout, readonly: bool) -> None:
+        self._conn = conn
+        self.layout = layout
+        self.readonly = readonly
+
+    # -- opening ------------------------------------------------------------------------------
+
+    @classmethod
+    def create(cls, run_dir: Path, config: cfg.RunConfig) -> Store:
+        """A new, empty store for `config` in `run_dir`; RunError if the directory has one."""
+        layout = RunLayout(run_dir)
+        if layout.db.exists():
+            raise RunError(f"{run_dir} already holds a run (resume it with --resume)")
+        layout.run_dir.mkdir(parents=True, exist_ok=True)
+        tmp = layout.db.with_name(layout.db.name + ".new")  # renamed once complete, so a
+        tmp.unlink(missing_ok=True)                          # kill never leaves half a store
+        conn = cls._connect(tmp, readonly=False)
+        cols = ", ".join(
+            f"{_q(n)} {_TYPES[n]}" + (" PRIMARY KEY" if n == "id" else "") for n in _FIELDS)
+        with conn:
+            conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            conn.execute(f"CREATE TABLE agents ({cols})")
+            conn.execute('CREATE UNIQUE INDEX agents_created ON agents ("created")')
+            conn.execute('CREATE UNIQUE INDEX agents_order ON agents ("order")')
+            conn.executemany("INSERT INTO meta VALUES (?, ?)", [
+                ("schema_version", str(SCHEMA_VERSION)),
+                ("config", cfg.dump_yaml(config)),
+                ("seed", str(config.seed)),
+                ("created_at", repr(time.time())),
+                ("darlei_version", darlei.__version__),
+            ])
+        conn.close()
+        tmp.replace(layout.db)
+        cfg.dump_yaml(config, layout.config)
+        return cls(cls._connect(layout.db, readonly=False), layout, readonly=False)
+
+    @classmethod
+    def open(cls, run_dir: Path, *, readonly: bool = False) -> Store:
+        """The store of an existing run; RunError if `run_dir` has none or it is unreadable."""
+        layout = RunLayout(run_dir)
+        if not layout.db.is_file():
+            raise RunError(f"no run in {run_dir} (missing {layout.db.name})")
+        try:
+            conn = cls._connect(layout.db, readonly=readonly)
+        except sqlite3.DatabaseError as e:
+            raise RunError(f"{layout.db} is not a darlei store: {e}") from None
+        store = cls(conn, layout, readonly)
+        try:
+            version = int(store._meta("schema_version"))
+        except (sqlite3.DatabaseError, ValueError, RunError) as e:
+            conn.close()
+            raise RunError(f"{layout.db} is not a darlei store: {e}") from None
+        if version > SCHEMA_VERSION:
+            conn.close()
+            raise RunError(f"{layout.db} has schema {version}; this darlei reads up to "
+                           f"{SCHEMA_VERSION} (upgrade darlei)")
+        if not readonly:
+            store._migrate()
+        return store
+
+    @staticmethod
+    def _connect(path: Path, *, readonly: bool) -> sqlite3.Connection:
+        if readonly:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=10)
+        else:
+            conn = sqlite3.connect(path, timeout=10)
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=NORMAL")
+        conn.row_factory = sqlite3.Row
+        return conn
+
+    def _migrate(self) -> None:
+        """Add the columns of record fields newer than the store (their values stay NULL)."""
+        have = {row["name"] for row in self._conn.execute("PRAGMA table_info(agents)")}
+        with self._conn:
+            for name in _FIELDS:
+                if name not in have:
+                    self._conn.execute(f"ALTER TABLE agents ADD COLUMN {_q(name)} {_TYPES[name]}")
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def _meta(self, key: str) -> str:
+        row = self._conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        if row is None:
+            raise RunError(f"store {self.layout.db} lacks meta key {key!r}")
+        return row["value"]
+
+    def config(self) -> cfg.RunConfig:
+        """The run's stored config (its seed inside)."""
+        try:
+            return cfg.from_dict(yaml.safe_load(self._meta("config")) or {})
+        except (yaml.YAMLError, ConfigError) as e:
+            raise RunError(f"the config stored in {self.layout.db} is unreadable: {e}") from None
+
+    def created_at(self) -> float:
+        """Unix time the run was created."""
+        return float(self._meta("created_at"))
+
+    def agents(self, status: str | None = None) -> list[AgentRecord]:
+        """Every agent (or those with `status`), ordered by `created`."""
+        if status is None:
+            rows = self._conn.execute('SELECT * FROM agents ORDER BY "created"')
+        else:
+            _check_status(status)
+            rows = self._conn.execute('SELECT * FROM agents WHERE status = ? ORDER BY "created"',
+                                      (status,))
+        return [_record(row) for row in rows]
+
+    def agent(self, id: str) -> AgentRecord:
+        row = self._conn.execute("SELECT * FROM agents WHERE id = ?", (id,)).fetchone()
+        if row is None:
+            raise RunError(f"no agent {id!r} in {self.layout.run_dir}")
+        return _record(row)
+
+    def count(self) -> int:
+        """Agents created so far (every status)."""
+        return int(self._conn.execute("SELECT COUNT(*) FROM agents").fetchone()[0])
+
+    def counts(self) -> dict[str, int]:
+        """Agents per status (every status present, zeros included)."""
+        out = dict.fromkeys(STATUSES, 0)
+        for row in self._conn.execute("SELECT status, COUNT(*) AS n FROM agents GROUP BY status"):
+            out[row["status"]] = int(row["n"])
+        return out
+
+    # -- writing (the engine) -----------------------------------------------------------------
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        if self.readonly:
+            raise RunError(f"store {self.layout.db} is open read-only")
+        with self._conn:
+            yield self._conn
+
+    def add(self, records: Iterable[AgentRecord]) -> None:
+        """Insert new agents, all in one transaction."""
+        records = list(records)
+        for r in records:
+            _check_status(r.status)
+        marks = ", ".join("?" for _ in _FIELDS)
+        names = ", ".join(_q(n) for n in _FIELDS)
+        with self._write() as c:
+            c.executemany(f"INSERT INTO agents ({names}) VALUES ({marks})",
+                          [tuple(getattr(r, n) for n in _FIELDS) for r in records])
+
+    def _update(self, c: sqlite3.Connection, id: str, values: dict[str, Any],
+                where: str = "") -> None:
+        sets = ", ".join(f"{_q(k)} = ?" for k in values)
+        cur = c.execute(f"UPDATE agents SET {sets} WHERE id = ?{where}", (*values.values(), id))
+        if cur.rowcount != 1:
+            raise RunError(f"agent {id!r} cannot be updated (missing or already finished)")
+
+    def mark_running(self, id: str, worker: str, started_at: float | None = None) -> AgentRecord:
+        """A training of `id` starts on `worker`: status running, one more attempt."""
+        with self._write() as c:
+            c.execute('UPDATE agents SET attempts = attempts + 1 WHERE id = ?', (id,))
+            self._update(c, id, {"status": "running", "worker": worker,
+                                 "started_at": started_at or time.time()},
+                         " AND status IN ('pending', 'running')")
+        return self.agent(id)
+
+    def mark_pending(self, id: str) -> None:
+        """Back to the queue (its training was lost with a dead engine or worker)."""
+        with self._write() as c:
+            self._update(c, id, {"status": "pending"}, " AND status IN ('pending', 'running')")
+
+    def mark_done(self, id: str, result: dict[str, Any], finished_at: float | None = None) -> int:
+        """Record a finished training (a TrainResult dict); returns the agent's completion order."""
+        values: dict[str, Any] = {f: result.get(k) for k, f in _RESULT_FIELDS.items()}
+        with self._write() as c:
+            nxt = c.execute('SELECT COALESCE(MAX("order") + 1, 0) FROM agents').fetchone()[0]
+            values.update(status="done", order=int(nxt), failure=None,
+                          finished_at=finished_at or time.time())
+            self._update(c, id, values, " AND status IN ('pending', 'running')")
+        return int(nxt)
+
+    def mark_failed(self, id: str, reason: str, finished_at: float | None = None) -> None:
+        """The agent failed for `reason` (one line); a finished agent keeps its order."""
+        line = " ".join(reason.split()) or "unknown failure"
+        with self._write() as c:
+            self._update(c, id, {"status": "failed", "failure": line[:500],
+                                 "finished_at": finished_at or time.time()})
+
+
+def _check_status(status: str) -> None:
+    if status not in STATUSES:
+        raise RunError(f"unknown agent status {status!r} (one of {', '.join(STATUSES)})")
+
+
+def _record(row: sqlite3.Row) -> AgentRecord:
+    keys = row.keys()
+    return AgentRecord(**{n: row[n] for n in _FIELDS if n in keys})

@@ -1,0 +1,281 @@
+"""The evolution engine end to end, with real morphology, MuJoCo and PPO (tiny budgets).
+
+Every run here trains real creatures; the budgets are cut to a few thousand env steps so an
+agent takes about a second. The checks are the run's invariants (count, lineage, generations,
+completion order, artifacts), not fitness values.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from darlei import config as cfg
+from darlei.cli import main
+from darlei.errors import ConfigError, RunError
+from darlei.evolution import selection
+from darlei.evolution.engine import _insert_initial, evolve, local_executor
+from darlei.evolution.status import summarize
+from darlei.morphology.genome import Genome
+from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.db import Store
+
+
+def tiny(seed: int = 0, *extra: str, population: int = 2, per_gen: int = 1, gens: int = 1,
+         workers: int = 1) -> cfg.RunConfig:
+    return cfg.override(cfg.preset("smoke"), [
+        f"seed={seed}", "task.num_envs=32", "task.episode_length=100", "ppo.horizon=16",
+        "ppo.minibatch_size=512", "train.total_steps=2048", "train.fitness_window=1024",
+        f"evolution.population={population}", f"evolution.tournaments_per_generation={per_gen}",
+        f"evolution.generations={gens}", f"evolution.workers={workers}", *extra])
+
+
+def check_run(run_dir: Path, expect_failed: int | None = 0) -> list:
+    """The invariants of a finished run; returns its records."""
+    store = Store.open(run_dir, readonly=True)
+    config, records = store.config(), store.agents()
+    store.close()
+    ev = config.evolution
+    by_id = {r.id: r for r in records}
+    assert len(records) == selection.total_agents(ev)
+    assert len(by_id) == len(records)
+    assert [r.created for r in records] == list(range(len(records)))
+    assert {r.status for r in records} <= {"done", "failed"}
+    if expect_failed is not None:
+        assert sum(r.status == "failed" for r in records) == expect_failed
+    orders = sorted(r.order for r in records if r.order is not None)
+    assert orders == list(range(len(orders)))
+    layout = RunLayout(run_dir)
+    for r in records:
+        genome = Genome.from_json(r.genome_json) if r.status == "done" else None
+        if r.parent_id is None:
+            assert r.generation == 0 and r.created < ev.population
+        else:
+            parent = by_id[r.parent_id]
+            assert parent.order is not None and parent.finished_at <= r.created_at
+            # the generation formula, from the agents finished when the child was made
+            q = sum(1 for o in records if o.order is not None and o.finished_at <= r.created_at)
+            g = selection.generation(q, ev.population, ev.tournaments_per_generation)
+            assert r.generation == g + 1
+            assert parent.order >= ev.tournaments_per_generation * g  # parent was in the window
+            assert genome is None or (genome.parent_id == parent.id
+                                      and genome.mutation == r.mutation)
+        if r.status == "done":
+            assert r.attempts >= 1 and r.fitness is not None and np.isfinite(r.fitness)
+            assert r.env_steps >= config.train.total_steps
+            for name in ("genome.json", "model.xml", "checkpoint.pt", "curve.json"):
+                assert (layout.agent_dir(r.id) / name).is_file(), (r.id, name)
+        else:
+            assert r.failure
+    return records
+
+
+def lineage_key(records: list) -> list:
+    return [(r.id, r.parent_id, r.mutation, r.generation, r.genome_json, r.fitness)
+            for r in records]
+
+
+def test_tiny_evolution_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run = tmp_path / "run"
+    snap = evolve(run, tiny(3, population=3, per_gen=2, gens=1))
+    assert (snap.done, snap.failed, snap.created, snap.generation) == (5, 0, 5, 1)
+    records = check_run(run)
+    assert sum(r.generation == 1 for r in records) == 2
+    assert main(["status", str(run), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["counts"] == {"pending": 0, "running": 0, "done": 5, "failed": 0}
+    assert summary["engine_running"] is False
+    best = summary["best"][0]
+    assert best["lineage"][-1] in {r.id for r in records if r.parent_id is None}
+    assert main(["status", str(run)]) == 0
+    assert "best agents" in capsys.readouterr().out
+    with pytest.raises(RunError, match="already holds a run"):
+        evolve(run, tiny(3))
+    # resuming a finished run changes nothing and trains nothing
+    evolve(run, resume=True)
+    assert lineage_key(check_run(run)) == lineage_key(records)
+
+
+def test_refusals(tmp_path: Path) -> None:
+    with EngineLock(RunLayout(tmp_path / "held")), pytest.raises(RunError, match="another engine"):
+        evolve(tmp_path / "held", tiny())
+    with pytest.raises(RunError, match="no run to resume"):
+        evolve(tmp_path / "empty", resume=True)
+    with pytest.raises(RunError, match="cannot change evolution.population"):
+        evolve(tmp_path / "x", tiny(), execution={"population": 3})
+    assert main(["evolve", "--run-dir", str(tmp_path / "y"), "--resume", "--seed", "3"]) == 2
+    assert main(["status", str(tmp_path / "nothing")]) == 2
+    with pytest.raises(ConfigError):
+        from darlei.cli.evolve import parse_gpus
+        parse_gpus("0,a")
+
+
+def test_corrupted_genome_fails_that_agent_only(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    config = tiny(1, population=2, per_gen=1, gens=1)
+    with Store.create(run, config) as store:
+        _insert_initial(store, config)
+        bad = store.agents()[1].id
+    conn = sqlite3.connect(run / "population.sqlite")
+    with conn:
+        conn.execute("UPDATE agents SET genome_json = ? WHERE id = ?", ('{"id": "g', bad))
+    conn.close()
+    evolve(run, resume=True)
+    records = check_run(run, expect_failed=1)
+    failed = next(r for r in records if r.status == "failed")
+    assert failed.id == bad and failed.failure.startswith("GenomeError")
+    assert failed.attempts == 1  # a bad genome is final: not retried
+    assert records[-1].parent_id != bad and records[-1].status == "done"
+
+
+@pytest.mark.slow
+def test_unstable_creatures_fail_without_crashing_the_run(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    snap = evolve(run, tiny(2, "task.max_velocity=1e-6", population=2, gens=0))
+    assert (snap.done, snap.failed) == (0, 2)
+    records = check_run(run, expect_failed=2)
+    assert all(r.failure.startswith("SimulationError") and r.attempts == 1 for r in records)
+    # with generations left and nothing to select from, the engine stops with a clear error
+    with pytest.raises(RunError, match="nothing to select"):
+        evolve(tmp_path / "run2", tiny(2, "task.max_velocity=1e-6", population=2, gens=1))
+
+
+@pytest.mark.slow
+def test_same_seed_same_population_and_fitness(tmp_path: Path) -> None:
+    a = check_run(evolve_dir(tmp_path / "a", tiny(5, population=3, per_gen=2, gens=2)))
+    b = check_run(evolve_dir(tmp_path / "b", tiny(5, population=3, per_gen=2, gens=2)))
+    assert lineage_key(a) == lineage_key(b)
+    c = check_run(evolve_dir(tmp_path / "c", tiny(6, population=3, per_gen=2, gens=2)))
+    assert [r.genome_json for r in c] != [r.genome_json for r in a]
+
+
+def done_count(run: Path) -> int:
+    if not (run / "population.sqlite").exists():
+        return 0
+    try:
+        with Store.open(run, readonly=True) as store:
+            return store.counts()["done"]
+    except (RunError, sqlite3.Error):
+        return 0  # created but not yet initialized
+
+
+def evolve_dir(run: Path, config: cfg.RunConfig) -> Path:
+    evolve(run, config)
+    return run
+
+
+@pytest.mark.slow
+def test_worker_killed_mid_training_is_retried(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    held: dict = {}
+
+    def make(config: cfg.RunConfig):
+        held["ex"] = local_executor(config)
+        return held["ex"]
+
+    config = tiny(4, "train.total_steps=16384", population=2, gens=0)
+    box: dict = {}
+    thread = threading.Thread(target=lambda: box.setdefault(
+        "snap", evolve(run, config, make_executor=make)))
+    thread.start()
+    victim = None
+    end = time.time() + 120
+    while victim is None and time.time() < end:
+        pids = held["ex"].pids() if "ex" in held else {}
+        if pids:
+            time.sleep(3.0)  # well into training (imports and task built)
+            pids = held["ex"].pids()
+            if pids:
+                live = summarize(run)  # `darlei status` reads the store while the engine runs
+                assert live["engine_running"] and live["counts"]["running"] == 1
+                victim = next(iter(pids.items()))
+                os.kill(victim[1], signal.SIGKILL)
+        time.sleep(0.1)
+    thread.join(300)
+    assert victim is not None and not thread.is_alive()
+    records = check_run(run)
+    killed = next(r for r in records if r.id == victim[0])
+    assert killed.status == "done" and killed.attempts == 2
+
+
+@pytest.mark.slow
+def test_engine_killed_at_random_points_and_resumed(tmp_path: Path) -> None:
+    extra = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
+             "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
+             "ppo.minibatch_size=512", "--set", "evolution.population=3", "--set",
+             "evolution.tournaments_per_generation=2", "--set", "evolution.generations=3"]
+    new = [sys.executable, "-m", "darlei", "evolve", "--preset", "smoke", "--seed", "9",
+           "--workers", "1", "--json"]
+    ref = tmp_path / "ref"
+    subprocess.run([*new, "--run-dir", str(ref), *extra], check=True, capture_output=True,
+                   timeout=600)
+    expected = lineage_key(check_run(ref))
+    run = tmp_path / "run"
+    cmd = [*new, "--run-dir", str(run), *extra]
+    rng = np.random.default_rng(12)
+    # kill once the run has reached a random number of done agents, after a random delay (so
+    # kills land mid-training, between trainings and right after a result), then resume
+    targets = sorted(int(t) for t in rng.choice(np.arange(1, len(expected)), 3, replace=False))
+    seen = []
+    for target in [*targets, None]:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        if target is not None:
+            end = time.time() + 300
+            while proc.poll() is None and time.time() < end and done_count(run) < target:
+                time.sleep(0.1)
+            time.sleep(float(rng.uniform(0.0, 1.5)))
+            proc.send_signal(signal.SIGKILL)
+        _, err = proc.communicate(timeout=600)
+        if target is not None:
+            assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
+            with Store.open(run, readonly=True) as store:
+                seen.append(store.counts())
+        cmd = [sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
+               "--json"]
+        time.sleep(0.6)  # orphaned workers notice their engine is gone and exit
+    assert proc.returncode == 0, err.decode()[-2000:]
+    assert sum(0 < c["done"] < len(expected) for c in seen) >= 2, seen  # killed mid-run
+    records = check_run(run)
+    assert lineage_key(records) == expected  # no agent lost, duplicated or decided differently
+
+
+def test_child_making_rules_without_training(tmp_path: Path) -> None:
+    """Tournaments wait for the initial population; an unreadable winner is failed and skipped."""
+    from darlei.evolution.engine import Engine
+    from darlei.evolution.executors import LocalExecutor
+
+    config = tiny(8, population=3, per_gen=2, gens=1)
+    result = {"fitness": 1.0, "wall_s": 1.0, "env_steps": 10}
+    with Store.create(tmp_path, config) as store:
+        _insert_initial(store, config)
+        a, b, c = (r.id for r in store.agents())
+        engine = Engine(tmp_path, config, store, LocalExecutor(1))  # never submitted to
+        store.mark_running(a, "cpu:0")
+        store.mark_done(a, result | {"fitness": 5.0})
+        assert engine._make_child() is None  # b and c have not finished
+        store.mark_running(b, "cpu:0")
+        store.mark_failed(b, "SimulationError: blew up")
+        store.mark_running(c, "cpu:0")
+        store.mark_done(c, result)
+        conn = sqlite3.connect(tmp_path / "population.sqlite")
+        with conn:  # the fittest agent's stored genome gets corrupted
+            conn.execute("UPDATE agents SET genome_json = '[' WHERE id = ?", (a,))
+        conn.close()
+        child = engine._make_child()
+        assert child is not None and child.parent_id == c and child.generation == 1
+        assert store.agent(a).status == "failed" and "unreadable" in store.agent(a).failure
+        assert store.agent(a).order == 0  # keeps its age
+        assert Genome.from_json(child.genome_json).parent_id == c
+        second = engine._make_child()
+        assert second is not None and second.created == 4 and second.parent_id == c
+        assert engine._make_child() is None  # P + T x generations = 5 agents made

@@ -1,0 +1,124 @@
+"""The local executor's process mechanics with small real job functions (no training).
+
+The training job itself runs end to end in tests/test_evolution_engine.py; here the job
+function is swapped for the ones below (the executor takes any 'module:function'), so dying,
+raising and hanging workers can be tested in a fraction of a second each.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Any
+
+import pytest
+
+from darlei.errors import RunError, SimulationError
+from darlei.evolution.executors import Job, LocalExecutor, Outcome, placements
+
+TARGET = f"{__name__}:job"
+
+
+def job(payload: dict[str, Any]) -> dict[str, Any]:
+    """What each kind of payload asks the worker to do."""
+    kind = payload["kind"]
+    if kind == "echo":
+        return {"pid": os.getpid(), "value": payload["value"], "device": payload.get("device"),
+                "omp": os.environ.get("OMP_WAIT_POLICY"),
+                "cuda": os.environ.get("CUDA_VISIBLE_DEVICES")}
+    if kind == "sleep":
+        time.sleep(payload["seconds"])
+        return {"pid": os.getpid()}
+    if kind == "unstable":
+        raise SimulationError("creature blew up in 90% of the worlds")
+    if kind == "crash":
+        raise ValueError("something broke")
+    if kind == "suicide":
+        os.kill(os.getpid(), signal.SIGKILL)
+    raise AssertionError(kind)
+
+
+def collect(ex: LocalExecutor, n: int, limit: float = 30.0) -> list[Outcome]:
+    out: list[Outcome] = []
+    end = time.time() + limit
+    while len(out) < n and time.time() < end:
+        out += ex.wait(0.5)
+    assert len(out) == n, out
+    return out
+
+
+def test_placements_round_robin_over_gpus() -> None:
+    assert [p[0] for p in placements(2, (), 1)] == ["cpu:0", "cpu:1"]
+    slots = placements(99, (0, 1), 2)
+    assert [(name, env["CUDA_VISIBLE_DEVICES"]) for name, _, env in slots] == [
+        ("cuda:0/0", "0"), ("cuda:1/0", "1"), ("cuda:0/1", "0"), ("cuda:1/1", "1")]
+    assert {device for _, device, _ in slots} == {"cuda:0"}
+    with pytest.raises(RunError):
+        placements(0, (), 1)
+
+
+def test_results_errors_and_worker_reuse() -> None:
+    with LocalExecutor(2, target=TARGET) as ex:
+        assert ex.slots == 2 and ex.free_slots() == 2
+        h0 = ex.submit(Job("a", {"kind": "echo", "value": 1}))
+        h1 = ex.submit(Job("b", {"kind": "unstable"}))
+        assert (h0.worker, h1.worker) == ("cpu:0", "cpu:1")
+        with pytest.raises(RunError, match="no free worker"):
+            ex.submit(Job("c", {"kind": "echo", "value": 0}))
+        outs = {o.agent_id: o for o in collect(ex, 2)}
+        assert outs["a"].ok and outs["a"].result["value"] == 1
+        assert outs["a"].result["omp"] == "PASSIVE"
+        assert not outs["b"].ok and not outs["b"].retry
+        assert outs["b"].error == "SimulationError: creature blew up in 90% of the worlds"
+        pid = outs["a"].result["pid"]
+        ex.submit(Job("c", {"kind": "crash"}))
+        ex.submit(Job("d", {"kind": "echo", "value": 2}))
+        outs = {o.agent_id: o for o in collect(ex, 2)}
+        assert outs["c"].retry and outs["c"].error.startswith("ValueError: something broke")
+        assert outs["d"].result["pid"] in (pid, outs["d"].result["pid"])
+        assert ex.free_slots() == 2
+
+
+def test_worker_killed_mid_job_is_reported_and_replaced() -> None:
+    with LocalExecutor(1, target=TARGET) as ex:
+        ex.submit(Job("a", {"kind": "echo", "value": 0}))
+        pid = collect(ex, 1)[0].result["pid"]
+        ex.submit(Job("b", {"kind": "sleep", "seconds": 30}))
+        time.sleep(0.3)
+        os.kill(pid, signal.SIGKILL)
+        (out,) = collect(ex, 1, limit=10)
+        assert not out.ok and out.retry and "died (killed by SIGKILL)" in out.error
+        ex.submit(Job("c", {"kind": "echo", "value": 3}))
+        (out,) = collect(ex, 1)
+        assert out.ok and out.result["pid"] != pid  # a fresh worker took the slot
+
+
+def test_worker_that_kills_itself() -> None:
+    with LocalExecutor(1, target=TARGET) as ex:
+        ex.submit(Job("a", {"kind": "suicide"}))
+        (out,) = collect(ex, 1)
+        assert out.retry and "SIGKILL" in out.error
+
+
+def test_job_timeout_kills_and_reports() -> None:
+    with LocalExecutor(1, target=TARGET, job_timeout_s=1.0) as ex:
+        ex.submit(Job("a", {"kind": "sleep", "seconds": 60}))
+        t = time.time()
+        (out,) = collect(ex, 1, limit=15)
+        assert out.retry and "job_timeout_s" in out.error
+        assert time.time() - t < 10
+
+
+def test_cancel_and_shutdown_stop_workers() -> None:
+    ex = LocalExecutor(1, target=TARGET)
+    ex.submit(Job("a", {"kind": "echo", "value": 0}))
+    pid = collect(ex, 1)[0].result["pid"]
+    ex.submit(Job("b", {"kind": "sleep", "seconds": 60}))
+    assert ex.cancel("b") and not ex.cancel("b")
+    assert ex.free_slots() == 1
+    assert ex.wait(0.1) == []
+    ex.shutdown()
+    time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)

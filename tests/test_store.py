@@ -1,0 +1,161 @@
+"""The population store (real SQLite files) and the run-directory lock."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from darlei import config as cfg
+from darlei.errors import RunError
+from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.db import SCHEMA_VERSION, Store
+from darlei.store.records import AgentRecord
+
+RESULT = {"fitness": 1.5, "mean_return": 120.0, "mean_episode_length": 80.0,
+          "forward_speed": 0.4, "env_steps": 1000, "wall_s": 2.5, "env_steps_per_s": 400.0,
+          "sim_fraction": 0.5, "learn_fraction": 0.3, "other_fraction": 0.2,
+          "unstable_resets": 1, "curve": [], "checkpoint": None}
+
+
+def pending(i: int, parent: str | None = None) -> AgentRecord:
+    return AgentRecord(id=f"g{i}", created=i, generation=0 if parent is None else 1,
+                       parent_id=parent, mutation=None if parent is None else "grow_limb",
+                       genome_json=json.dumps({"id": f"g{i}"}), status="pending", created_at=100.0 + i)
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Store:
+    s = Store.create(tmp_path / "run", cfg.override(cfg.preset("smoke"), ["seed=7"]))
+    yield s
+    s.close()
+
+
+def test_create_stores_config_seed_and_schema(store: Store, tmp_path: Path) -> None:
+    assert store.config() == cfg.override(cfg.preset("smoke"), ["seed=7"])
+    assert store.config().seed == 7
+    conn = sqlite3.connect(tmp_path / "run" / "population.sqlite")
+    meta = dict(conn.execute("SELECT key, value FROM meta"))
+    assert meta["schema_version"] == str(SCHEMA_VERSION)
+    assert meta["seed"] == "7"
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert (tmp_path / "run" / "config.yaml").is_file()
+
+
+def test_create_refuses_existing_run(store: Store, tmp_path: Path) -> None:
+    with pytest.raises(RunError, match="already holds a run"):
+        Store.create(tmp_path / "run", cfg.preset("smoke"))
+
+
+def test_open_missing_and_foreign(tmp_path: Path) -> None:
+    with pytest.raises(RunError, match="no run in"):
+        Store.open(tmp_path)
+    (tmp_path / "population.sqlite").write_text("not a database at all" * 100)
+    with pytest.raises(RunError, match="not a darlei store"):
+        Store.open(tmp_path)
+
+
+def test_lifecycle_round_trip(store: Store, tmp_path: Path) -> None:
+    store.add([pending(0), pending(1), pending(2)])
+    assert [r.id for r in store.agents()] == ["g0", "g1", "g2"]
+    r = store.mark_running("g1", "cpu:0", 200.0)
+    assert (r.status, r.attempts, r.worker, r.started_at) == ("running", 1, "cpu:0", 200.0)
+    assert store.mark_done("g1", RESULT, 210.0) == 0
+    store.mark_running("g0", "cpu:1")
+    store.mark_pending("g0")  # lost with its worker
+    store.mark_running("g0", "cpu:1")
+    assert store.mark_done("g0", RESULT | {"fitness": 2.0}, 220.0) == 1
+    store.mark_running("g2", "cpu:0")
+    store.mark_failed("g2", "SimulationError: blew up\nwith a second line")
+    done = store.agent("g1")
+    assert (done.status, done.order, done.fitness, done.train_wall_s) == ("done", 0, 1.5, 2.5)
+    assert (done.env_steps, done.unstable_resets, done.sim_fraction) == (1000, 1, 0.5)
+    assert store.agent("g0").attempts == 2 and store.agent("g0").order == 1
+    failed = store.agent("g2")
+    assert failed.failure == "SimulationError: blew up with a second line"
+    assert failed.order is None
+    assert store.counts() == {"pending": 0, "running": 0, "done": 2, "failed": 1}
+    assert [r.id for r in store.agents("done")] == ["g0", "g1"]
+    # reopen read-only: the same records
+    ro = Store.open(tmp_path / "run", readonly=True)
+    assert ro.agents() == store.agents()
+    with pytest.raises(RunError, match="read-only"):
+        ro.mark_pending("g0")
+    ro.close()
+
+
+def test_finished_agents_cannot_be_recorded_twice(store: Store) -> None:
+    store.add([pending(0)])
+    store.mark_running("g0", "cpu:0")
+    store.mark_done("g0", RESULT)
+    with pytest.raises(RunError, match="cannot be updated"):
+        store.mark_done("g0", RESULT)
+    with pytest.raises(RunError, match="cannot be updated"):
+        store.mark_running("g0", "cpu:0")
+    assert store.agent("g0").attempts == 1  # the failed update rolled back entirely
+    with pytest.raises(sqlite3.IntegrityError):
+        store.add([pending(0)])
+
+
+def test_unknown_agent_and_status(store: Store) -> None:
+    with pytest.raises(RunError, match="no agent"):
+        store.agent("nope")
+    with pytest.raises(RunError, match="unknown agent status"):
+        store.agents("walking")
+
+
+def test_newer_schema_refused_and_missing_columns_added(store: Store, tmp_path: Path) -> None:
+    store.add([pending(0)])
+    store.close()
+    db = tmp_path / "run" / "population.sqlite"
+    conn = sqlite3.connect(db)
+    conn.execute('ALTER TABLE agents DROP COLUMN "unstable_resets"')  # an older store
+    conn.commit()
+    conn.close()
+    old = Store.open(tmp_path / "run", readonly=True)
+    assert old.agent("g0").unstable_resets is None
+    old.close()
+    s = Store.open(tmp_path / "run")
+    s.mark_running("g0", "cpu:0")
+    s.mark_done("g0", RESULT)
+    assert s.agent("g0").unstable_resets == 1
+    s.close()
+    conn = sqlite3.connect(db)
+    conn.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+    conn.commit()
+    conn.close()
+    with pytest.raises(RunError, match="schema 99"):
+        Store.open(tmp_path / "run")
+
+
+def _hold_lock(run_dir: str, ready: mp.Event, stop: mp.Event) -> None:
+    with EngineLock(RunLayout(run_dir)):
+        ready.set()
+        stop.wait(30)
+
+
+def test_second_engine_refused_and_lock_released_on_kill(tmp_path: Path) -> None:
+    ctx = mp.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_hold_lock, args=(str(tmp_path), ready, stop))
+    proc.start()
+    try:
+        assert ready.wait(30)
+        with pytest.raises(RunError, match="another engine is running"):
+            EngineLock(RunLayout(tmp_path)).acquire()
+    finally:
+        proc.kill()
+        proc.join(10)
+    with EngineLock(RunLayout(tmp_path)):  # SIGKILL released it
+        pass
+
+
+def test_agent_dir_rejects_paths(tmp_path: Path) -> None:
+    layout = RunLayout(tmp_path)
+    assert layout.agent_dir("g1") == tmp_path / "agents" / "g1"
+    for bad in ("", "..", "a/b"):
+        with pytest.raises(RunError):
+            layout.agent_dir(bad)
