@@ -186,8 +186,8 @@ class PPOConfig:
 class TrainConfig:
     """How long one creature is trained and how its fitness is measured."""
 
-    total_steps: int = 26_345_472
-    """Env steps of training per creature (default: DARLEI's 201 epochs of 8192 x 16)."""
+    total_steps: int = 30_000_000
+    """Env steps of training per creature (the paper's 30M; DARLEI's code ran 26.3M)."""
     fitness_window: int = 100_000
     """Fitness is the mean reward over this many final env steps of training."""
     device: str = "auto"
@@ -237,7 +237,8 @@ def _paper() -> RunConfig:
     return RunConfig(
         task=TaskConfig(num_envs=8192, backend="auto"),
         ppo=PPOConfig(horizon=16),
-        train=TrainConfig(total_steps=201 * 8192 * 16),  # DARLEI's 201 epochs (spec §3.3)
+        # The paper's 30M steps; DARLEI's code stopped after 201 epochs = 26.3M (spec §3.3).
+        train=TrainConfig(total_steps=30_000_000),
         evolution=EvolutionConfig(population=100, tournaments_per_generation=50, generations=10,
                                   workers_per_gpu=5),
     )

@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "darlei.cli.sim",
     "darlei.cli.train",
     "darlei.cli.evolve",
+    "darlei.cli.analysis",
 ]
 
 for _name in COMMAND_MODULES:

@@ -1,0 +1,184 @@
+"""Pure tables over a population: lineages, mutation cycles, improvements, per-generation stats.
+
+Everything here takes a list of `AgentRecord` (any mix of done, failed, pending and running
+agents, in any order) and returns plain values, so every figure can be checked on a population
+built by hand. Definitions (also in docs/analysis.md):
+
+- initial ancestor of an agent: follow `parent_id` until an agent with no parent (or whose parent
+  is not in the population); that agent is the initial ancestor (an initial agent is its own);
+- mutation cycles: the number of `parent_id` steps from the agent to its initial ancestor;
+- improvement: 100 x (fitness - ancestor fitness) / |ancestor fitness|, for done agents whose
+  initial ancestor is done with a non-zero fitness (None otherwise);
+- surviving initial ancestors of generation g: the number of distinct initial ancestors among the
+  agents created in generation g (failed ones included: they were still bred from that line).
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+
+from darlei.analysis.genomes import GenomeDescriptor, describe, mean_pairwise_distance
+from darlei.errors import RunError
+from darlei.store.records import AgentRecord
+
+
+def by_id(records: Iterable[AgentRecord]) -> dict[str, AgentRecord]:
+    """The records keyed by id; RunError on a duplicate id."""
+    out: dict[str, AgentRecord] = {}
+    for r in records:
+        if r.id in out:
+            raise RunError(f"agent id {r.id!r} appears twice in the population")
+        out[r.id] = r
+    return out
+
+
+def lineage(records: Sequence[AgentRecord], agent_id: str) -> list[str]:
+    """Ids from the initial ancestor down to `agent_id` (inclusive); RunError on a cycle."""
+    index = by_id(records)
+    return _lineage(index, agent_id)
+
+
+def _lineage(index: dict[str, AgentRecord], agent_id: str) -> list[str]:
+    if agent_id not in index:
+        raise RunError(f"no agent {agent_id!r} in the population")
+    chain = [agent_id]
+    seen = {agent_id}
+    parent = index[agent_id].parent_id
+    while parent is not None and parent in index:
+        if parent in seen:
+            raise RunError(f"the lineage of agent {agent_id!r} loops through {parent!r}")
+        chain.append(parent)
+        seen.add(parent)
+        parent = index[parent].parent_id
+    chain.reverse()
+    return chain
+
+
+def lineages(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
+    """The lineage (initial ancestor first) of every agent."""
+    index = by_id(records)
+    return {i: _lineage(index, i) for i in index}
+
+
+def initial_ancestors(records: Sequence[AgentRecord]) -> dict[str, str]:
+    """The initial ancestor of every agent (an initial agent maps to itself)."""
+    return {i: chain[0] for i, chain in lineages(records).items()}
+
+
+def mutation_cycles(records: Sequence[AgentRecord]) -> dict[str, int]:
+    """The number of mutations between every agent and its initial ancestor."""
+    return {i: len(chain) - 1 for i, chain in lineages(records).items()}
+
+
+def improvements(records: Sequence[AgentRecord]) -> dict[str, float | None]:
+    """Percentage improvement of each agent's fitness over its initial ancestor's (see module)."""
+    index = by_id(records)
+    roots = initial_ancestors(records)
+    out: dict[str, float | None] = {}
+    for i, r in index.items():
+        root = index[roots[i]]
+        if r.status != "done" or root.status != "done" or r.fitness is None \
+                or root.fitness is None or root.fitness == 0:
+            out[i] = None
+        else:
+            out[i] = 100.0 * (r.fitness - root.fitness) / abs(root.fitness)
+    return out
+
+
+def agents_per_cycle(records: Sequence[AgentRecord],
+                     statuses: tuple[str, ...] = ("done",)) -> dict[int, int]:
+    """Agents with a status in `statuses` at each mutation-cycle count (ascending keys)."""
+    cycles = mutation_cycles(records)
+    counts = Counter(cycles[r.id] for r in records if r.status in statuses)
+    return dict(sorted(counts.items()))
+
+
+@dataclass(frozen=True)
+class CyclePoint:
+    """One done agent placed on the three-panel figure."""
+
+    id: str
+    """Agent id."""
+    cycles: int
+    """Mutations from its initial ancestor."""
+    fitness: float
+    """Its fitness."""
+    improvement: float | None
+    """Percent improvement over its initial ancestor (None if undefined)."""
+
+
+def cycle_points(records: Sequence[AgentRecord]) -> list[CyclePoint]:
+    """Every done agent with a fitness, with its cycle count and improvement."""
+    cycles = mutation_cycles(records)
+    imp = improvements(records)
+    return [CyclePoint(r.id, cycles[r.id], r.fitness, imp[r.id]) for r in records
+            if r.status == "done" and r.fitness is not None]
+
+
+@dataclass(frozen=True)
+class GenerationStats:
+    """Summary of the agents created in one generation."""
+
+    generation: int
+    """Generation number (0: the initial population)."""
+    agents: int
+    """Agents created in it (any status)."""
+    done: int
+    """Agents that finished training."""
+    failed: int
+    """Agents that failed."""
+    best: float | None
+    """Highest fitness among its done agents."""
+    median: float | None
+    """Median fitness among its done agents."""
+    surviving_ancestors: int
+    """Distinct initial ancestors among its agents (the diversity-collapse measure)."""
+    topologies: int
+    """Distinct body topologies among its agents (genomes that could be read)."""
+    mean_distance: float | None
+    """Mean pairwise genome distance among its agents (None with fewer than 2 readable)."""
+
+
+def generation_stats(records: Sequence[AgentRecord],
+                     descriptor: Callable[[str], GenomeDescriptor | None] = describe,
+                     ) -> list[GenerationStats]:
+    """One row per generation present in the population, ascending."""
+    roots = initial_ancestors(records)
+    groups: dict[int, list[AgentRecord]] = {}
+    for r in records:
+        groups.setdefault(r.generation, []).append(r)
+    rows = []
+    for g in sorted(groups):
+        members = groups[g]
+        fits = [r.fitness for r in members if r.status == "done" and r.fitness is not None]
+        descs = [d for d in (descriptor(r.genome_json) for r in members) if d is not None]
+        rows.append(GenerationStats(
+            generation=g,
+            agents=len(members),
+            done=sum(r.status == "done" for r in members),
+            failed=sum(r.status == "failed" for r in members),
+            best=max(fits) if fits else None,
+            median=statistics.median(fits) if fits else None,
+            surviving_ancestors=len({roots[r.id] for r in members}),
+            topologies=len({d.topology for d in descs}),
+            mean_distance=mean_pairwise_distance(descs),
+        ))
+    return rows
+
+
+def best_agents(records: Sequence[AgentRecord], k: int) -> list[AgentRecord]:
+    """The k done agents of highest fitness (ties broken by creation order)."""
+    done = [r for r in records if r.status == "done" and r.fitness is not None]
+    return sorted(done, key=lambda r: (-r.fitness, r.created))[:k]
+
+
+def children(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
+    """Each agent's children ids in creation order (agents without children map to [])."""
+    out: dict[str, list[str]] = {r.id: [] for r in records}
+    for r in sorted(records, key=lambda r: r.created):
+        if r.parent_id is not None and r.parent_id in out:
+            out[r.parent_id].append(r.id)
+    return out

@@ -1,0 +1,185 @@
+"""The HTML of the run report: static markup and inline CSS, no script, relative links only."""
+
+from __future__ import annotations
+
+import html
+import time
+from typing import TYPE_CHECKING
+
+from darlei import config as cfg
+from darlei.analysis import frames
+from darlei.store.records import AgentRecord
+
+if TYPE_CHECKING:
+    from darlei.analysis.report import ReportBuilder
+
+CSS = """
+body { font: 14px/1.45 system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222;
+       padding: 0 1em; }
+h1 { margin-bottom: .2em; } h2 { margin-top: 2em; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; margin: .6em 0; }
+th, td { border: 1px solid #ddd; padding: 3px 8px; text-align: left; vertical-align: middle; }
+th { background: #f4f4f4; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { color: #555; }
+img.thumb { width: 120px; height: 90px; border: 1px solid #ddd; background: #eee; }
+.status-failed { color: #b00020; } .status-running, .status-pending { color: #996800; }
+.lineage a { text-decoration: none; }
+ul.tree, ul.tree ul { list-style: none; margin: 0; padding-left: 1.6em; }
+ul.tree li { position: relative; padding: 2px 0; }
+ul.tree li::before { content: ""; position: absolute; left: -1em; top: 0; bottom: 0;
+                     border-left: 1px solid #bbb; }
+ul.tree li::after { content: ""; position: absolute; left: -1em; top: 1.4em; width: .9em;
+                    border-top: 1px solid #bbb; }
+ul.tree > li::before, ul.tree > li::after { display: none; }
+.node { display: inline-flex; gap: .5em; align-items: center; border: 1px solid #ddd;
+        border-radius: 4px; padding: 2px 6px; background: #fafafa; }
+.node img { width: 64px; height: 48px; }
+.node:target { outline: 2px solid #e07020; }
+pre { background: #f7f7f7; padding: 1em; overflow-x: auto; }
+"""
+
+
+def _e(x: object) -> str:
+    return html.escape(str(x))
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def _thumb(b: ReportBuilder, agent_id: str, cls: str = "thumb") -> str:
+    if agent_id in b.thumbs:
+        return f'<img class="{cls}" src="{_e(b.thumbs[agent_id])}" alt="agent {_e(agent_id)}">'
+    why = b.thumb_errors.get(agent_id, "no picture")
+    return f'<span title="{_e(why)}">(no picture)</span>'
+
+
+def _link(agent_id: str) -> str:
+    return f'<a href="#agent-{_e(agent_id)}">{_e(agent_id)}</a>'
+
+
+def _summary(b: ReportBuilder) -> str:
+    from darlei.analysis.report import status_line
+
+    run, c = b.run, b.run.config
+    done = [r for r in run.records if r.status == "done" and r.fitness is not None]
+    best = max(done, key=lambda r: r.fitness) if done else None
+    train_s = sum(r.train_wall_s or 0.0 for r in run.records)
+    steps = sum(r.env_steps or 0 for r in run.records)
+    created = (time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(run.created_at))
+               if run.created_at else "–")
+    rows = [
+        ("status", status_line(run)),
+        ("run directory", str(run.layout.run_dir)),
+        ("created", created),
+        ("seed", c.seed),
+        ("population P / children per generation T / generations",
+         f"{c.evolution.population} / {c.evolution.tournaments_per_generation} / "
+         f"{c.evolution.generations}"),
+        ("envs x horizon, env steps per agent",
+         f"{c.task.num_envs} x {c.ppo.horizon}, {c.train.total_steps:,}"),
+        ("env radius, collisions", f"{c.task.env_radius:g} m, {'on' if c.task.collisions else 'off'}"),
+        ("best agent", "–" if best is None else f"{_link(best.id)} (fitness {best.fitness:.2f})"),
+        ("training time, env steps (all agents)", f"{train_s / 3600:.2f} h, {steps:,}"),
+    ]
+    body = "".join(f"<tr><th>{_e(k)}</th><td>{v if k == 'best agent' else _e(v)}</td></tr>"
+                   for k, v in rows)
+    return f"<table>{body}</table>"
+
+
+def _figures(figures: list[tuple[str, str, str]]) -> str:
+    return "".join(
+        f'<figure><img src="{_e(png)}" alt="{_e(cap)}"><figcaption>{_e(cap)} '
+        f'(<a href="{_e(svg)}">SVG</a>)</figcaption></figure>' for png, svg, cap in figures)
+
+
+def _generations(recs: list[AgentRecord]) -> str:
+    head = ("<tr><th>generation</th><th>agents</th><th>done</th><th>failed</th><th>best</th>"
+            "<th>median</th><th>surviving initial ancestors</th><th>distinct topologies</th>"
+            "<th>mean genome distance</th></tr>")
+    body = "".join(
+        f"<tr><td class=num>{s.generation}</td><td class=num>{s.agents}</td>"
+        f"<td class=num>{s.done}</td><td class=num>{s.failed}</td>"
+        f"<td class=num>{_fmt(s.best)}</td><td class=num>{_fmt(s.median)}</td>"
+        f"<td class=num>{s.surviving_ancestors}</td><td class=num>{s.topologies}</td>"
+        f"<td class=num>{_fmt(s.mean_distance, 3)}</td></tr>"
+        for s in frames.generation_stats(recs))
+    return f"<table>{head}{body}</table>"
+
+
+def _best(b: ReportBuilder, best_k: int) -> str:
+    recs = b.run.records
+    index = frames.by_id(recs)
+    cycles, imp = frames.mutation_cycles(recs), frames.improvements(recs)
+    rows = []
+    for rank, r in enumerate(frames.best_agents(recs, best_k), 1):
+        chain = " → ".join(f"{_link(i)} ({_fmt(index[i].fitness)})"
+                           for i in frames.lineage(recs, r.id))
+        video = (f'<a href="{_e(b.videos[r.id])}">video</a>' if r.id in b.videos else
+                 f'<span title="{_e(b.video_errors[r.id])}">failed</span>'
+                 if r.id in b.video_errors else "–")
+        rows.append(
+            f"<tr><td class=num>{rank}</td><td>{_thumb(b, r.id)}</td><td>{_link(r.id)}</td>"
+            f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.forward_speed)}</td>"
+            f"<td class=num>{r.generation}</td><td class=num>{cycles[r.id]}</td>"
+            f"<td class=num>{_fmt(imp[r.id], 1)}</td><td class=lineage>{chain}</td>"
+            f"<td>{video}</td></tr>")
+    if not rows:
+        return "<p>No agent has finished training yet.</p>"
+    head = ("<tr><th>#</th><th>picture</th><th>agent</th><th>fitness</th><th>speed (m/s)</th>"
+            "<th>generation</th><th>mutation cycles</th><th>improvement (%)</th>"
+            "<th>lineage (fitness)</th><th>video</th></tr>")
+    return f"<table>{head}{''.join(rows)}</table>"
+
+
+def _unfinished(recs: list[AgentRecord]) -> str:
+    bad = [r for r in recs if r.status != "done"]
+    if not bad:
+        return "<p>Every agent finished training.</p>"
+    rows = "".join(
+        f"<tr><td>{_link(r.id)}</td><td class='status-{_e(r.status)}'>{_e(r.status)}</td>"
+        f"<td class=num>{r.generation}</td><td>{_e(r.parent_id or '–')}</td>"
+        f"<td class=num>{r.attempts}</td><td>{_e(r.failure or '')}</td></tr>" for r in bad)
+    return ("<table><tr><th>agent</th><th>status</th><th>generation</th><th>parent</th>"
+            f"<th>attempts</th><th>reason</th></tr>{rows}</table>")
+
+
+def _tree(b: ReportBuilder) -> str:
+    recs = b.run.records
+    kids = frames.children(recs)
+    index = frames.by_id(recs)
+
+    def node(agent_id: str, depth: int) -> str:
+        r = index[agent_id]
+        label = (f'<span class="node" id="agent-{_e(r.id)}">{_thumb(b, r.id, "")}'
+                 f"<span><b>{_e(r.id)}</b> gen {r.generation}<br>"
+                 f"<span class='status-{_e(r.status)}'>"
+                 f"{_fmt(r.fitness) if r.status == 'done' else _e(r.status)}</span>"
+                 f"{' · ' + _e(r.mutation) if r.mutation else ''}</span></span>")
+        sub = "".join(node(c, depth + 1) for c in kids[agent_id]) if depth < 1000 else ""
+        return f"<li>{label}{f'<ul>{sub}</ul>' if sub else ''}</li>"
+
+    roots = [r.id for r in recs if r.parent_id is None or r.parent_id not in index]
+    return f'<ul class="tree">{"".join(node(i, 0) for i in roots)}</ul>'
+
+
+def page(b: ReportBuilder, figures: list[tuple[str, str, str]], best_k: int) -> str:
+    """The complete index.html."""
+    recs = b.run.records
+    name = b.run.layout.run_dir.name
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>darlei report: {_e(name)}</title>
+<style>{CSS}</style></head><body>
+<h1>darlei run <code>{_e(name)}</code></h1>
+<h2>Summary</h2>{_summary(b)}
+<h2>Figures</h2>{_figures(figures)}
+<h2>Generations</h2>{_generations(recs)}
+<h2>Best agents</h2>{_best(b, best_k)}
+<h2>Failed and unfinished agents</h2>{_unfinished(recs)}
+<h2>Family tree</h2><p>Initial agents at the left, each child under its parent
+(fitness, or status when not done; then the mutation that made it).</p>{_tree(b)}
+<h2>Config</h2><details><summary>config.yaml</summary><pre>{_e(cfg.dump_yaml(b.run.config))}</pre>
+</details>
+</body></html>
+"""

@@ -1,0 +1,195 @@
+"""`darlei report`, `darlei render` and `darlei sweep envs|radius`: looking at runs."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from darlei.analysis.gl import check_env
+from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.errors import ConfigError, RunError
+
+sweep_app = typer.Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
+                        no_args_is_help=True)
+
+
+@contextlib.contextmanager
+def _bar(description: str) -> Iterator:
+    """A rich progress bar driven by progress(stage, done, total) callbacks."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  transient=True) as bar:
+        task = bar.add_task(description, total=None)
+
+        def update(stage: str, done: int, total: int) -> None:
+            bar.update(task, description=f"{description}: {stage}", completed=done, total=total)
+
+        yield update
+
+
+def _is_run_dir(path: Path) -> bool:
+    return path.is_dir() and (path / "population.sqlite").is_file()
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    app.add_typer(sweep_app, name="sweep")
+
+    @app.command("report")
+    def report(
+        run_dir: Annotated[Path, typer.Argument(help="Run directory (holds population.sqlite).")],
+        videos: int = typer.Option(0, "--videos", min=0, help="Film the K best agents walking."),
+        best: int = typer.Option(10, "--best", min=1, help="Rows of the best-agents table."),
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of each video."),
+        no_thumbs: bool = typer.Option(False, "--no-thumbnails",
+                                       help="Skip the creature pictures (faster)."),
+        out: Annotated[Path | None, typer.Option(
+            "--out", help="Report folder (default: RUN_DIR/report).")] = None,
+        compare: Annotated[list[Path] | None, typer.Option(
+            "--compare", help="Another run to add to the mutation-cycles figure "
+            "(repeatable).")] = None,
+    ) -> None:
+        """Write RUN_DIR/report/index.html: summary, figures, best agents, family tree."""
+        check_env()
+        from darlei.analysis.report import build_report
+
+        for path in [run_dir, *(compare or [])]:
+            if not _is_run_dir(path):
+                raise RunError(f"{path} is not a run directory (no population.sqlite)")
+        with _bar("report") as update:
+            index = build_report(run_dir, out_dir=out, best_k=best, videos=videos,
+                                 video_seconds=seconds, thumbnails=not no_thumbs,
+                                 compare=compare or [], progress=update)
+        typer.echo(f"report: {index}")
+
+    @app.command("render")
+    def render_cmd(
+        model: Annotated[Path, typer.Argument(
+            help="Genome JSON, MJCF file, or a run directory (with --agent).")],
+        agent: Annotated[str | None, typer.Option(
+            "--agent", help="Agent id, when MODEL is a run directory.")] = None,
+        out: Annotated[Path | None, typer.Option("--out", help="PNG file to write.")] = None,
+        video: Annotated[Path | None, typer.Option(
+            "--video", help="MP4 of the trained agent walking (run directory and --agent).")] = None,
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of the video."),
+        width: int = typer.Option(640, "--width", min=16, help="Image width (pixels)."),
+        height: int = typer.Option(480, "--height", min=16, help="Image height (pixels)."),
+        preset: str = PresetOption,
+        config: Path | None = ConfigOption,
+        set_: list[str] | None = SetOption,
+    ) -> None:
+        """Draw a creature (PNG), or film a trained agent walking (MP4)."""
+        check_env()
+        if out is None and video is None:
+            raise ConfigError("say what to write: --out FILE.png and/or --video FILE.mp4")
+        from darlei.analysis import render
+        from darlei.analysis import video as video_mod
+
+        if _is_run_dir(model):
+            if agent is None:
+                raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
+            from darlei.analysis.report import agent_xml, read_run
+
+            run = read_run(model)
+            record = next((r for r in run.records if r.id == agent), None)
+            if record is None:
+                raise RunError(f"no agent {agent!r} in {model}")
+            xml = agent_xml(run.layout, record, run.config.morphology)
+        else:
+            if video is not None:
+                raise ConfigError("--video films a trained agent: give a run directory and "
+                                  "--agent ID")
+            from darlei.rl.api import load_model_file
+
+            run_cfg = build_config(preset, config, set_)
+            _, xml = load_model_file(model, run_cfg.morphology)
+        if out is not None:
+            render.write_image(out, render.picture(xml, width, height))
+            typer.echo(f"picture: {out}")
+        if video is not None:
+            video_mod.film_agent(model, agent, video, seconds=seconds, width=width,
+                                 height=height)
+            typer.echo(f"video: {video}")
+
+    def _sweep(kind: str, settings, out: Path, preset: str, config: Path | None,
+               sets: list[str] | None, steps: int | None, creatures: int,
+               models: list[Path] | None) -> None:
+        from darlei.analysis import sweep
+
+        base = sweep.replace_steps(build_config(preset, config, sets), steps)
+        bodies = sweep.sweep_creatures(base, creatures, models or [])
+        with _bar(f"sweep {kind}") as update:
+            rows = sweep.run_sweep(kind, settings, bodies, base, out, progress=update)
+        paths = sweep.sweep_figure(rows, kind, out)
+        for r in rows:
+            fit = "failed: " + r["failure"] if r.get("failure") else f"fitness {r['fitness']:.2f}"
+            wall = f"{r['train_wall_s']:.1f} s" if r.get("train_wall_s") is not None else ""
+            typer.echo(f"{r['setting']:>18} {r['creature']:>8}  {fit}  {wall}")
+        typer.echo(f"results: {out / 'results.jsonl'}; figure: {paths[0]}")
+
+    StepsOption = typer.Option(None, "--steps", help="Env steps per training (train.total_steps).")
+    CreaturesOption = typer.Option(3, "--creatures", min=0,
+                                   help="Creatures sampled from the seed (ignored with --model).")
+    ModelsOption = typer.Option(None, "--model", help="Creature file (repeatable).")
+
+    @sweep_app.command("envs")
+    def sweep_envs(
+        out: Annotated[Path, typer.Option("--out", help="Results folder.")] = Path("sweep-envs"),
+        envs: Annotated[str | None, typer.Option(
+            "--envs", help="Comma-separated env counts (default: by preset).")] = None,
+        horizons: Annotated[str | None, typer.Option(
+            "--horizons", help="Comma-separated horizons, one per env count.")] = None,
+        steps: int | None = StepsOption,
+        creatures: int = CreaturesOption,
+        model: list[Path] | None = ModelsOption,
+        preset: str = PresetOption,
+        config: Path | None = ConfigOption,
+        set_: list[str] | None = SetOption,
+    ) -> None:
+        """Env count against horizon at constant experience per update (paper: 2048x64 ..
+        16384x8; demo and smoke presets: 64 .. 512 envs)."""
+        from darlei.analysis import sweep
+
+        pairs = list(sweep.ENV_SWEEPS.get(preset, sweep.ENV_SWEEPS["paper"]))
+        if envs is not None or horizons is not None:
+            if envs is None or horizons is None:
+                raise ConfigError("give --envs and --horizons together")
+            ns, hs = _ints(envs, "--envs"), _ints(horizons, "--horizons")
+            if len(ns) != len(hs):
+                raise ConfigError("--envs and --horizons need the same number of values")
+            pairs = list(zip(ns, hs, strict=True))
+        _sweep("envs", sweep.env_settings(pairs), out, preset, config, set_, steps, creatures,
+               model)
+
+    @sweep_app.command("radius")
+    def sweep_radius(
+        out: Annotated[Path, typer.Option("--out", help="Results folder.")] = Path("sweep-radius"),
+        radii: Annotated[str, typer.Option(
+            "--radii", help="Comma-separated env radii (m).")] = "1,2,5",
+        steps: int | None = StepsOption,
+        creatures: int = CreaturesOption,
+        model: list[Path] | None = ModelsOption,
+        preset: str = PresetOption,
+        config: Path | None = ConfigOption,
+        set_: list[str] | None = SetOption,
+    ) -> None:
+        """Env radius with inter-agent collisions on (paper's figure 4: 1, 2, 5 m)."""
+        from darlei.analysis import sweep
+
+        try:
+            values = [float(v) for v in radii.split(",") if v.strip()]
+        except ValueError:
+            raise ConfigError(f"--radii: expected numbers, got {radii!r}") from None
+        _sweep("radius", sweep.radius_settings(values), out, preset, config, set_, steps,
+               creatures, model)
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(f"{what}: expected comma-separated integers, got {text!r}") from None

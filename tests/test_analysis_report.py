@@ -1,0 +1,147 @@
+"""The run report, from a real SQLite store written through the engine's Store API.
+
+The run has the known lineage of tests/analysis_population.py (with real UNIMAL genomes), one
+failed agent and one agent still running, as a crashed run would leave it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from darlei import config as cfg
+from darlei.analysis import frames, render
+from darlei.analysis.report import build_report, read_run
+from darlei.morphology.sample import initial_pool
+from darlei.store.db import Store
+from darlei.store.records import AgentRecord
+from tests.analysis_population import population
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("run")
+    config = cfg.preset("smoke")
+    hand = population()
+    pool = initial_pool(config.morphology, len(hand) + 1, seed=5)
+    extra = AgentRecord(id="k", created=len(hand), generation=2, parent_id="g",
+                        mutation="grow_limb", genome_json="", status="pending")
+    with Store.create(run, config) as store:
+        records = []
+        for r, g in zip([*hand, extra], pool, strict=True):
+            genome = g.with_id(r.id, parent_id=r.parent_id, mutation=r.mutation)
+            records.append(AgentRecord(id=r.id, created=r.created, generation=r.generation,
+                                       parent_id=r.parent_id, mutation=r.mutation,
+                                       genome_json=genome.to_json(), status="pending"))
+        store.add(records)
+        for r in hand:
+            store.mark_running(r.id, "cpu:0")
+            if r.status == "done":
+                store.mark_done(r.id, {"fitness": r.fitness, "wall_s": r.train_wall_s,
+                                       "env_steps": r.env_steps, "forward_speed": 0.5})
+            else:
+                store.mark_failed(r.id, "simulation unstable in 60% of the steps")
+        store.mark_running("k", "cpu:1")  # the engine died while training k
+    # a film made earlier by `darlei render --video` into the agent's folder
+    frames = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(4)]
+    render.write_video(run / "agents" / "g" / "video.mp4", frames, fps=4)
+    return run
+
+
+@pytest.fixture(scope="module")
+def report(run_dir) -> Path:
+    return build_report(run_dir, best_k=5)
+
+
+def test_the_store_holds_the_known_lineage(run_dir):
+    recs = read_run(run_dir).records
+    assert frames.mutation_cycles(recs)["g"] == 2
+    assert frames.mutation_cycles(recs)["k"] == 3
+    assert [s.surviving_ancestors for s in frames.generation_stats(recs)] == [3, 2, 2]
+
+
+def test_a_running_engine_is_seen(run_dir):
+    from darlei.analysis.report import status_line
+    from darlei.store.artifacts import EngineLock, RunLayout
+
+    assert not read_run(run_dir).engine_running
+    with EngineLock(RunLayout(run_dir)):
+        run = read_run(run_dir)
+        assert run.engine_running and status_line(run).startswith("running")
+
+
+def test_report_is_a_self_contained_folder(report, run_dir):
+    assert report == run_dir / "report" / "index.html"
+    text = report.read_text()
+    for section in ("Summary", "Figures", "Generations", "Best agents",
+                    "Failed and unfinished agents", "Family tree", "Config"):
+        assert f"<h2>{section}</h2>" in text
+    refs = re.findall(r'(?:src|href)="([^"#][^"]*)"', text)
+    assert refs, "the report links nothing"
+    for ref in refs:
+        assert not re.match(r"^[a-z]+:|^/", ref), f"non-relative link {ref}"
+        assert (report.parent / ref).is_file(), f"missing {ref}"
+    # every agent appears in the tree with its thumbnail; figures in both formats
+    for i in "abcdefghjk":
+        assert f'id="agent-{i}"' in text
+        assert (report.parent / "thumbs" / f"{i}.png").is_file()
+    for stem in ("cycles", "lineages", "generations", "diversity"):
+        assert (report.parent / "figures" / f"{stem}.svg").is_file()
+    assert "simulation unstable in 60% of the steps" in text
+    assert "stopped before the end" in text  # k is still marked running and no engine holds it
+    # best table: g first with lineage a -> d -> g
+    best = text.split("<h2>Best agents</h2>")[1].split("</table>")[0]
+    assert best.index(">g<") < best.index(">b<")
+    assert re.search(r"#agent-a.*#agent-d.*#agent-g", best)
+    assert 'href="videos/g.mp4"' in best and (report.parent / "videos" / "g.mp4").is_file()
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+PROBE = """<script>
+window.__errors = [];
+window.addEventListener('error', e => window.__errors.push(String(e.message || e.type)), true);
+window.addEventListener('load', () => {
+  const imgs = [...document.images].map(i => [i.getAttribute('src'), i.complete, i.naturalWidth]);
+  const pre = document.createElement('pre');
+  pre.id = 'probe';
+  pre.textContent = JSON.stringify({imgs, errors: window.__errors});
+  document.body.appendChild(pre);
+});
+</script>"""
+
+
+@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed "
+                    "(apt-get install -y chromium) - the browser check cannot run")
+def test_report_opens_in_headless_chromium(report, tmp_path):
+    # A copy of the page with a probe script, next to it so its relative paths still work.
+    probe_page = report.parent / "_probe.html"
+    probe_page.write_text(report.read_text().replace("<head>", "<head>" + PROBE, 1))
+    flags = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
+             "--allow-file-access-from-files", "--virtual-time-budget=5000"]
+    try:
+        dom = subprocess.run([*flags, "--dump-dom", probe_page.as_uri()], capture_output=True,
+                             text=True, timeout=120, check=True).stdout
+        shot = report.parent / "screenshot.png"
+        subprocess.run([*flags, f"--screenshot={shot}", "--window-size=1280,2400",
+                        report.as_uri()], capture_output=True, timeout=120, check=True)
+    finally:
+        probe_page.unlink()
+    found = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.S)
+    assert found, "the probe did not run: " + dom[-500:]
+    probe = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    assert probe["errors"] == []
+    assert len(probe["imgs"]) >= 4 + 10  # four figures, at least one thumbnail per agent
+    broken = [src for src, complete, width in probe["imgs"] if not complete or width == 0]
+    assert broken == []
+    assert shot.stat().st_size > 10_000
