@@ -9,7 +9,7 @@ import pytest
 
 from darlei.analysis import frames, genomes
 from darlei.errors import RunError
-from tests.analysis_population import genome, population
+from tests.analysis_population import genome, limb, pair, population
 
 
 def test_mutation_cycles_and_ancestors():
@@ -51,11 +51,15 @@ def test_generation_stats():
     assert [r.best for r in rows] == [20.0, 15.0, 30.0]
     assert [r.median for r in rows] == [10.0, 12.5, 12.0]
     assert [r.surviving_ancestors for r in rows] == [3, 2, 2]
-    # gen 0: a = two torso limbs, b = torso limb with a child + torso limb, c = one limb
+    # gen 0: a = a mirror pair, b = torso limb with a child + torso limb, c = one limb
     assert rows[0].topologies == 3
-    # gen 2: g has a chain, h is two torso limbs, j is one limb
+    # gen 2: g = pair + a chain, h = pair + one limb, j = one limb
     assert rows[2].topologies == 3
     assert 0.0 < rows[0].mean_distance <= 1.0
+    # gen 0 parts (all share the body part): a = {pair 90, pair 270, body}, b = {3 limbs, body},
+    # c = {down 0.2, body} (b's down limb is 0.3): d(a,b) = 1 - 1/6, d(a,c) = 1 - 1/4,
+    # d(b,c) = 1 - 1/5; mean (5/6 + 3/4 + 4/5) / 3 = 143/180
+    assert rows[0].mean_distance == pytest.approx(143 / 180)
 
 
 def test_best_agents_and_missing_parents():
@@ -76,17 +80,34 @@ def test_a_lineage_cycle_is_an_error():
 
 
 def test_genome_descriptor_ignores_order_and_identity():
-    one = genomes.describe(genome("x", None, [(-1, 0.2), (0, 0.3), (-1, 0.4)]))
-    # the same tree with limbs listed in another order (indices renumbered)
-    other = json.loads(genome("y", "x", [(-1, 0.4), (-1, 0.2), (1, 0.3)]))
-    two = genomes.describe(json.dumps(other))
-    assert one.topology == two.topology == "((())())"
-    assert genomes.distance(one, one) == 0.0
-    three = genomes.describe(genome("z", None, [(-1, 0.2), (-1, 0.3)]))
+    # A = torso limb pointing down (0.2) carrying B at its end (along +x, 0.3); C = torso limb
+    # pointing back and down (0.4)
+    one = genomes.describe(genome("x", None, [
+        limb(0, None, 0, 180, 0.2), limb(1, 0, 0, 90, 0.3), limb(2, None, 180, 135, 0.4)]))
+    # the same tree grown in another order, with other limb ids
+    two = genomes.describe(genome("y", "x", [
+        limb(3, None, 180, 135, 0.4), limb(5, None, 0, 180, 0.2), limb(8, 5, 0, 90, 0.3)]))
+    # torso children sorted: "(torso:0,180..." < "(torso:180,135)" ('0' < '1')
+    assert one.topology == two.topology == "((torso:0,180(end:0,90))(torso:180,135))"
+    assert one.parts == two.parts and one.num_limbs == 3
+    assert genomes.distance(one, one) == genomes.distance(one, two) == 0.0
+    three = genomes.describe(genome("z", None, [limb(0, None, 0, 180, 0.2),
+                                                limb(1, 0, 0, 90, 0.3)]))
     assert one.topology != three.topology
-    # parts: {0.2, 0.3, 0.4, body} vs {0.2, 0.3, body}: intersection 3, union 4
+    # parts: {A, B, C, body} vs {A, B, body} (same radii and densities): intersection 3, union 4
     assert genomes.distance(one, three) == pytest.approx(0.25)
+    # a mirror pair with other twin ids is the same body: twins count only as "has a twin"
+    four = genomes.describe(genome("p", None, [*pair(0, 0.3), limb(2, None, 0, 180, 0.2)]))
+    five = genomes.describe(genome("q", None, [limb(0, None, 0, 180, 0.2), *pair(4, 0.3)]))
+    assert four == five
+    assert four.topology == "((torso:0,180)(torso:270,135)(torso:90,135))"
+    # parts: {pair 90, pair 270, A, body} vs {A, B, C, body}: intersection 2 (A, body), union 6
+    assert genomes.distance(four, one) == pytest.approx(1 - 2 / 6)
+    # a corrupted genome in the store (not JSON, or JSON that is not a valid genome) is skipped
     assert genomes.describe("not json") is None
+    bad = json.loads(genome("w", None, [limb(0, None, 0, 135, 0.2)]))
+    bad["limbs"][0]["theta"] = 45  # a lone limb turned out of the symmetry plane
+    assert genomes.describe(json.dumps(bad)) is None
     assert genomes.mean_pairwise_distance([one]) is None
 
 
@@ -97,13 +118,22 @@ def test_topology_follows_the_body_plan_of_unimal_genomes():
     pool = initial_pool(MorphologyConfig(), 3, seed=1)
     descs = [genomes.describe(g.to_json()) for g in pool]
     assert all(d is not None and d.num_limbs == g.num_limbs for d, g in zip(descs, pool, strict=True))
-    # a copy with another id and a limb made longer has the same plan, and differs in parts
-    data = json.loads(pool[0].to_json())
-    data["id"] = "copy"
-    data["limbs"][0]["length"] = 0.123
-    copy = genomes.describe(json.dumps(data))
+    # pool[0] is a mirror pair at the torso: edit both twins so that the body stays symmetric
+    base = pool[0]
+    lb = base.limbs[0]
+    twin = base.limb(lb.twin)
+
+    def edited(**change):
+        theta = change.pop("theta", lb.theta)
+        return base.with_limbs(
+            [dataclasses.replace(lb, theta=theta, **change),
+             dataclasses.replace(twin, theta=(360 - theta) % 360, **change),
+             *(x for x in base.limbs if x.id not in (lb.id, twin.id))]).with_id("copy")
+
+    # a copy with another id and a limb pair made longer has the same plan, and differs in parts
+    copy = genomes.describe(edited(length=0.123).to_json())
     assert copy.topology == descs[0].topology
     assert 0.0 < genomes.distance(copy, descs[0]) < 1.0
-    # turning a limb changes the plan
-    data["limbs"][0]["theta"] = (data["limbs"][0]["theta"] + 45) % 360
-    assert genomes.describe(json.dumps(data)).topology != descs[0].topology
+    # turning a limb pair changes the plan
+    assert genomes.describe(edited(theta=(lb.theta + 45) % 360).to_json()).topology \
+        != descs[0].topology

@@ -1,20 +1,16 @@
 """Genome descriptors for the diversity measures, read from the stored genome JSON.
 
-The analysis must work on any run, including ones whose genomes were written by an older or
-newer genome format, so it reads the JSON defensively instead of requiring `Genome.from_json`
-to accept it. A genome is described by:
+Genomes are parsed with `darlei.morphology.genome.Genome.from_json` (the `darlei.unimal/1`
+format); a genome that does not parse (a corrupted store entry) has no descriptor and is left
+out of the measures. A genome is described by:
 
 - its topology (body plan): the canonical form of the limb tree, each limb labelled with its
-  attachment site and direction (theta, phi) when the genome records them, children sorted, so
-  two bodies with the same plan have the same string whatever their limb ids, growth order,
-  lengths, joints, gears or densities;
-- its parts: the multiset of limb descriptions (each limb's parameters with its identity and
-  parent reference removed, a mirror twin kept only as "has a twin", floats rounded to 1e-6),
-  plus one entry for the other genome fields (torso and limb radius and density).
-
-It follows the `darlei.unimal/1` format of `darlei.morphology.genome` (limbs under "limbs", each
-with "id" and "parent", None for the torso) and falls back to the longest list of objects and
-any key containing "parent" for other formats.
+  attachment site and direction (theta, phi) only, children sorted, so two bodies with the same
+  plan have the same string whatever their limb ids, growth order, lengths, joints, gears or
+  densities;
+- its parts: the multiset of limb descriptions (site, direction, length, hinges with axis, range
+  and gear, and whether the limb has a mirror twin; no id, parent or twin id; floats rounded to
+  1e-6), plus one entry for the other body fields (torso and limb radius and density).
 
 The genome distance is the multiset Jaccard distance of the parts: 0 for identical bodies, 1 for
 bodies with no limb in common. It is a coarse measure, but it needs no simulator and it is exactly
@@ -28,14 +24,9 @@ import json
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-_IGNORED_KEYS = {"id", "parent_id", "mutation", "next_limb_id"}
-_ID_KEYS = ("id", "index", "idx", "name")
-_TOPOLOGY_KEYS = ("site", "theta", "phi")
-"""Limb fields that belong to the body plan (with the tree): where and which way a limb grows."""
-_REF_KEYS = ("twin",)
-"""Limb fields naming another limb: compared only as present or absent (ids are arbitrary)."""
+from darlei.errors import GenomeError
+from darlei.morphology.genome import Genome, Limb
 
 
 @dataclass(frozen=True)
@@ -43,100 +34,58 @@ class GenomeDescriptor:
     """What the diversity measures compare between two genomes."""
 
     topology: str
-    """Canonical string of the labelled limb tree, e.g. '((())())' for a torso with 2 branches."""
+    """Canonical string of the labelled limb tree (see `body_plan`)."""
     parts: tuple[tuple[str, int], ...]
     """Sorted (part description, count) pairs: the genome as a multiset of parts."""
     num_limbs: int
-    """Limbs found in the genome."""
+    """Limbs in the genome."""
 
 
-def _rounded(value: Any) -> Any:
-    if isinstance(value, float):
-        return round(value, 6)
-    if isinstance(value, dict):
-        return {k: _rounded(v) for k, v in sorted(value.items())}
-    if isinstance(value, list):
-        return [_rounded(v) for v in value]
-    return value
+def body_plan(genome: Genome) -> str:
+    """The limb tree with each limb labelled by site and direction, children sorted.
+
+    A limb is written `(site:theta,phi<children>)` and the torso `(<children>)`; e.g. a torso
+    with one limb pointing down that carries one limb at its end pointing along +x is
+    `((torso:0,180(end:0,90)))`.
+    """
+    def sub(limb: Limb) -> str:
+        theta, phi = limb.direction
+        kids = "".join(sorted(sub(child) for child in genome.children(limb.id)))
+        return f"({limb.site}:{theta},{phi}{kids})"
+
+    return "(" + "".join(sorted(sub(child) for child in genome.children(None))) + ")"
 
 
-def _limb_list(data: Any) -> tuple[str | None, list[dict[str, Any]]]:
-    """The longest list of dicts anywhere in the JSON (the limbs), and the key holding it."""
-    best: tuple[str | None, list[dict[str, Any]]] = (None, [])
-    stack: list[tuple[str | None, Any]] = [(None, data)]
-    while stack:
-        key, node = stack.pop()
-        if isinstance(node, dict):
-            stack.extend(node.items())
-        elif isinstance(node, list):
-            if node and all(isinstance(v, dict) for v in node) and len(node) > len(best[1]):
-                best = (key, node)
-            stack.extend((key, v) for v in node)
-    return best
+def _r(value: float) -> float:
+    return round(value, 6)
 
 
-def _parent_key(limb: dict[str, Any]) -> str | None:
-    keys = [k for k in limb if "parent" in k.lower()]
-    return sorted(keys)[0] if keys else None
+def _limb_part(limb: Limb) -> str:
+    theta, phi = limb.direction
+    return json.dumps({
+        "site": limb.site, "theta": theta, "phi": phi, "length": _r(limb.length),
+        "hinges": [[h.axis, list(h.range), _r(h.gear)] for h in limb.hinges],
+        "twin": limb.twin is not None,
+    }, sort_keys=True)
 
 
-def _identity(limb: dict[str, Any], position: int) -> Any:
-    for k in _ID_KEYS:
-        if k in limb and isinstance(limb[k], (int, str)) and not isinstance(limb[k], bool):
-            return limb[k]
-    return position
-
-
-def _node_label(limb: dict[str, Any]) -> str:
-    """Where and which way a limb grows: its attachment site and direction, when recorded."""
-    vals = [str(limb[k]) for k in _TOPOLOGY_KEYS if k in limb]
-    return ",".join(vals) + ":" if vals else ""
-
-
-def _topology(limbs: list[dict[str, Any]]) -> str:
-    ids = [_identity(limb, i) for i, limb in enumerate(limbs)]
-    known = set(ids)
-    kids: dict[Any, list[Any]] = {i: [] for i in ids}
-    roots: list[Any] = []
-    for limb, ident in zip(limbs, ids, strict=True):
-        pk = _parent_key(limb)
-        parent = limb.get(pk) if pk else None
-        if isinstance(parent, (int, str)) and parent in known and parent != ident:
-            kids[parent].append(ident)
-        else:
-            roots.append(ident)
-
-    labels = {ident: _node_label(limb) for limb, ident in zip(limbs, ids, strict=True)}
-
-    def canon(node: Any, depth: int = 0) -> str:
-        if depth > len(ids):  # a parent cycle: stop rather than recurse forever
-            return "()"
-        return ("(" + labels[node] + "".join(sorted(canon(c, depth + 1) for c in kids[node]))
-                + ")")
-
-    return "(" + "".join(sorted(canon(r) for r in roots)) + ")"
+def _body_part(genome: Genome) -> str:
+    return "body:" + json.dumps({
+        "torso_radius": _r(genome.torso_radius), "torso_density": _r(genome.torso_density),
+        "limb_radius": _r(genome.limb_radius), "limb_density": _r(genome.limb_density),
+    }, sort_keys=True)
 
 
 def describe(genome_json: str) -> GenomeDescriptor | None:
-    """The descriptor of a genome's JSON text, or None when it is not a JSON object."""
+    """The descriptor of a genome's JSON text, or None when it is not a valid genome."""
     try:
-        data = json.loads(genome_json)
-    except (json.JSONDecodeError, TypeError):
+        genome = Genome.from_json(genome_json)
+    except GenomeError:
         return None
-    if not isinstance(data, dict):
-        return None
-    data = {k: v for k, v in data.items() if k not in _IGNORED_KEYS}
-    key, limbs = _limb_list(data)
-    parts: Counter[str] = Counter()
-    for limb in limbs:
-        drop = {_parent_key(limb), *_ID_KEYS}
-        kept = {k: (v is not None if k in _REF_KEYS else v) for k, v in limb.items()
-                if k not in drop}
-        parts[json.dumps(_rounded(kept), sort_keys=True)] += 1
-    rest = {k: v for k, v in data.items() if k != key}
-    parts["body:" + json.dumps(_rounded(rest), sort_keys=True)] += 1
-    return GenomeDescriptor(topology=_topology(limbs), parts=tuple(sorted(parts.items())),
-                            num_limbs=len(limbs))
+    parts = Counter(_limb_part(limb) for limb in genome.limbs)
+    parts[_body_part(genome)] += 1
+    return GenomeDescriptor(topology=body_plan(genome), parts=tuple(sorted(parts.items())),
+                            num_limbs=genome.num_limbs)
 
 
 def distance(a: GenomeDescriptor, b: GenomeDescriptor) -> float:

@@ -7,7 +7,12 @@ status 2; Ctrl-C exits with 130. Anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+
+# Before torch is imported anywhere: idle OpenMP workers that spin stall the simulator threads
+# and other processes by 10-30x on a small CPU (calibration.md); passive waiting bounds it.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import typer
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -12,12 +11,6 @@ from typing import Annotated
 import typer
 
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
-
-# Idle OpenMP threads of torch must sleep, not spin, or they stall the simulator's threads on a
-# small CPU (10-30x slower learning, calibration.md). libgomp reads this once, when torch is
-# first imported; this module imports torch only inside commands, so the default set here takes
-# effect as long as no module listed before it in COMMAND_MODULES imports torch at import time.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
                             "(default: train.device of the config).")
