@@ -248,8 +248,8 @@ def _demo() -> RunConfig:
     return RunConfig(
         task=TaskConfig(num_envs=256),
         ppo=PPOConfig(horizon=32),
-        train=TrainConfig(total_steps=750_000, fitness_window=100_000),
-        evolution=EvolutionConfig(population=8, tournaments_per_generation=4, generations=3,
+        train=TrainConfig(total_steps=1_000_000, fitness_window=100_000),
+        evolution=EvolutionConfig(population=10, tournaments_per_generation=5, generations=3,
                                   workers=2),
     )
 

@@ -9,12 +9,15 @@ import typer
 from darlei import config as cfg
 
 PRESET_HELP = f"Preset to start from: {', '.join(cfg.PRESETS)}."
-CONFIG_HELP = "YAML config file (as written by `darlei config show`); applied over the preset."
+CONFIG_HELP = "YAML config file (as `darlei config` prints it); applied over the preset."
 SET_HELP = "Override one field, e.g. --set ppo.horizon=32 (repeatable)."
 
 PresetOption = typer.Option("demo", "--preset", "-p", help=PRESET_HELP)
 ConfigOption = typer.Option(None, "--config", "-c", help=CONFIG_HELP, exists=False)
 SetOption = typer.Option(None, "--set", help=SET_HELP)
+BACKEND_HELP = ("Physics backend (task.backend): cpu, warp (MuJoCo Warp, GPU) or auto (warp when "
+                "a CUDA GPU and mujoco-warp are present).")
+BackendOption = typer.Option(None, "--backend", help=BACKEND_HELP)
 
 
 def build_config(preset: str, config_file: Path | None, sets: list[str] | None,

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from darlei.cli.common import CONFIG_HELP, PRESET_HELP, SET_HELP, build_config
+from darlei.cli.common import BACKEND_HELP, CONFIG_HELP, PRESET_HELP, SET_HELP, build_config
 from darlei.errors import ConfigError
 
 
@@ -47,6 +47,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--gpus", help="GPUs to place workers on, e.g. 0,1 (evolution.gpus).")] = None,
         workers_per_gpu: Annotated[int | None, typer.Option(
             "--workers-per-gpu", help="Workers per GPU (evolution.workers_per_gpu).")] = None,
+        backend: Annotated[str | None, typer.Option("--backend", help=BACKEND_HELP)] = None,
         json_: Annotated[bool, typer.Option(
             "--json", help="No live display; print the final summary as JSON.")] = False,
     ) -> None:
@@ -57,12 +58,14 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         execution: dict[str, Any] = {"workers": workers, "gpus": parse_gpus(gpus),
                                      "workers_per_gpu": workers_per_gpu}
         if resume:
-            if preset is not None or config is not None or set_ or seed is not None:
+            if (preset is not None or config is not None or set_ or seed is not None
+                    or backend is not None):
                 raise ConfigError("a resumed run keeps its stored config: only --workers, --gpus "
                                   "and --workers-per-gpu may be given with --resume")
             run_config = None
         else:
-            run_config = build_config(preset or "demo", config, set_, seed=seed)
+            run_config = build_config(preset or "demo", config, set_, seed=seed,
+                                      task__backend=backend)
         if json_:
             evolve(run_dir, run_config, resume=resume, execution=execution)
         else:

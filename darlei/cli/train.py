@@ -10,7 +10,13 @@ from typing import Annotated
 
 import typer
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.cli.common import (
+    BackendOption,
+    ConfigOption,
+    PresetOption,
+    SetOption,
+    build_config,
+)
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
                             "(default: train.device of the config).")
@@ -36,12 +42,14 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         set_: list[str] | None = SetOption,
         json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
+        backend: str | None = BackendOption,
     ) -> None:
         """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
         from darlei.rl.api import TrainingInterrupted, load_model_file, train_creature
 
         run = build_config(preset, config, set_, train__total_steps=steps,
-                           task__num_envs=num_envs, seed=seed, train__device=device)
+                           task__num_envs=num_envs, seed=seed, train__device=device,
+                           task__backend=backend)
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
         try:

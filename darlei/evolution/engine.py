@@ -267,6 +267,7 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
         if resume:
             store = Store.open(run_dir)
             config = execution_config(store.config(), **(execution or {}))
+            _check(config)
         else:
             if config is None:
                 raise RunError("a new run needs a config")
@@ -293,6 +294,10 @@ def _check(config: cfg.RunConfig) -> None:
         raise RunError(f"evolution.generations must be >= 0, got {ev.generations}")
     if ev.max_retries < 0:
         raise RunError(f"evolution.max_retries must be >= 0, got {ev.max_retries}")
+    # a backend that cannot run here fails now, not once per agent inside the workers
+    from darlei.sim import resolve_backend
+
+    resolve_backend(config.task.backend)
 
 
 def _insert_initial(store: Store, config: cfg.RunConfig) -> None:
