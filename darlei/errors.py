@@ -7,6 +7,11 @@ a bug and keeps its traceback.
 from __future__ import annotations
 
 
+def one_line(error: BaseException | str, default: str = "unknown error") -> str:
+    """An error's message on one line: MuJoCo's parser and compiler messages span several."""
+    return " ".join(str(error).split()) or default
+
+
 class DarleiError(Exception):
     """A problem with the user's input, files or settings, explained in one line."""
 

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from darlei.analysis.offscreen import Offscreen, RenderError
-from darlei.errors import ModelError
+from darlei.errors import ModelError, one_line
 
 __all__ = ["Offscreen", "RenderError", "compile_picture", "decorate", "film", "framing_camera",
            "picture", "render_image", "write_image", "write_video"]
@@ -29,7 +29,7 @@ def decorate(xml: str, width: int, height: int) -> mujoco.MjSpec:
     try:
         spec = mujoco.MjSpec.from_string(xml)
     except ValueError as e:
-        raise ModelError(f"MJCF does not parse: {str(e).strip().splitlines()[0]}") from None
+        raise ModelError(f"MJCF does not parse: {one_line(e)}") from None
     spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
     spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
@@ -61,7 +61,7 @@ def compile_picture(xml: str, width: int, height: int) -> tuple[mujoco.MjModel, 
     try:
         model = spec.compile()
     except ValueError as e:
-        raise ModelError(f"MJCF does not compile: {str(e).strip().splitlines()[0]}") from None
+        raise ModelError(f"MJCF does not compile: {one_line(e)}") from None
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return model, data

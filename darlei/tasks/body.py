@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from darlei.errors import ModelError
+from darlei.errors import ModelError, one_line
 
 QUADRUPED_PATH = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
 """darlei's fixed four-legged creature (tests, bring-your-own-body example, learning checks)."""
@@ -49,8 +49,7 @@ def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else "unknown error"
-        raise ModelError(f"{what} does not compile: {first}") from e
+        raise ModelError(f"{what} does not compile: {one_line(e)}") from e
 
 
 def _name_of(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int) -> str:
@@ -62,8 +61,7 @@ def load_body(xml: str, timestep: float) -> Body:
     try:
         spec = mujoco.MjSpec.from_string(xml)
     except ValueError as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else "unknown error"
-        raise ModelError(f"MJCF does not parse: {first}") from e
+        raise ModelError(f"MJCF does not parse: {one_line(e)}") from e
     model = _compile(spec, "MJCF")
     roots = [j for j in range(model.njnt)
              if model.jnt_type[j] == _FREE and model.body_parentid[model.jnt_bodyid[j]] == 0]
