@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from darlei.analysis.genomes import GenomeDescriptor, describe, mean_pairwise_distance
 from darlei.errors import RunError
-from darlei.store.records import AgentRecord
+from darlei.store.records import AgentRecord, lineage_of
 
 
 def by_id(records: Iterable[AgentRecord]) -> dict[str, AgentRecord]:
@@ -38,29 +38,13 @@ def by_id(records: Iterable[AgentRecord]) -> dict[str, AgentRecord]:
 def lineage(records: Sequence[AgentRecord], agent_id: str) -> list[str]:
     """Ids from the initial ancestor down to `agent_id` (inclusive); RunError on a cycle."""
     index = by_id(records)
-    return _lineage(index, agent_id)
-
-
-def _lineage(index: dict[str, AgentRecord], agent_id: str) -> list[str]:
-    if agent_id not in index:
-        raise RunError(f"no agent {agent_id!r} in the population")
-    chain = [agent_id]
-    seen = {agent_id}
-    parent = index[agent_id].parent_id
-    while parent is not None and parent in index:
-        if parent in seen:
-            raise RunError(f"the lineage of agent {agent_id!r} loops through {parent!r}")
-        chain.append(parent)
-        seen.add(parent)
-        parent = index[parent].parent_id
-    chain.reverse()
-    return chain
+    return lineage_of(index, agent_id)
 
 
 def lineages(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
     """The lineage (initial ancestor first) of every agent."""
     index = by_id(records)
-    return {i: _lineage(index, i) for i in index}
+    return {i: lineage_of(index, i) for i in index}
 
 
 def initial_ancestors(records: Sequence[AgentRecord]) -> dict[str, str]:

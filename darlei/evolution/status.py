@@ -7,25 +7,14 @@ allows while the engine writes) and on a finished one.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from darlei.evolution import selection
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from darlei.store.records import STATUSES, AgentRecord
-
-
-def lineage(by_id: Mapping[str, AgentRecord], id: str) -> list[str]:
-    """Ids from `id` back to its initial ancestor (the agent first)."""
-    chain, seen = [id], {id}
-    parent = by_id[id].parent_id if id in by_id else None
-    while parent is not None and parent not in seen:
-        chain.append(parent)
-        seen.add(parent)
-        parent = by_id[parent].parent_id if parent in by_id else None
-    return chain
+from darlei.store.records import STATUSES, AgentRecord, lineage_of
 
 
 def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
@@ -78,7 +67,7 @@ def summarize_records(records: Sequence[AgentRecord], ev: Any, created_at: float
         "per_generation": [per_gen[k] for k in sorted(per_gen)],
         "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.forward_speed,
                   "mean_return": r.mean_return, "generation": r.generation,
-                  "mutation": r.mutation, "lineage": lineage(by_id, r.id)} for r in best],
+                  "mutation": r.mutation, "lineage": lineage_of(by_id, r.id)[::-1]} for r in best],
         "failures": [{"id": r.id, "failure": r.failure} for r in records
                      if r.status == "failed"],
     }

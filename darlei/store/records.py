@@ -6,7 +6,10 @@ never touches SQL, so figures can be tested on populations built by hand.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+
+from darlei.errors import RunError
 
 STATUSES = ("pending", "running", "done", "failed")
 
@@ -63,3 +66,24 @@ class AgentRecord:
     """Fraction of the training's wall time spent in PPO updates."""
     unstable_resets: int | None = None
     """Worlds reset during training because the simulation blew up."""
+
+
+def lineage_of(index: Mapping[str, AgentRecord], agent_id: str) -> list[str]:
+    """Ids from the initial ancestor down to `agent_id` (inclusive), following parent_id.
+
+    A parent missing from `index` ends the chain there; RunError for an unknown `agent_id` or a
+    lineage that loops (possible only in a corrupted store).
+    """
+    if agent_id not in index:
+        raise RunError(f"no agent {agent_id!r} in the population")
+    chain = [agent_id]
+    seen = {agent_id}
+    parent = index[agent_id].parent_id
+    while parent is not None and parent in index:
+        if parent in seen:
+            raise RunError(f"the lineage of agent {agent_id!r} loops through {parent!r}")
+        chain.append(parent)
+        seen.add(parent)
+        parent = index[parent].parent_id
+    chain.reverse()
+    return chain
