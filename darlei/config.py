@@ -116,6 +116,9 @@ class TaskConfig:
     """Reward of the step in which the creature falls (replaces the others)."""
     max_velocity: float = 100.0
     """A world whose generalized velocity exceeds this (or is NaN) is unstable and is reset."""
+    friction_cone: str = "model"
+    """'model' (the MJCF's own, MuJoCo's default pyramidal), 'pyramidal' or 'elliptic' (on which
+    the CPU and MuJoCo Warp backends agree step by step, docs/warp.md)."""
     max_unstable_fraction: float = 0.05
     """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
 

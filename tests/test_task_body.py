@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import mujoco
 import pytest
 
-from darlei.errors import ModelError
+from darlei.errors import ConfigError, ModelError
 from darlei.tasks.body import load_body, quadruped_xml
 
 LEGGED = """<mujoco><worldbody><body name="t" pos="0 0 0.4"><freejoint/><geom size="0.1"/>
@@ -22,6 +23,17 @@ def test_adds_feet_sensors_floor_and_timestep():
     assert model.sensor(f"{foot}/force").dim[0] == 3 and model.sensor(f"{foot}/torque").dim[0] == 3
     assert model.geom("floor").type[0] == 0  # mjGEOM_PLANE
     assert model.opt.timestep == 0.002
+
+
+def test_friction_cone_option():
+    pyramidal, elliptic = mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert load_body(LEGGED, 0.002).spec.compile().opt.cone == pyramidal  # the file's (default)
+    assert load_body(LEGGED, 0.002, "elliptic").spec.compile().opt.cone == elliptic
+    in_file = LEGGED.replace("<mujoco>", '<mujoco><option cone="elliptic"/>')
+    assert load_body(in_file, 0.002).spec.compile().opt.cone == elliptic
+    assert load_body(in_file, 0.002, "pyramidal").spec.compile().opt.cone == pyramidal
+    with pytest.raises(ConfigError, match="friction_cone"):
+        load_body(LEGGED, 0.002, "round")
 
 
 def test_keeps_what_the_file_already_has():

@@ -32,7 +32,7 @@ class CreatureEnv(MujocoEnv):
     def __init__(self, xml: str, cfg: TaskConfig | None = None, render_mode: str | None = None,
                  **kwargs) -> None:
         self.cfg = cfg or TaskConfig()
-        self._body = load_body(xml, self.cfg.timestep)
+        self._body = load_body(xml, self.cfg.timestep, self.cfg.friction_cone)
         super().__init__(".", self.cfg.substeps, None, render_mode=render_mode, **kwargs)
         m = self.model
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}

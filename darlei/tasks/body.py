@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from darlei.errors import ModelError, one_line
+from darlei.errors import ConfigError, ModelError, one_line
 
 QUADRUPED_PATH = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
 """darlei's fixed four-legged creature (tests, bring-your-own-body example, learning checks)."""
@@ -56,7 +56,10 @@ def _name_of(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int) -> str:
     return mujoco.mj_id2name(model, kind, i) or ""
 
 
-def load_body(xml: str, timestep: float) -> Body:
+_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+
+
+def load_body(xml: str, timestep: float, friction_cone: str = "model") -> Body:
     """Parse, check and complete a creature MJCF; ModelError (one line) when it does not fit."""
     try:
         spec = mujoco.MjSpec.from_string(xml)
@@ -121,6 +124,11 @@ def load_body(xml: str, timestep: float) -> Body:
         spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
                                 size=[0.0, 0.0, 0.1], rgba=[0.8, 0.8, 0.8, 1.0])
     spec.option.timestep = timestep
+    if friction_cone != "model":
+        if friction_cone not in _CONES:
+            raise ConfigError(f"task.friction_cone must be model, pyramidal or elliptic, got "
+                              f"{friction_cone!r}")
+        spec.option.cone = _CONES[friction_cone]
     init_height = float(model.body_pos[root_id, 2])
     if init_height <= 0.0:
         raise ModelError(f"root body pos z is {init_height:g}; it must be the torso's initial "

@@ -61,7 +61,7 @@ class LocomotionTask:
         self.cfg = cfg
         self.device = torch.device(device)
         self.num_envs = cfg.num_envs
-        body = load_body(xml, cfg.timestep)
+        body = load_body(xml, cfg.timestep, cfg.friction_cone)
         self.body = body
         arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions)
         self.arena = arena
