@@ -7,8 +7,6 @@ reported as it stands: pending and running agents are listed, failed agents get 
 
 from __future__ import annotations
 
-import fcntl
-import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -18,7 +16,7 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.analysis import frames, plots
 from darlei.errors import CheckpointError, GenomeError, ModelError, SimulationError
-from darlei.store.artifacts import RunLayout
+from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.records import AgentRecord
 
 Progress = Callable[[str, int, int], None]
@@ -38,20 +36,6 @@ class RunData:
     engine_running: bool
 
 
-def engine_running(layout: RunLayout) -> bool:
-    """True while an engine holds the run's lock (an flock dies with its process)."""
-    if not layout.lock.exists():
-        return False
-    fd = os.open(layout.lock, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
-
-
 def read_run(run_dir: Path) -> RunData:
     """The run's config and agents, read through the store without writing to it."""
     from darlei.store.db import Store
@@ -59,7 +43,7 @@ def read_run(run_dir: Path) -> RunData:
     layout = RunLayout(run_dir)
     with Store.open(layout.run_dir, readonly=True) as store:
         return RunData(layout, store.config(), store.agents(), store.created_at(),
-                       engine_running(layout))
+                       EngineLock(layout).held())
 
 
 def agent_xml(layout: RunLayout, record: AgentRecord, morphology: cfg.MorphologyConfig) -> str:
