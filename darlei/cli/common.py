@@ -1,4 +1,5 @@
-"""Pieces shared by the command modules: building a RunConfig from preset, file and overrides."""
+"""Pieces shared by the command modules: the config options, building a RunConfig from them,
+and the parser of comma-separated integer lists."""
 
 from __future__ import annotations
 
@@ -7,12 +8,14 @@ from pathlib import Path
 import typer
 
 from darlei import config as cfg
+from darlei.errors import ConfigError
 
-PRESET_HELP = f"Preset to start from: {', '.join(cfg.PRESETS)}."
+PRESET_HELP = (f"Preset to start from: {', '.join(cfg.PRESETS)} (default: "
+               f"{cfg.DEFAULT_PRESET}).")
 CONFIG_HELP = "YAML config file (as `darlei config` prints it); applied over the preset."
 SET_HELP = "Override one field, e.g. --set ppo.horizon=32 (repeatable)."
 
-PresetOption = typer.Option("demo", "--preset", "-p", help=PRESET_HELP)
+PresetOption = typer.Option(cfg.DEFAULT_PRESET, "--preset", "-p", help=PRESET_HELP)
 ConfigOption = typer.Option(None, "--config", "-c", help=CONFIG_HELP, exists=False)
 SetOption = typer.Option(None, "--set", help=SET_HELP)
 BACKEND_HELP = ("Physics backend (task.backend): cpu, warp (MuJoCo Warp, GPU) or auto (warp when "
@@ -20,13 +23,18 @@ BACKEND_HELP = ("Physics backend (task.backend): cpu, warp (MuJoCo Warp, GPU) or
 BackendOption = typer.Option(None, "--backend", help=BACKEND_HELP)
 
 
-def build_config(preset: str, config_file: Path | None, sets: list[str] | None,
-                 **fields: object) -> cfg.RunConfig:
-    """The preset, then the YAML file's fields, then --set overrides, then explicit options.
+def build_config(preset: str | None, config_file: Path | None, sets: list[str] | None,
+                 *, base: cfg.RunConfig | None = None, **fields: object) -> cfg.RunConfig:
+    """The preset (or `base`), then the YAML file's fields, then --set overrides, then options.
 
-    `fields` maps dotted config paths to values of dedicated CLI options; None means "not given".
+    `preset` None is DEFAULT_PRESET; `base` replaces the preset (a resumed run's stored config).
+    `fields` maps config paths, dots written as '__', to values of dedicated CLI options; None
+    means "not given". Every section checks its values as it is built, so a bad value fails here,
+    before anything is written.
     """
-    config = cfg.preset(preset)
+    if base is None:
+        base = cfg.preset(preset or cfg.DEFAULT_PRESET)
+    config = base
     if config_file is not None:
         config = cfg.merge(config, cfg.load_yaml_dict(config_file))
     config = cfg.override(config, sets or [])
@@ -34,3 +42,25 @@ def build_config(preset: str, config_file: Path | None, sets: list[str] | None,
         if value is not None:
             config = cfg.set_path(config, path.replace("__", "."), value)
     return config
+
+
+def parse_ints(text: str, option: str, *, low: int | None = None, distinct: bool = False,
+               non_empty: bool = True) -> tuple[int, ...]:
+    """'256,1024,4096' -> (256, 1024, 4096); a ConfigError naming `option` on anything else.
+
+    Blanks around commas are ignored; `low` is the least value allowed, `distinct` refuses a
+    repeated value, `non_empty` an empty list.
+    """
+    parts = [p.strip() for p in text.split(",")]
+    parts = [p for p in parts if p]
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        raise ConfigError(f"{option} must be comma-separated integers, got {text!r}") from None
+    if non_empty and not values:
+        raise ConfigError(f"{option} needs at least one value, got {text!r}")
+    if low is not None and any(v < low for v in values):
+        raise ConfigError(f"{option} values must be >= {low}, got {text!r}")
+    if distinct and len(set(values)) != len(values):
+        raise ConfigError(f"{option} values must be distinct, got {text!r}")
+    return values

@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, parse_ints
 from darlei.errors import ConfigError
 
 ModelArg = typer.Argument(None, help="Genome JSON or MJCF file (default: the packaged quadruped).")
@@ -22,13 +22,7 @@ OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
 def parse_counts(text: str) -> list[int]:
     """'256,1024,4096' -> [256, 1024, 4096]; ConfigError on anything else."""
-    try:
-        counts = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ConfigError(f"--envs must be comma-separated integers, got {text!r}") from None
-    if not counts or min(counts) < 1:
-        raise ConfigError(f"--envs needs positive env counts, got {text!r}")
-    return counts
+    return list(parse_ints(text, "--envs", low=1))
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -52,7 +46,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if model is None:
             name, xml = "quadruped", quadruped_xml()
         else:
-            from darlei.rl.api import load_model_file
+            from darlei.morphology.model_file import load_model_file
 
             name, xml = load_model_file(model, run.morphology)
         try:

@@ -1,0 +1,157 @@
+"""Checks a config section runs when it is built, so a bad value fails where it is given.
+
+Every section's `__post_init__` makes one `Checks` with its own section name, so the message
+names the full dotted path (`task.num_envs must be >= 1, got -5`) whether the section came from
+a preset, a YAML file, a `--set` override or Python code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import functools
+import math
+import re
+import typing
+from collections.abc import Iterable
+from typing import Any, NoReturn
+
+from darlei.errors import ConfigError
+
+
+def suggest(word: str, options: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the closest option, else ' (choose from a, b, c)'."""
+    options = list(options)
+    close = difflib.get_close_matches(word, options, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else f" (choose from {', '.join(options)})"
+
+
+@functools.cache
+def field_types(cls: type) -> dict[str, Any]:
+    """The resolved type hints of a config dataclass (cached: sections are built often)."""
+    return typing.get_type_hints(cls)
+
+
+def _type_error(value: Any, tp: Any) -> str | None:
+    """What is wrong with `value` as a `tp` (the field types configs use), or None."""
+    if tp is bool:
+        return None if isinstance(value, bool) else "true or false"
+    if tp is int:
+        return None if isinstance(value, int) and not isinstance(value, bool) else "an integer"
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return "a number"
+        return None if math.isfinite(value) else "a finite number"
+    if tp is str:
+        return None if isinstance(value, str) else "a string"
+    if dataclasses.is_dataclass(tp):
+        return None if isinstance(value, tp) else f"a {tp.__name__}"  # type: ignore[union-attr]
+    if typing.get_origin(tp) is tuple:
+        return None if isinstance(value, tuple) else "a list"
+    return None
+
+
+def _text(value: Any) -> str:
+    """A value in a message as YAML would show it: lists in brackets, strings quoted."""
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_text(v) for v in value) + "]"
+    return repr(value)
+
+
+class Checks:
+    """The range checks of one built section; each failure is a ConfigError naming the field."""
+
+    def __init__(self, obj: Any, section: str) -> None:
+        self.obj = obj
+        self.prefix = f"{section}." if section else ""
+        self._types()
+
+    def fail(self, name: str, rule: str, value: Any) -> NoReturn:
+        """Raise '<section>.<name> must be <rule>, got <value>'."""
+        raise ConfigError(f"{self.prefix}{name} must be {rule}, got {_text(value)}")
+
+    def _types(self) -> None:
+        for name, tp in field_types(type(self.obj)).items():
+            value = getattr(self.obj, name)
+            self._type(name, value, tp)
+
+    def _type(self, where: str, value: Any, tp: Any) -> None:
+        wrong = _type_error(value, tp)
+        if wrong is not None:
+            self.fail(where, wrong, value)
+        if typing.get_origin(tp) is tuple:
+            args = typing.get_args(tp)
+            if len(args) == 2 and args[1] is Ellipsis:
+                args = (args[0],) * len(value)
+            elif len(value) != len(args):
+                self.fail(where, f"{len(args)} values", value)
+            for i, (v, a) in enumerate(zip(value, args, strict=True)):
+                self._type(f"{where}[{i}]", v, a)
+
+    # -- single values ------------------------------------------------------------------------
+
+    def at_least(self, low: float, *names: str) -> None:
+        """Each field is >= low (counts: 1 for 'at least one', 0 for 'none allowed')."""
+        for name in names:
+            value = getattr(self.obj, name)
+            if value < low:
+                self.fail(name, f">= {low:g}", value)
+
+    def positive(self, *names: str) -> None:
+        """Each field is > 0."""
+        for name in names:
+            value = getattr(self.obj, name)
+            if not value > 0:
+                self.fail(name, "> 0", value)
+
+    def within(self, low: float, high: float, *names: str) -> None:
+        """Each field is in [low, high] (fractions: [0, 1]; projections: [-1, 1])."""
+        for name in names:
+            value = getattr(self.obj, name)
+            if not low <= value <= high:
+                self.fail(name, f"in [{low:g}, {high:g}]", value)
+
+    def one_of(self, name: str, options: Iterable[str]) -> None:
+        """The field is one of `options`, with the closest one suggested."""
+        options = tuple(options)
+        value = getattr(self.obj, name)
+        if value not in options:
+            close = difflib.get_close_matches(value, options, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{self.prefix}{name} must be one of {', '.join(options)}, got "
+                              f"{value!r}{hint}")
+
+    def matches(self, name: str, pattern: str, rule: str) -> None:
+        """The field (a string) matches the regular expression `pattern` in full."""
+        value = getattr(self.obj, name)
+        if re.fullmatch(pattern, value) is None:
+            self.fail(name, rule, value)
+
+    # -- tuples -------------------------------------------------------------------------------
+
+    def non_empty(self, *names: str) -> None:
+        """Each tuple field holds at least one value."""
+        for name in names:
+            if not getattr(self.obj, name):
+                self.fail(name, "a non-empty list", getattr(self.obj, name))
+
+    def each_at_least(self, low: float, *names: str) -> None:
+        """Every value of each tuple field is >= low."""
+        for name in names:
+            for i, value in enumerate(getattr(self.obj, name)):
+                if value < low:
+                    self.fail(f"{name}[{i}]", f">= {low:g}", value)
+
+    def each_positive(self, *names: str) -> None:
+        """Every value of each tuple field is > 0."""
+        for name in names:
+            for i, value in enumerate(getattr(self.obj, name)):
+                if not value > 0:
+                    self.fail(f"{name}[{i}]", "> 0", value)
+
+    def distinct(self, *names: str) -> None:
+        """No value repeats in each tuple field."""
+        for name in names:
+            values = getattr(self.obj, name)
+            if len(set(values)) != len(values):
+                self.fail(name, "a list of distinct values", values)

@@ -1,0 +1,265 @@
+"""Reading values into the typed config: YAML files, nested mappings and dotted overrides.
+
+Every value is converted to its field's type (a typo in a key is an error with a suggestion,
+never a silently ignored key), and each section is rebuilt once with all of its changes, so its
+range checks (`schema.py`) see the final values, not a half-applied set of overrides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Iterable
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from darlei.config.checks import field_types, suggest
+from darlei.config.schema import RunConfig
+from darlei.errors import ConfigError, one_line
+from darlei.io import write_text
+
+_TRUE = ("true", "yes", "on", "1")
+_FALSE = ("false", "no", "off", "0")
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    """`value` (from YAML or a CLI string) as type `tp`, or a ConfigError naming `where`."""
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):  # type: ignore[arg-type]
+            return value
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
+        return _from_dict(tp, value, where)  # type: ignore[arg-type]
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        return _convert_tuple(value, typing.get_args(tp), where)
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for arg in typing.get_args(tp):
+            try:
+                return _convert(value, arg, where)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(errors[0])
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in _TRUE + _FALSE:
+            return value.lower() in _TRUE
+        raise ConfigError(f"{where}: expected true or false, got {value!r}")
+    if tp is int:
+        return _convert_int(value, where)
+    if tp is float:
+        if isinstance(value, bool):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if isinstance(value, (int, float)):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise ConfigError(f"{where}: expected a string, got {value!r}")
+    raise ConfigError(f"{where}: unsupported config type {tp!r}")
+
+
+def _convert_int(value: Any, where: str) -> int:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            try:
+                number = float(value)  # '1e6'
+            except ValueError:
+                pass
+            else:
+                if number.is_integer():
+                    return int(number)
+    raise ConfigError(f"{where}: expected an integer, got {value!r}")
+
+
+def _convert_tuple(value: Any, args: tuple[Any, ...], where: str) -> tuple[Any, ...]:
+    """A list from YAML, or a string: '[0, 1]' (YAML), '0,1' (comma-separated) or '' (empty)."""
+    if isinstance(value, str):
+        text = value.strip()
+        if text.startswith("["):
+            try:
+                value = yaml.safe_load(text)
+            except yaml.YAMLError as e:
+                raise ConfigError(_yaml_error(f"{where}: {text!r}", e)) from None
+        else:
+            value = [p.strip() for p in text.split(",")] if text else []
+    if not isinstance(value, (list, tuple)):
+        value = [value]
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+    return tuple(_convert(v, a, f"{where}[{i}]")
+                 for i, (v, a) in enumerate(zip(value, args, strict=True)))
+
+
+def _from_dict(cls: type, data: dict[Any, Any], where: str = "") -> Any:
+    names = [f.name for f in fields(cls)]
+    hints = field_types(cls)
+    kwargs = {}
+    for key, value in data.items():
+        path = f"{where}.{key}" if where else str(key)
+        if key not in names:
+            raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
+        kwargs[key] = _convert(value, hints[key], path)
+    return cls(**kwargs)
+
+
+def from_dict(data: dict[str, Any]) -> RunConfig:
+    """A RunConfig from a nested mapping; missing keys take their defaults, unknown keys fail."""
+    if not isinstance(data, dict):
+        raise ConfigError("a config must be a mapping of sections")
+    return _from_dict(RunConfig, data)
+
+
+def plain(value: Any) -> Any:
+    """`value` with dataclasses as dicts and tuples as lists: what YAML and JSON can hold."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [plain(v) for v in value]
+    return value
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """A plain nested mapping (lists for tuples) that YAML and JSON can hold."""
+    return plain(config)
+
+
+def dump_yaml(config: RunConfig, path: str | Path | None = None) -> str:
+    """The config as YAML text; also written (atomically) to `path` when given."""
+    text = yaml.safe_dump(to_dict(config), sort_keys=False)
+    if path is not None:
+        write_text(Path(path), text)
+    return text
+
+
+def _yaml_error(what: str, error: yaml.YAMLError) -> str:
+    """'<what> is not valid YAML at line L, column C: <problem>', on one line."""
+    mark = getattr(error, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    parts = (getattr(error, "context", None), getattr(error, "problem", None))
+    problem = ", ".join(p for p in parts if p) or str(error)
+    return one_line(f"{what} is not valid YAML{where}: {problem}")
+
+
+def load_yaml_dict(path: str | Path) -> dict[str, Any]:
+    """The raw mapping of a YAML config file, with a one-line error when it cannot be read."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise ConfigError(f"cannot read config {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config {path} is not UTF-8 text") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(_yaml_error(f"config {path}", e)) from None
+    except RecursionError:
+        raise ConfigError(f"config {path} is nested too deeply") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path} must be a mapping of sections")
+    return data
+
+
+def load_yaml(path: str | Path) -> RunConfig:
+    """A RunConfig from a YAML file written by `dump_yaml` or by hand (defaults elsewhere)."""
+    return from_dict(load_yaml_dict(path))
+
+
+def merge(config: Any, data: dict[str, Any], _prefix: str = "") -> Any:
+    """`config` with the fields present in the nested mapping `data` replaced, checked by type.
+
+    Each section is rebuilt once with all its changes (one `replace`), so checks that relate two
+    fields of a section (ppo.lr_min <= ppo.lr_max) see both new values.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{_prefix.rstrip('.') or 'a config'}: expected a mapping, got "
+                          f"{type(data).__name__}")
+    names = [f.name for f in fields(config)]
+    hints = field_types(type(config))
+    changes: dict[str, Any] = {}
+    for key, value in data.items():
+        path = f"{_prefix}{key}"
+        if key not in names:
+            raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
+        inner = getattr(config, key)
+        if dataclasses.is_dataclass(inner) and isinstance(value, dict):
+            changes[key] = merge(inner, value, f"{path}.")
+        else:
+            changes[key] = _convert(value, hints[key], path)
+    return replace(config, **changes) if changes else config
+
+
+def _check_path(cls: type, path: str, prefix: str = "") -> None:
+    """ConfigError unless the dotted `path` names a field of the dataclass `cls`."""
+    head, _, rest = path.partition(".")
+    names = [f.name for f in fields(cls)]
+    if head not in names:
+        raise ConfigError(f"unknown config key {prefix + path!r}{suggest(head, names)}")
+    if rest:
+        tp = field_types(cls)[head]
+        if not dataclasses.is_dataclass(tp):
+            raise ConfigError(f"config key {prefix + head!r} has no field {rest!r}")
+        _check_path(tp, rest, f"{prefix}{head}.")  # type: ignore[arg-type]
+
+
+def _nest(changes: dict[str, Any], path: str, value: Any) -> None:
+    """Put `value` at the dotted `path` of the nested mapping `changes` (a later one wins)."""
+    *heads, last = path.split(".")
+    for head in heads:
+        inner = changes.get(head)
+        if not isinstance(inner, dict):
+            inner = changes[head] = {}
+        changes = inner
+    changes[last] = value
+
+
+def parse_assignment(assignment: str) -> tuple[str, Any]:
+    """'section.field=value' -> ('section.field', value parsed as YAML, or the raw text)."""
+    if "=" not in assignment:
+        raise ConfigError(f"override {assignment!r} is not of the form section.field=value")
+    path, raw = assignment.split("=", 1)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else raw
+    except yaml.YAMLError:
+        value = raw
+    return path.strip(), value
+
+
+def override(config: Any, assignments: Iterable[str]) -> Any:
+    """`config` with each 'section.field=value' assignment applied (values parsed as YAML)."""
+    changes: dict[str, Any] = {}
+    for assignment in assignments:
+        path, value = parse_assignment(assignment)
+        _check_path(type(config), path)
+        _nest(changes, path, value)
+    return merge(config, changes)
+
+
+def set_path(config: Any, path: str, value: Any, _prefix: str = "") -> Any:
+    """`config` with the dotted field `path` set to `value` (converted to the field's type)."""
+    _check_path(type(config), path, _prefix)
+    changes: dict[str, Any] = {}
+    _nest(changes, path, value)
+    return merge(config, changes, _prefix)

@@ -1,0 +1,67 @@
+"""The named presets: `demo` is the schema's defaults, the others are written as changes from it.
+
+| preset | P | T | generations | envs x horizon | steps per agent | for |
+|---|---|---|---|---|---|---|
+| smoke | 4 | 2 | 2 | 64 x 16 | 16k | tests: about 20 s on 2 cores |
+| demo | 10 | 5 | 3 | 256 x 32 | 1M | a real small evolution on a CPU (the default) |
+| paper | 100 | 50 | 10 | 8192 x 16 | 30M | the DARLEI paper's setting, on GPUs |
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from darlei.config.checks import suggest
+from darlei.config.overrides import merge
+from darlei.config.schema import RunConfig
+from darlei.errors import ConfigError
+
+DEFAULT_PRESET = "demo"
+"""The preset a command starts from when none is named; `RunConfig()` equals it."""
+
+
+def _changed(**sections: dict[str, Any]) -> RunConfig:
+    """The defaults with the fields of each section mapping replaced."""
+    return merge(RunConfig(), sections)
+
+
+def _smoke() -> RunConfig:
+    return _changed(
+        task={"num_envs": 64, "episode_length": 200},
+        ppo={"horizon": 16, "minibatch_size": 1024},
+        train={"total_steps": 16_384, "fitness_window": 4096},
+        evolution={"population": 4, "tournaments_per_generation": 2, "generations": 2},
+    )
+
+
+def _demo() -> RunConfig:
+    return RunConfig()
+
+
+def _paper() -> RunConfig:
+    return _changed(
+        # DARLEI's scene: every agent collides with its neighbours; ground friction 1.0.
+        task={"num_envs": 8192, "backend": "auto", "collisions": True, "floor_friction": 1.0},
+        ppo={"horizon": 16},
+        # The paper's 30M steps; DARLEI's code stopped after 201 epochs = 26.3M.
+        train={"total_steps": 30_000_000},
+        evolution={"population": 100, "tournaments_per_generation": 50, "generations": 10,
+                   "workers": 1, "workers_per_gpu": 5},
+    )
+
+
+PRESETS: dict[str, Callable[[], RunConfig]] = {
+    "smoke": _smoke,
+    "demo": _demo,
+    "paper": _paper,
+}
+"""Preset name -> a function that builds it."""
+
+
+def preset(name: str) -> RunConfig:
+    """The preset called `name`."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise ConfigError(f"unknown preset {name!r}{suggest(name, PRESETS)}") from None

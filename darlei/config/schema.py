@@ -1,0 +1,343 @@
+"""The typed config of a run: one frozen dataclass per section; the defaults are the `demo` preset.
+
+Each section checks its own values when it is built (`__post_init__`), so a negative count, a
+fraction above 1 or an unknown backend fails at once with the field's full dotted name, wherever
+the value came from (preset, YAML file, `--set`, Python). `presets.py` writes the other presets
+as changes from these defaults; `overrides.py` reads YAML and dotted overrides into them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from darlei.config.checks import Checks
+
+BACKENDS = ("cpu", "warp", "auto")
+"""Physics backends of `task.backend`."""
+FRICTION_CONES = ("model", "pyramidal", "elliptic")
+"""Values of `task.friction_cone`."""
+FALL_REFERENCES = ("auto", "initial", "settled")
+"""Values of `task.fall_reference`."""
+FILTER_PARENT_MODES = ("model", "on", "off")
+"""Values of `task.filter_parent`."""
+ACTIVATIONS = ("elu", "relu", "tanh")
+"""Hidden activations of `ppo.activation`."""
+LR_SCHEDULES = ("adaptive", "fixed")
+"""Learning-rate schedules of `ppo.lr_schedule`."""
+DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
+FITNESS_KEYS = ("mean_reward", "mean_return", "forward_speed", "eval_return", "eval_speed")
+"""What `train.fitness` may name (docs/training.md); the eval_ ones need train.eval_episodes."""
+"""The torch device names `train.device` accepts."""
+
+
+@dataclass(frozen=True)
+class MorphologyConfig:
+    """The UNIMAL design space of DERL and the rules of growth and mutation (docs/morphology.md)."""
+
+    max_limbs: int = 10
+    """Most limbs (capsules) a creature may have, torso excluded."""
+    init_limbs: tuple[int, int] = (2, 8)
+    """Inclusive range of the target limb count drawn for a random creature (capped by
+    max_limbs)."""
+    torso_radius: float = 0.10
+    """Radius of the spherical torso (m)."""
+    limb_radius: float = 0.05
+    """Radius of every capsule limb (m)."""
+    limb_lengths: tuple[float, ...] = (0.2, 0.3, 0.4)
+    """Allowed capsule lengths (m)."""
+    densities: tuple[float, ...] = (500.0, 600.0, 700.0, 800.0, 900.0, 1000.0)
+    """Allowed densities (kg/m^3) of the torso and of the limbs (one value shared by all limbs)."""
+    gears: tuple[float, ...] = (150.0, 200.0, 250.0, 300.0)
+    """Allowed motor gears: torque = gear x control, control in [-1, 1]."""
+    joint_ranges: tuple[tuple[float, float], ...] = (
+        (-30, 0), (0, 30), (-30, 30), (-45, 45), (-45, 0), (0, 45), (-60, 0),
+        (0, 60), (-60, 60), (-90, 0), (0, 90), (-60, 30), (-30, 60),
+    )  # fmt: skip
+    """Allowed (low, high) hinge ranges in whole degrees within [-180, 180], drawn independently
+    per hinge."""
+    floor_clearance: float = 0.05
+    """Gap (m) between the creature's lowest point and the floor in its initial pose."""
+    grow_attempts: int = 50
+    """Attempts of `grow_limb` before it reports that no limb fits."""
+    mutation_attempts: int = 20
+    """Attempts of one mutation before the child is reported as not mutable (0: none)."""
+    candidate_factor: int = 10
+    """The initial pool draws candidate_factor x P candidates and keeps P unique ones."""
+    settle_time: float = 1.0
+    """Seconds a new creature is simulated on the floor with zero control to check stability."""
+    settle_max_velocity: float = 100.0
+    """Largest generalized velocity allowed during the settle check."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "morphology")
+        c.at_least(1, "max_limbs", "grow_attempts", "candidate_factor")
+        c.at_least(0, "mutation_attempts")
+        c.each_at_least(1, "init_limbs")
+        if self.init_limbs[0] > self.init_limbs[1]:
+            c.fail("init_limbs", "[low, high] with low <= high", self.init_limbs)
+        c.positive("torso_radius", "limb_radius", "settle_max_velocity")
+        c.at_least(0, "floor_clearance", "settle_time")
+        c.non_empty("limb_lengths", "densities", "gears", "joint_ranges")
+        c.each_positive("limb_lengths", "densities", "gears")
+        for i, (low, high) in enumerate(self.joint_ranges):
+            if not (float(low).is_integer() and float(high).is_integer()
+                    and -180 <= low < high <= 180):
+                c.fail(f"joint_ranges[{i}]", "[low, high] in whole degrees with "
+                       "-180 <= low < high <= 180", (low, high))
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The batched locomotion task: simulation, arena, observation and reward (docs/task.md)."""
+
+    backend: str = "cpu"
+    """Physics backend: 'cpu' (MuJoCo C on a thread pool), 'warp' (MuJoCo Warp) or 'auto'."""
+    num_envs: int = 256
+    """Parallel environments (copies of one creature); the paper's 8192 is the `paper` preset."""
+    nthread: int = 0
+    """Simulation threads of the CPU backend (0: all cores)."""
+    timestep: float = 1.0 / 240.0
+    """MuJoCo timestep (s)."""
+    substeps: int = 4
+    """Physics steps per control step: 4 x 1/240 s gives control at 60 Hz, as the original."""
+    episode_length: int = 1000
+    """Control steps before an episode is cut by the time limit."""
+    random_episode_start: bool = True
+    """Start training with each env's episode clock drawn from [0, episode_length), so episodes
+    end out of step and the fitness window sees every phase of an episode (docs/task.md)."""
+    env_radius: float = 5.0
+    """Half the width of each env's cell (m): neighbouring agents start 2 x radius apart."""
+    collisions: bool = False
+    """Let agents of neighbouring envs collide (they then share a world)."""
+    target_distance: float = 1000.0
+    """Distance (m) of the target along +x from each env's own origin."""
+    termination_fraction: float = 0.5
+    """An episode ends when the torso falls below this fraction of its reference height
+    (`fall_reference`)."""
+    fall_reference: str = "auto"
+    """The height the fall threshold is a fraction of: 'initial' (the root's pos z in the MJCF,
+    the paper's rule), 'settled' (the torso height once the body has settled on the floor with
+    zero control, measured at load) or 'auto': initial for a body that starts standing (lowest
+    point <= 0.1 m above the floor, as darlei places its creatures), settled for one spawned
+    higher (DERL's files: 0.2 m) (docs/task.md)."""
+    filter_parent: str = "model"
+    """Contacts between a parent and a child body: 'model' (the MJCF's filterparent flag), 'on'
+    (filtered: MuJoCo's default, darlei's genomes, DERL's training) or 'off' (they collide)."""
+    floor_friction: float = 0.0
+    """Sliding friction of the floor (every plane on worldbody); 0 keeps the MJCF's own (0.7 in
+    darlei's genomes); the `paper` preset sets DARLEI's ground, 1.0."""
+    full_foot_wrench: bool = False
+    """Observe the 3-D force and torque of each foot instead of their magnitudes."""
+    reset_joint_noise: float = 0.2
+    """Half-width (rad) of the uniform noise on joint positions at reset."""
+    reset_velocity_noise: float = 0.1
+    """Half-width (rad/s) of the uniform noise on joint velocities at reset."""
+    dof_velocity_scale: float = 0.2
+    """Scale of joint velocities in the observation (and in the energy cost)."""
+    contact_force_scale: float = 0.1
+    """Scale of foot forces and torques in the observation."""
+    progress_weight: float = 1.0
+    """Weight of the speed towards the target (m/s)."""
+    alive_reward: float = 0.5
+    """Reward per step for not having fallen."""
+    up_reward: float = 0.1
+    """Reward when the torso's up projection exceeds `up_threshold`."""
+    up_threshold: float = 0.93
+    """Up projection (in [-1, 1]) above which `up_reward` is paid."""
+    heading_weight: float = 0.5
+    """Reward for facing the target (full above `heading_threshold`)."""
+    heading_threshold: float = 0.8
+    """Heading projection (in [-1, 1]) above which the full heading reward is paid."""
+    action_cost: float = 0.005
+    """Cost (>= 0) per unit of squared action."""
+    energy_cost: float = 0.05
+    """Cost (>= 0) per unit of |action x scaled joint velocity|."""
+    joint_limit_cost: float = 0.1
+    """Cost (>= 0) per joint whose scaled position exceeds `joint_limit_threshold`."""
+    joint_limit_threshold: float = 0.99
+    """Scaled joint position (in [0, 1]) above which a joint counts as at its limit."""
+    death_cost: float = -2.0
+    """Reward of the step in which the creature falls (replaces the others)."""
+    max_velocity: float = 100.0
+    """A world whose generalized velocity exceeds this (or is NaN) is unstable and is reset."""
+    friction_cone: str = "model"
+    """'model' (the MJCF's own, MuJoCo's default pyramidal), 'pyramidal' or 'elliptic' (on which
+    the CPU and MuJoCo Warp backends agree step by step, docs/warp.md)."""
+    max_unstable_fraction: float = 0.05
+    """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "task")
+        c.one_of("backend", BACKENDS)
+        c.one_of("friction_cone", FRICTION_CONES)
+        c.one_of("fall_reference", FALL_REFERENCES)
+        c.one_of("filter_parent", FILTER_PARENT_MODES)
+        c.at_least(1, "num_envs", "substeps", "episode_length")
+        c.at_least(0, "nthread")
+        c.positive("timestep", "env_radius", "target_distance", "max_velocity")
+        c.within(0, 1, "termination_fraction", "joint_limit_threshold", "max_unstable_fraction")
+        c.within(-1, 1, "up_threshold", "heading_threshold")
+        c.at_least(0, "reset_joint_noise", "reset_velocity_noise", "dof_velocity_scale",
+                   "contact_force_scale", "action_cost", "energy_cost", "joint_limit_cost",
+                   "floor_friction")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters; the defaults are the Isaac Gym Ant / rl_games values DARLEI used,
+    but for the horizon (32 here, 16 in the `paper` preset)."""
+
+    hidden_sizes: tuple[int, ...] = (256, 128, 64)
+    """Widths of the shared actor-critic MLP."""
+    activation: str = "elu"
+    """Hidden activation: 'elu', 'relu' or 'tanh'."""
+    init_log_std: float = 0.0
+    """Initial state-independent log standard deviation of the policy."""
+    normalize_input: bool = True
+    """Normalize observations with running statistics."""
+    normalize_value: bool = True
+    """Normalize value targets with running statistics."""
+    obs_clip: float = 5.0
+    """Clamp normalized observations to +-obs_clip."""
+    reward_scale: float = 0.01
+    """Rewards are multiplied by this for learning only."""
+    gamma: float = 0.99
+    """Discount factor, in [0, 1]."""
+    gae_lambda: float = 0.95
+    """GAE lambda, in [0, 1]."""
+    clip_ratio: float = 0.2
+    """PPO clip for the policy ratio and (if clip_value) the value."""
+    clip_value: bool = True
+    """Clip the value loss around the old value."""
+    critic_coef: float = 2.0
+    """Critic loss coefficient (rl_games applies 0.5 x critic_coef)."""
+    entropy_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    bounds_loss_coef: float = 1e-4
+    """Penalty on policy means outside +-bounds_soft."""
+    bounds_soft: float = 1.1
+    """Soft bound for the bounds loss."""
+    learning_rate: float = 3e-4
+    """Initial learning rate."""
+    lr_schedule: str = "adaptive"
+    """'adaptive' (KL-driven, rl_games legacy) or 'fixed'."""
+    kl_threshold: float = 0.008
+    """Target KL of the adaptive schedule."""
+    lr_min: float = 1e-6
+    """Lower bound of the adaptive learning rate."""
+    lr_max: float = 1e-2
+    """Upper bound of the adaptive learning rate (>= lr_min)."""
+    mini_epochs: int = 4
+    """Passes over each batch."""
+    minibatch_size: int = 32768
+    """Samples per minibatch (capped by the batch size)."""
+    horizon: int = 32
+    """Control steps per env per update (the paper's 16 is the `paper` preset)."""
+    grad_norm: float = 1.0
+    """Gradient-norm limit, applied only when truncate_grads is set."""
+    truncate_grads: bool = False
+    """Clip gradients to grad_norm (off in the Ant defaults)."""
+    mixed_precision: bool = True
+    """Use autocast where the device supports it (CUDA); ignored on the CPU."""
+    value_bootstrap: bool = True
+    """Bootstrap the value of time-limit truncations."""
+    normalize_advantage: bool = True
+    """Standardize advantages over each batch (rl_games' normalize_advantage, on for the Ant)."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "ppo")
+        c.non_empty("hidden_sizes")
+        c.each_at_least(1, "hidden_sizes")
+        c.one_of("activation", ACTIVATIONS)
+        c.one_of("lr_schedule", LR_SCHEDULES)
+        c.positive("obs_clip", "reward_scale", "clip_ratio", "bounds_soft", "learning_rate",
+                   "kl_threshold", "lr_min", "grad_norm")
+        c.within(0, 1, "gamma", "gae_lambda")
+        c.at_least(0, "critic_coef", "entropy_coef", "bounds_loss_coef")
+        if self.lr_max < self.lr_min:
+            c.fail("lr_max", f">= ppo.lr_min ({self.lr_min:g})", self.lr_max)
+        c.at_least(1, "mini_epochs", "minibatch_size", "horizon")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How long one creature is trained and how its fitness is measured."""
+
+    total_steps: int = 1_000_000
+    """Env steps of training per creature (the paper's 30M is the `paper` preset; DARLEI's code
+    ran 26.3M)."""
+    fitness_window: int = 100_000
+    """Fitness is the mean reward over this many final env steps of training."""
+    device: str = "auto"
+    """Torch device for the policy: 'auto', 'cpu', 'cuda' or 'cuda:N'."""
+    torch_threads: int = 0
+    """Torch intra-op threads (0: one per core)."""
+    fitness: str = "mean_reward"
+    """The agent's fitness (the tournament key): 'mean_reward' (the paper's: mean reward per env
+    step over the fitness window), 'mean_return' (mean return of the last 100 episodes),
+    'forward_speed' (m/s towards the target over the window), or 'eval_return' / 'eval_speed'
+    (of the deterministic evaluation after training; needs eval_episodes)."""
+    eval_episodes: int = 0
+    """Episodes of the deterministic policy (mean action) from fresh resets after training,
+    stored per agent (0: no evaluation)."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "train")
+        c.at_least(1, "total_steps", "fitness_window")
+        c.at_least(0, "torch_threads", "eval_episodes")
+        c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
+        c.one_of("fitness", FITNESS_KEYS)
+        if self.fitness.startswith("eval_") and self.eval_episodes < 1:
+            c.fail("fitness", "mean_reward, mean_return or forward_speed while "
+                   "train.eval_episodes is 0", self.fitness)
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Asynchronous tournament evolution over an aging window (docs/evolution.md)."""
+
+    population: int = 10
+    """P: creatures in the initial population (the paper's 100 is the `paper` preset)."""
+    tournaments_per_generation: int = 5
+    """T: children per generation; the aging window slides by T."""
+    generations: int = 3
+    """Generations after the initial population: P + T x generations agents in all."""
+    participants: int = 4
+    """Agents drawn (uniformly, with replacement) for each tournament."""
+    workers: int = 2
+    """Concurrent trainings (worker processes) on the CPU."""
+    gpus: tuple[int, ...] = ()
+    """GPU indices to place workers on, round-robin (empty: CPU)."""
+    workers_per_gpu: int = 1
+    """Workers per GPU when gpus is set."""
+    max_retries: int = 2
+    """Retries of a training whose worker died or raised, before the agent is marked failed."""
+    job_timeout_s: float = 0.0
+    """A training running longer than this (s) is killed and retried (0: no limit)."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "evolution")
+        c.at_least(1, "population", "tournaments_per_generation", "participants", "workers",
+                   "workers_per_gpu")
+        c.at_least(0, "generations", "max_retries", "job_timeout_s")
+        c.each_at_least(0, "gpus")
+        c.distinct("gpus")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines a run; stored with the run so it can be reproduced.
+
+    `RunConfig()` is the `demo` preset (DEFAULT_PRESET in presets.py).
+    """
+
+    seed: int = 0
+    """Root seed of every random draw of the run (>= 0)."""
+    morphology: MorphologyConfig = field(default_factory=MorphologyConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
+
+    def __post_init__(self) -> None:
+        Checks(self, "").at_least(0, "seed")
