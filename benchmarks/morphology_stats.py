@@ -1,4 +1,4 @@
-"""Statistics of random UNIMAL creatures, to compare with spec/unimal.md §11 (upstream DERL).
+"""Statistics of random UNIMAL creatures, to compare with upstream DERL's (docs/morphology.md).
 
     python benchmarks/morphology_stats.py [--count 1000] [--seed 0] [--out FILE]
 

@@ -1,22 +1,39 @@
 """The `darlei` command line: one typer app, with each area's commands in its own module.
 
-Every `DarleiError` raised below a command becomes a one-line message on stderr and exit
-status 2; Ctrl-C exits with 130. Anything else is a bug and keeps its traceback.
+Exit statuses (docs/evolution.md, "Fault model"):
+
+- 0: done; 2 (EXIT_ERROR): bad input, a usage error, a damaged or foreign file; one line
+  `darlei: error: ...` on stderr, never a traceback.
+- 75 (EXIT_RESOURCE, EX_TEMPFAIL of sysexits.h): the machine ran out of something the command
+  needs (a full disk or quota); one line saying what to do ("free space and run `darlei evolve
+  --resume --run-dir ...`"). The store stays consistent: every change is one transaction.
+- 130: interrupted (Ctrl-C).
+
+The errors of the machine (a full disk, a damaged SQLite file, a store locked by another
+program) are caught here, at the boundary, because they can surface from any write; every other
+exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
+import errno
 import importlib
 import os
+import sqlite3
 import sys
+from pathlib import Path
 
 # Before torch is imported anywhere: idle OpenMP workers that spin stall the simulator threads
-# and other processes by 10-30x on a small CPU (calibration.md); passive waiting bounds it.
+# and other processes by 10-30x on a small CPU; passive waiting bounds that.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import typer
 
-from darlei.errors import DarleiError
+from darlei.errors import DarleiError, one_line
+
+EXIT_ERROR = 2
+EXIT_RESOURCE = 75
+EXIT_INTERRUPTED = 130
 
 app = typer.Typer(
     name="darlei",
@@ -36,26 +53,128 @@ COMMAND_MODULES = [
     "darlei.cli.sim",
     "darlei.cli.train",
     "darlei.cli.evolve",
+    "darlei.cli.noise",
     "darlei.cli.analysis",
+    "darlei.cli.recover",
 ]
 
 for _name in COMMAND_MODULES:
     importlib.import_module(_name).register(app, bench_app)
 
+_FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
+_SQLITE_FULL, _SQLITE_CORRUPT, _SQLITE_NOTADB, _SQLITE_IOERR = 13, 11, 26, 10
+_SQLITE_MACHINE = {  # primary result code -> what it means for the user
+    3: "permission denied", 5: "the store is locked by another program",
+    6: "the store is locked by another program", 8: "the store cannot be written (read-only)",
+    10: "a disk I/O error", 14: "the store file cannot be opened",
+}
+
+
+def run_dir_of(argv: list[str]) -> Path | None:
+    """The run directory a command line names (`--run-dir`/`-o` of evolve, the first argument
+    of status, report, recover and noise), or None."""
+    for i, arg in enumerate(argv):
+        if arg.startswith("--run-dir="):
+            return Path(arg.split("=", 1)[1])
+        if arg in ("--run-dir", "-o") and argv[:1] == ["evolve"] and i + 1 < len(argv):
+            return Path(argv[i + 1])
+    if argv[:1] in (["status"], ["report"], ["recover"], ["noise"]):
+        rest = [a for a in argv[1:] if not a.startswith("-")]
+        return Path(rest[0]) if rest else None
+    return None
+
+
+def _disk_full(run_dir: Path | None) -> bool:
+    """Whether the disk of the run directory (or of the working directory) has under 1 MiB
+    free: SQLite reports a full disk as an I/O error when its shared-memory file cannot grow."""
+    path = run_dir if run_dir is not None and run_dir.exists() else Path.cwd()
+    try:
+        st = os.statvfs(path)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 2**20
+
+
+def _next_step(argv: list[str], run_dir: Path | None) -> str:
+    """A run that has a store is finished by resuming it; anything else is run again."""
+    if argv[:1] == ["evolve"] and run_dir is not None and (run_dir / "population.sqlite").is_file():
+        return f"run `darlei evolve --resume --run-dir {run_dir}`"
+    return "run the command again"
+
+
+def _sqlite_code(error: sqlite3.Error) -> int | None:
+    code = getattr(error, "sqlite_errorcode", None)  # Python >= 3.11
+    if code is not None:
+        return code & 0xFF
+    text = str(error).lower()
+    for needle, primary in (("disk is full", _SQLITE_FULL), ("malformed", _SQLITE_CORRUPT),
+                            ("not a database", _SQLITE_NOTADB), ("locked", 5),
+                            ("readonly", 8), ("disk i/o", 10), ("unable to open", 14)):
+        if needle in text:
+            return primary
+    return None
+
+
+def machine_error(error: BaseException, argv: list[str]) -> tuple[str, int] | None:
+    """(one-line message, exit status) for an error of the machine, or None for a bug."""
+    run_dir = run_dir_of(argv)
+    if isinstance(error, OSError) and error.errno in _FULL_ERRNOS:
+        target = error.filename or run_dir
+        where = f" writing {target}" if target else ""
+        return (f"no space left on the disk ({os.strerror(error.errno)}{where}); free space "
+                f"and {_next_step(argv, run_dir)}", EXIT_RESOURCE)
+    if not isinstance(error, sqlite3.DatabaseError):
+        return None
+    code = _sqlite_code(error)
+    if code == _SQLITE_FULL or (code == _SQLITE_IOERR and _disk_full(run_dir)):
+        return (f"the disk is full ({one_line(error)}); the store is unchanged since its last "
+                f"completed write: free space and {_next_step(argv, run_dir)}", EXIT_RESOURCE)
+    if code in (_SQLITE_CORRUPT, _SQLITE_NOTADB):
+        if run_dir is not None and (run_dir / "population.sqlite").is_file():
+            from darlei.store import health
+
+            damaged = health.damage_error(run_dir / "population.sqlite", error, run_dir)
+            if damaged is not None:
+                return str(damaged), EXIT_ERROR
+        return f"a damaged SQLite file ({one_line(error)})", EXIT_ERROR
+    if code in _SQLITE_MACHINE:
+        where = f" in {run_dir}" if run_dir is not None else ""
+        return f"{_SQLITE_MACHINE[code]}{where} ({one_line(error)})", EXIT_ERROR
+    return None  # SQL that SQLite refuses (SQLITE_ERROR and the like) is a bug
+
+
+def _usage_line(error: typer.TyperException) -> str:
+    ctx = getattr(error, "ctx", None)
+    hint = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
+    return one_line(error.format_message()) + hint
+
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `darlei` script; returns the exit status."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
-        app(args=argv)
+        code = app(args=args, prog_name="darlei", standalone_mode=False)
     except DarleiError as e:
-        print(f"darlei: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+        print(f"darlei: error: {one_line(e)}", file=sys.stderr)
+        return EXIT_ERROR
+    except typer.TyperException as e:  # usage errors: a bad option or value
+        if type(e).__name__ == "NoArgsIsHelpError":
+            e.show()
+        else:
+            print(f"darlei: error: {_usage_line(e)}", file=sys.stderr)
+        return e.exit_code
+    except (KeyboardInterrupt, typer.Abort):
         print("darlei: interrupted", file=sys.stderr)
-        return 130
-    except SystemExit as e:  # click ends every command this way, usage errors included
+        return EXIT_INTERRUPTED
+    except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
-    return 0
+    except (OSError, sqlite3.DatabaseError) as e:
+        known = machine_error(e, args)
+        if known is None:
+            raise
+        print(f"darlei: error: {known[0]}", file=sys.stderr)
+        return known[1]
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import time
 from pathlib import Path
 
@@ -12,7 +13,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from darlei import seeding
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
 from darlei.errors import DarleiError, GenomeError
-from darlei.morphology.genome import Genome
+from darlei.io import write_text
+from darlei.morphology.genome import Genome, check_id
 
 CountOption = typer.Option(10, "--count", "-n", min=1, help="Creatures to write.")
 SeedOption = typer.Option(None, "--seed", "-s", min=0,
@@ -45,11 +47,15 @@ def read_genome(path: Path) -> Genome:
 
 
 def write_creature(genome: Genome, xml: str, out: Path) -> None:
+    """Write <id>.json and <id>.xml into `out`; a full disk propagates as OSError, so the CLI
+    says to free space (exit status 75), anything else unwritable is a one-line DarleiError."""
     try:
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"{genome.id}.json").write_text(genome.to_json(), encoding="utf-8")
-        (out / f"{genome.id}.xml").write_text(xml, encoding="utf-8")
+        write_text(out / f"{genome.id}.json", genome.to_json())
+        write_text(out / f"{genome.id}.xml", xml)
     except OSError as e:
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise
         raise DarleiError(f"cannot write to {out}: {e}") from None
 
 
@@ -66,10 +72,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Sample COUNT unique valid UNIMAL creatures (the initial pool of spec §9.2)."""
         from darlei.morphology.mjcf import to_xml
-        from darlei.morphology.sample import initial_pool
+        from darlei.morphology.sample import candidate_id, initial_pool
+        from darlei.morphology.validate import check_config
 
         run = build_config(preset, config, set_, seed=seed)
         cfg = run.morphology
+        check_config(cfg)  # before the progress bar, so a refusal is the only line printed
+        check_id(candidate_id(prefix, 0), "--prefix: the id")
         console = Console(stderr=True)
         start = time.perf_counter()
         with Progress(TextColumn("[bold]sampling"), BarColumn(), MofNCompleteColumn(),

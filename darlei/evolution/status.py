@@ -1,40 +1,46 @@
 """A summary of a run read from its store: counts, generation, best agents and their lineage.
 
 `darlei status` prints it; it works on a running run (the store is opened read-only, which WAL
-allows while the engine writes) and on a finished one.
+allows while the engine writes) and on a finished one. It first runs SQLite's integrity check
+(`store/health.py`, milliseconds for a run's store): a damaged store is reported with the table
+that is damaged, how many of its rows still read, and how to recover them.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from darlei.evolution import selection
+from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from darlei.store.records import STATUSES, AgentRecord, lineage_of
+from darlei.store.records import AgentRecord, lineage_of
 
 
 def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
     """Everything `darlei status` shows, as plain data (the --json output)."""
-    with Store.open(run_dir, readonly=True) as store:
+    layout = Store.require(run_dir, new=False)
+    state = health.check(layout.db)
+    if not state.ok:
+        raise state.error(run_dir)
+    with Store.open(run_dir, readonly=True) as store, store.snapshot():
         config = store.config()
         records = store.agents()
+        counts = store.counts()
         created_at = store.created_at()
-    return summarize_records(records, config.evolution, created_at, top=top) | {
+    return summarize_records(records, counts, config.evolution, created_at, top=top) | {
         "run_dir": str(run_dir), "seed": config.seed,
         "engine_running": EngineLock(RunLayout(run_dir)).held(),
     }
 
 
-def summarize_records(records: Sequence[AgentRecord], ev: Any, created_at: float,
-                      top: int = 5) -> dict[str, Any]:
-    """The summary of a list of records under evolution config `ev`."""
-    counts = dict.fromkeys(STATUSES, 0)
-    for r in records:
-        counts[r.status] += 1
+def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int], ev: Any,
+                      created_at: float, top: int = 5) -> dict[str, Any]:
+    """The summary of a list of records (and their `Store.counts()`) under evolution config
+    `ev`."""
     by_id = {r.id: r for r in records}
     g, win = selection.window(records, ev.population, ev.tournaments_per_generation)
     done = [r for r in records if r.status == "done" and r.fitness is not None
@@ -56,7 +62,7 @@ def summarize_records(records: Sequence[AgentRecord], ev: Any, created_at: float
     n_fin = counts["done"] + counts["failed"]
     return {
         "total": selection.total_agents(ev),
-        "counts": counts,
+        "counts": dict(counts),
         "generation": g,
         "generations": ev.generations,
         "window": [r.id for r in win],

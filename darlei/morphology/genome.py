@@ -5,18 +5,19 @@ back. Limb ids are stable: a limb keeps its id through every mutation and ids ar
 after a deletion (`next_limb_id` only grows). Directions are integer degrees on the sampler's
 45° grid (θ azimuth from +x towards +y, φ polar angle from +z); a mirror pair is two limbs that
 name each other as `twin`. `from_json` checks everything that can be checked without a
-configuration: types, unknown keys, the tree, the limb-count limit and bilateral symmetry.
-No MuJoCo here.
+configuration: types, unknown keys, physically sane numbers (SIZE_RANGE, DENSITY_RANGE,
+GEAR_RANGE), the tree, the limb-count limit and bilateral symmetry. No MuJoCo here.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from darlei.errors import GenomeError
+from darlei.errors import GenomeError, one_line
 
 FORMAT = "darlei.unimal/1"
 """Value of the "format" key of every genome JSON file."""
@@ -26,6 +27,14 @@ SITES = ("torso", "mid", "end")
 """Where a limb hangs: the torso centre, or the midpoint or end point of its parent limb."""
 AXES = ("x", "y")
 """Hinge axes: the x or y axis of the limb's capsule frame (both perpendicular to the limb)."""
+SIZE_RANGE = (0.01, 10.0)
+"""Lengths and radii (m) a genome may hold: far outside, MuJoCo cannot compile or simulate it."""
+DENSITY_RANGE = (10.0, 1e5)
+"""Densities (kg/m^3) a genome may hold (the config's are 500-1000; osmium is 22,590)."""
+GEAR_RANGE = (0.0, 1e4)
+"""Motor gears a genome may hold: positive, at most this (the config's are 150-300)."""
+MAX_LIMB_ID = 10**6
+"""Largest limb id (and next_limb_id): a million mutations is more than any run makes."""
 _ID_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
@@ -172,10 +181,29 @@ class Genome:
 
     @classmethod
     def from_json(cls, text: str) -> Genome:
+        """Parse and check a genome; GenomeError (one line, naming the field) for anything else.
+
+        Python's JSON parser recurses once per nesting level and reads integers of any length,
+        so deep nesting and absurd numbers are refused here, before they reach it as a
+        RecursionError or a ValueError.
+        """
+        if isinstance(text, (bytes, bytearray)):
+            try:
+                text = text.decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise GenomeError(f"genome is not UTF-8 text: {e}") from None
+        if not isinstance(text, str):
+            raise GenomeError(f"genome must be JSON text, got {type(text).__name__}")
+        depth = _nesting(text)
+        if depth > MAX_NESTING:
+            raise GenomeError(f"genome JSON is nested {depth} levels deep; at most {MAX_NESTING} "
+                              "are accepted (a genome has 5)")
         try:
             data = json.loads(text)
-        except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as e:
+        except json.JSONDecodeError as e:
             raise GenomeError(f"genome is not valid JSON: {e}") from None
+        except (ValueError, RecursionError) as e:  # e.g. an integer of more than 4300 digits
+            raise GenomeError(f"genome JSON cannot be read: {one_line(e)}") from None
         return cls.from_dict(data)
 
     @classmethod
@@ -187,6 +215,32 @@ class Genome:
 
 
 # --- parsing ----------------------------------------------------------------------------------
+
+MAX_NESTING = 16
+"""Deepest bracket nesting accepted in genome JSON (a genome uses 5: genome, limbs, a limb, its
+joints, a joint's range)."""
+
+
+def _nesting(text: str) -> int:
+    """The deepest nesting of [ and { outside JSON strings (a linear scan, no recursion)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
 
 _GENOME_KEYS = {"format", "id", "parent_id", "mutation", "torso_radius", "torso_density",
                 "limb_radius", "limb_density", "next_limb_id", "limbs"}
@@ -206,18 +260,28 @@ def _keys(obj: Any, allowed: set[str], where: str) -> dict[str, Any]:
     return obj
 
 
-def _int(value: Any, where: str, low: int | None = None, high: int | None = None) -> int:
+def _show(value: Any) -> str:
+    """A value for an error message, cut short (a hostile file may hold huge ones)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _int(value: Any, where: str, low: int = 0, high: int = MAX_LIMB_ID) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise GenomeError(f"{where} must be an integer, got {value!r}")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise GenomeError(f"{where} = {value} is outside [{low}, {high}]")
+        raise GenomeError(f"{where} must be an integer, got {_show(value)}")
+    if not low <= value <= high:
+        raise GenomeError(f"{where} = {_show(value)} is outside [{low}, {high}]")
     return value
 
 
-def _pos(value: Any, where: str) -> float:
+def _pos(value: Any, where: str, bounds: tuple[float, float]) -> float:
+    """A finite number in (low, high] when low is 0, else in [low, high]."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 \
-            or value == float("inf"):
-        raise GenomeError(f"{where} must be a positive finite number, got {value!r}")
+            or (isinstance(value, float) and not math.isfinite(value)):
+        raise GenomeError(f"{where} must be a positive finite number, got {_show(value)}")
+    low, high = bounds
+    if value < low or value > high:
+        raise GenomeError(f"{where} = {_show(value)} is outside [{low:g}, {high:g}]")
     return float(value)
 
 
@@ -237,14 +301,14 @@ def _parse_hinge(obj: Any, where: str) -> Hinge:
     low, high = (_int(v, f"{where}.range", -180, 180) for v in rng)
     if low >= high:
         raise GenomeError(f"{where}.range [{low}, {high}] must have low < high")
-    return Hinge(obj["axis"], (low, high), _pos(obj["gear"], f"{where}.gear"))
+    return Hinge(obj["axis"], (low, high), _pos(obj["gear"], f"{where}.gear", GEAR_RANGE))
 
 
 def _parse_limb(obj: Any, where: str) -> Limb:
     obj = _keys(obj, _LIMB_KEYS, where)
-    limb_id = _int(obj["id"], f"{where}.id", 0)
-    parent = None if obj["parent"] is None else _int(obj["parent"], f"{where}.parent", 0)
-    twin = None if obj["twin"] is None else _int(obj["twin"], f"{where}.twin", 0)
+    limb_id = _int(obj["id"], f"{where}.id")
+    parent = None if obj["parent"] is None else _int(obj["parent"], f"{where}.parent")
+    twin = None if obj["twin"] is None else _int(obj["twin"], f"{where}.twin")
     site = obj["site"]
     if site not in SITES:
         raise GenomeError(f"{where}.site must be one of {', '.join(SITES)}, got {site!r}")
@@ -257,8 +321,8 @@ def _parse_limb(obj: Any, where: str) -> Limb:
     if [h.axis for h in hinges] not in (["x"], ["y"], ["x", "y"]):
         raise GenomeError(f"{where}.joints axes must be x, y or x then y")
     return Limb(limb_id, parent, site, _int(obj["theta"], f"{where}.theta", 0, 359),
-                _int(obj["phi"], f"{where}.phi", 90, 180), _pos(obj["length"], f"{where}.length"),
-                hinges, twin)
+                _int(obj["phi"], f"{where}.phi", 90, 180),
+                _pos(obj["length"], f"{where}.length", SIZE_RANGE), hinges, twin)
 
 
 def _parse(data: Any) -> Genome:
@@ -276,16 +340,16 @@ def _parse(data: Any) -> Genome:
         raise GenomeError(f"limb ids are not unique: {ids}")
     if ids != sorted(ids):
         raise GenomeError(f"limbs must be listed in increasing id order, got {ids}")
-    next_id = _int(data["next_limb_id"], "genome.next_limb_id", 0)
+    next_id = _int(data["next_limb_id"], "genome.next_limb_id")
     if ids and next_id <= ids[-1]:
         raise GenomeError(f"next_limb_id {next_id} must exceed every limb id (max {ids[-1]})")
     return Genome(
         id=check_id(data["id"]), parent_id=_opt_str(data["parent_id"], "genome.parent_id"),
         mutation=_opt_str(data["mutation"], "genome.mutation"),
-        torso_radius=_pos(data["torso_radius"], "genome.torso_radius"),
-        torso_density=_pos(data["torso_density"], "genome.torso_density"),
-        limb_radius=_pos(data["limb_radius"], "genome.limb_radius"),
-        limb_density=_pos(data["limb_density"], "genome.limb_density"),
+        torso_radius=_pos(data["torso_radius"], "genome.torso_radius", SIZE_RANGE),
+        torso_density=_pos(data["torso_density"], "genome.torso_density", DENSITY_RANGE),
+        limb_radius=_pos(data["limb_radius"], "genome.limb_radius", SIZE_RANGE),
+        limb_density=_pos(data["limb_density"], "genome.limb_density", DENSITY_RANGE),
         limbs=tuple(limbs), next_limb_id=next_id)
 
 

@@ -162,6 +162,18 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float
     return float(np.linalg.norm(p - (a + t * d)))
 
 
+def allowed_overlap(genome: Genome, a: int | None, b: int) -> bool:
+    """Twins hanging from the same site may overlap (they share a pivot region); nothing else.
+
+    The pairs of `overlapping_pairs` this accepts are the ones validation lets through and the
+    MJCF excludes from contact.
+    """
+    if a is None:
+        return False
+    la, lb = genome.limb(a), genome.limb(b)
+    return la.twin == b and la.parent == lb.parent
+
+
 def overlapping_pairs(genome: Genome) -> list[tuple[int | None, int]]:
     """Pairs of geoms (None = torso, else limb id) whose surfaces overlap in the zero pose.
 

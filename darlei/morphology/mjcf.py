@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 
 from darlei.config import MorphologyConfig
+from darlei.errors import GenomeError, one_line
 from darlei.morphology import geometry
 from darlei.morphology.genome import Genome
-from darlei.morphology.validate import allowed_overlap
 
 TIMESTEP = 0.005
 """The template's timestep (spec §10.1); the task overrides it with TaskConfig.timestep."""
@@ -128,18 +128,30 @@ def to_spec(genome: Genome, cfg: MorphologyConfig) -> mujoco.MjSpec:
             spec.add_sensor(name=f"{b}/{kind}", type=typ, objtype=mujoco.mjtObj.mjOBJ_SITE,
                             objname=f"{b}/foot")
     for a, b in geometry.overlapping_pairs(genome):
-        if allowed_overlap(genome, a, b):
+        if geometry.allowed_overlap(genome, a, b):
             spec.add_exclude(name=f"{body_name(a)}:{body_name(b)}", bodyname1=body_name(a),
                              bodyname2=body_name(b))
     return spec
 
 
+def _compile(genome: Genome, spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """Compile, turning MuJoCo's compiler error (ValueError, several lines) into a GenomeError.
+
+    The genome loader refuses absurd numbers, but a genome built in code (or a combination of
+    sane numbers MuJoCo still refuses) must fail as bad input too, not as a traceback.
+    """
+    try:
+        return spec.compile()
+    except ValueError as e:
+        raise GenomeError(f"genome {genome.id} does not compile in MuJoCo: {one_line(e)}") from None
+
+
 def to_model(genome: Genome, cfg: MorphologyConfig) -> mujoco.MjModel:
-    return to_spec(genome, cfg).compile()
+    return _compile(genome, to_spec(genome, cfg))
 
 
 def to_xml(genome: Genome, cfg: MorphologyConfig) -> str:
     """MJCF text; byte-identical for equal genomes (and the same config)."""
     spec = to_spec(genome, cfg)
-    spec.compile()
+    _compile(genome, spec)
     return spec.to_xml()

@@ -19,7 +19,7 @@ import numpy as np
 from darlei.config import MorphologyConfig
 from darlei.errors import GenomeError
 from darlei.morphology.genome import Genome, Hinge, Limb, mirrored_direction
-from darlei.morphology.validate import check_rules, validate
+from darlei.morphology.validate import check_config, check_rules, validate
 
 
 class MutationError(GenomeError):
@@ -205,6 +205,7 @@ def eligible_operators(genome: Genome, cfg: MorphologyConfig) -> list[str]:
 def mutate(genome: Genome, cfg: MorphologyConfig, rng: np.random.Generator,
            child_id: str) -> Genome:
     """One operator applied to `genome`; the child is valid, differs from it, and names it."""
+    check_config(cfg)
     ops = eligible_operators(genome, cfg)
     while ops:
         op = ops[int(rng.integers(len(ops)))]

@@ -19,7 +19,7 @@ from darlei.config import MorphologyConfig
 from darlei.errors import GenomeError
 from darlei.morphology.genome import Genome, canonical_form, check_id
 from darlei.morphology.mutate import OPERATORS, eligible_operators, grow_limb
-from darlei.morphology.validate import validate
+from darlei.morphology.validate import check_config, validate
 
 MAX_GROWTH_STEPS = 200
 """Operators applied at most while growing towards the target limb count."""
@@ -52,6 +52,7 @@ def grow_random(cfg: MorphologyConfig, rng: np.random.Generator, genome_id: str)
 def sample_genome(cfg: MorphologyConfig, rng: np.random.Generator, genome_id: str) -> Genome:
     """A random valid creature (rules and settle check pass); GenomeError if none after retries."""
     check_id(genome_id)
+    check_config(cfg)
     last: GenomeError | None = None
     for _ in range(MAX_RESTARTS):
         genome = grow_random(cfg, rng, genome_id)
@@ -81,6 +82,7 @@ def initial_pool(cfg: MorphologyConfig, size: int, seed: int, *, id_prefix: str 
     if size < 1:
         raise GenomeError(f"pool size must be at least 1, got {size}")
     check_id(candidate_id(id_prefix, 0), "id prefix")
+    check_config(cfg)
     total = max(cfg.candidate_factor, 1) * size
     groups: dict[str, list[int]] = {}
     candidates: dict[int, Genome] = {}

@@ -10,9 +10,18 @@ from __future__ import annotations
 import math
 
 from darlei.config import MorphologyConfig
-from darlei.errors import GenomeError
+from darlei.errors import ConfigError, GenomeError
 from darlei.morphology import geometry
-from darlei.morphology.genome import Genome, check_symmetry, check_tree
+from darlei.morphology.genome import (
+    DENSITY_RANGE,
+    GEAR_RANGE,
+    MAX_LIMBS,
+    SIZE_RANGE,
+    Genome,
+    check_symmetry,
+    check_tree,
+)
+from darlei.morphology.geometry import allowed_overlap
 
 COM_TOLERANCE = 1e-9
 """Largest |y| of the centre of mass (m) accepted as symmetric (Q2: no exact float equality)."""
@@ -22,12 +31,28 @@ def _name(limb_id: int | None) -> str:
     return "torso/0" if limb_id is None else f"limb/{limb_id}"
 
 
-def allowed_overlap(genome: Genome, a: int | None, b: int) -> bool:
-    """Twins hanging from the same site may overlap (they share a pivot region); nothing else."""
-    if a is None:
-        return False
-    la, lb = genome.limb(a), genome.limb(b)
-    return la.twin == b and la.parent == lb.parent
+def check_config(cfg: MorphologyConfig) -> None:
+    """ConfigError naming the first morphology field whose values a genome may not hold.
+
+    Sampling and mutation draw genome numbers from the config; a value outside the ranges the
+    genome loader accepts would make creatures that overflow the geometry or that no genome
+    file could load again, so it is refused once, by name, before anything is grown.
+    """
+    fields: list[tuple[str, tuple[float, ...], tuple[float, float]]] = [
+        ("torso_radius", (cfg.torso_radius,), SIZE_RANGE),
+        ("limb_radius", (cfg.limb_radius,), SIZE_RANGE),
+        ("limb_lengths", tuple(cfg.limb_lengths), SIZE_RANGE),
+        ("densities", tuple(cfg.densities), DENSITY_RANGE),
+        ("gears", tuple(cfg.gears), GEAR_RANGE),
+    ]
+    for name, values, (low, high) in fields:
+        for value in values:
+            if not (low <= value <= high and value > 0):
+                raise ConfigError(f"morphology.{name} value {value:g} is outside what a genome "
+                                  f"may hold, [{low:g}, {high:g}]")
+    if cfg.max_limbs > MAX_LIMBS:
+        raise ConfigError(f"morphology.max_limbs = {cfg.max_limbs} exceeds the genome's hard "
+                          f"limit of {MAX_LIMBS} limbs")
 
 
 def check_rules(genome: Genome, cfg: MorphologyConfig) -> None:

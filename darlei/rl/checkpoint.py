@@ -21,6 +21,8 @@ from darlei.rl.networks import ActorCritic
 FORMAT = "darlei-ppo-checkpoint"
 VERSION = 1
 _KEYS = ("format", "version", "model", "config", "obs_dim", "act_dim", "xml", "env_steps", "seed")
+MAX_DIM = 100_000
+"""Largest observation or action size a checkpoint may declare (a creature has under 100)."""
 
 
 def save_checkpoint(path: Path, net: ActorCritic, config: cfg.RunConfig, xml: str, *,
@@ -64,7 +66,35 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     missing = [k for k in _KEYS if k not in data]
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}")
+    _check_types(path, data)
     return data
+
+
+def _check_types(path: Path, data: dict[str, Any]) -> None:
+    """Every field of the right type and range, so a hand-edited or foreign-made checkpoint
+    fails here with the field's name instead of later inside torch or MuJoCo."""
+    def bad(key: str, want: str) -> CheckpointError:
+        shown = repr(data[key])
+        shown = shown if len(shown) <= 40 else shown[:37] + "..."
+        return CheckpointError(f"checkpoint {path}: {key} must be {want}, got {shown}")
+
+    for key, low in (("obs_dim", 1), ("act_dim", 1), ("env_steps", 0), ("seed", 0)):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise bad(key, f"an integer >= {low}")
+    if data["obs_dim"] > MAX_DIM or data["act_dim"] > MAX_DIM:
+        key = "obs_dim" if data["obs_dim"] > MAX_DIM else "act_dim"
+        raise bad(key, f"at most {MAX_DIM}")
+    if not isinstance(data["xml"], str):
+        raise bad("xml", "MJCF text")
+    if not isinstance(data["config"], dict):
+        raise bad("config", "a mapping (the run's config)")
+    model = data["model"]
+    if not isinstance(model, dict) or not all(
+            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in model.items()):
+        raise bad("model", "a mapping of parameter names to tensors")
+    if not isinstance(data.get("extra", {}), dict):
+        raise bad("extra", "a mapping")
 
 
 def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None = None,

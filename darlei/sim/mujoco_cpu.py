@@ -16,6 +16,7 @@ sensors (acceleration stage) lag one substep in both modes.
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import mujoco
@@ -23,9 +24,64 @@ import numpy as np
 import torch
 from mujoco import batch as mjbatch
 
+from darlei.errors import ConfigError
+
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STAGE_ACC = int(mujoco.mjtStage.mjSTAGE_ACC)
+
+
+def world_bytes(model: mujoco.MjModel, persistent: bool) -> int:
+    """Memory one world of a batch needs, roughly (bytes).
+
+    Every world keeps its state rows and the bound fields (qpos, qvel, ctrl, warm start,
+    sensordata, xpos/xquat, warnings). A persistent batch also keeps a whole MjData per world:
+    its buffer (`nbuffer`) and the part of its arena MuJoCo touches, which is far below the
+    arena's size (`narena`, 14.7 MB by default, allocated but mostly never used): about 181 kB
+    resident for a 6-body creature, under nbuffer + narena / 64.
+    """
+    n = model
+    rows = (mujoco.mj_stateSize(n, mujoco.mjtState.mjSTATE_INTEGRATION) + n.nq + 3 * n.nv + n.nu
+            + n.nsensordata + 7 * n.nbody)
+    per = 8 * rows + 8 * int(mujoco.mjtWarning.mjNWARNING) + 1
+    if persistent:
+        data = mujoco.MjData(n)
+        per += int(data.nbuffer) + int(n.narena) // 64
+    return per
+
+
+def available_memory() -> int | None:
+    """Bytes the machine can give a new allocation now: MemAvailable, else physical memory."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:,.1f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
+
+
+def check_memory(model: mujoco.MjModel, num_worlds: int, persistent: bool) -> None:
+    """ConfigError naming task.num_envs when the batch would not fit in the free memory: MuJoCo
+    would otherwise fail with std::bad_alloc, or the kernel kill the process, part way."""
+    have = available_memory()
+    if have is None:
+        return
+    per = world_bytes(model, persistent)
+    need = per * num_worlds
+    if need > have:
+        raise ConfigError(
+            f"task.num_envs: {num_worlds:,} simulated worlds need about {_gb(need)} of memory "
+            f"({per:,} bytes each) for the simulator alone, and this machine has {_gb(have)} "
+            "available: lower task.num_envs")
 
 
 def _tensor(array: np.ndarray) -> torch.Tensor:
@@ -48,6 +104,7 @@ class CpuPhysics:
         self.max_velocity = float(max_velocity)
         self.current_outputs = current_outputs
         self._stage = _STAGE_VEL if current_outputs else _STAGE_NONE
+        check_memory(model, num_worlds, persistent=current_outputs)
         self.batch = mjbatch.Batch(model, num_worlds, nthread, persistent=current_outputs)
         self.batch.reset()
         b = self.batch

@@ -37,6 +37,21 @@ class RunLayout:
         self.config = self.run_dir / "config.yaml"
         self.agents = self.run_dir / "agents"
 
+    def make(self) -> Path:
+        """Create the run directory (and its parents); RunError when the path, or a folder on
+        it, is an existing file: mkdir would raise FileExistsError or NotADirectoryError."""
+        for path in (self.run_dir, *self.run_dir.parents):
+            if path.exists() and not path.is_dir():
+                what = "the run directory" if path == self.run_dir else f"{path}, on the path,"
+                raise RunError(f"cannot make the run directory {self.run_dir}: {what} is an "
+                               "existing file, not a directory (choose another --run-dir)")
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError, PermissionError) as e:
+            raise RunError(f"cannot make the run directory {self.run_dir}: "
+                           f"{e.strerror or e}") from None
+        return self.run_dir
+
     def agent_dir(self, id: str) -> Path:
         """run_dir/agents/<id>: the agent's genome, MJCF, checkpoint, curve and TensorBoard logs."""
         if not id or "/" in id or id in (".", ".."):
@@ -59,11 +74,12 @@ class EngineLock:
     """
 
     def __init__(self, layout: RunLayout) -> None:
+        self.layout = layout
         self.path = layout.lock
         self._fd: int | None = None
 
     def acquire(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.layout.make()
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
