@@ -38,7 +38,7 @@ from darlei.config import MorphologyConfig, TaskConfig, preset
 from darlei.tasks.body import quadruped_xml
 
 DARLEI_MINUTES_PER_AGENT = 3.41
-"""DARLEI's reported training time per agent per worker on an RTX A6000 (spec/darlei.md)."""
+"""DARLEI's reported training time per agent per worker on an RTX A6000 (the paper)."""
 
 
 def unimal_xml(index: int) -> str:
@@ -131,14 +131,16 @@ def throughput(xml: str, worlds: int, device: str, seconds: float) -> dict[str, 
 
 
 def train_paper(xml: str, device: str, steps: int | None, dry_run: bool) -> dict:
-    from darlei.rl.api import train_creature
+    from darlei.rl.job import TrainJob
+    from darlei.rl.train import train
 
     cfg = preset("smoke" if dry_run else "paper")
     cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, backend="warp"))
     if steps is not None:
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, total_steps=steps))
     with tempfile.TemporaryDirectory() as out:
-        result = train_creature(xml, cfg, seed=0, out_dir=Path(out), device=device, progress=True)
+        result = train(TrainJob(config=cfg, seed=0, xml=xml, device=device, out_dir=out),
+                       progress=True)
     summary = result.summary()
     summary["minutes"] = result.wall_s / 60.0
     summary["darlei_minutes"] = DARLEI_MINUTES_PER_AGENT

@@ -7,6 +7,7 @@ completion order, artifacts), not fitness values.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -29,6 +30,7 @@ from darlei.evolution.status import summarize
 from darlei.morphology.genome import Genome
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
+from tests.results import train_result
 
 
 def tiny(seed: int = 0, *extra: str, population: int = 2, per_gen: int = 1, gens: int = 1,
@@ -109,7 +111,7 @@ def test_tiny_evolution_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture
 def test_refusals(tmp_path: Path) -> None:
     with EngineLock(RunLayout(tmp_path / "held")), pytest.raises(RunError, match="another engine"):
         evolve(tmp_path / "held", tiny())
-    with pytest.raises(RunError, match="no run to resume"):
+    with pytest.raises(RunError, match="no run in"):
         evolve(tmp_path / "empty", resume=True)
     with pytest.raises(RunError, match="cannot change evolution.population"):
         evolve(tmp_path / "x", tiny(), execution={"population": 3})
@@ -255,13 +257,13 @@ def test_child_making_rules_without_training(tmp_path: Path) -> None:
     from darlei.evolution.executors import LocalExecutor
 
     config = tiny(8, population=3, per_gen=2, gens=1)
-    result = {"fitness": 1.0, "wall_s": 1.0, "env_steps": 10}
+    result = train_result(fitness=1.0, wall_s=1.0, env_steps=10)
     with Store.create(tmp_path, config) as store:
         _insert_initial(store, config)
         a, b, c = (r.id for r in store.agents())
         engine = Engine(tmp_path, config, store, LocalExecutor(1))  # never submitted to
         store.mark_running(a, "cpu:0")
-        store.mark_done(a, result | {"fitness": 5.0})
+        store.mark_done(a, dataclasses.replace(result, fitness=5.0))
         assert engine._make_child() is None  # b and c have not finished
         store.mark_running(b, "cpu:0")
         store.mark_failed(b, "SimulationError: blew up")

@@ -7,6 +7,7 @@ raising and hanging workers can be tested in a fraction of a second each.
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import time
@@ -20,11 +21,16 @@ from darlei.evolution.executors import Job, LocalExecutor, Outcome, placements
 TARGET = f"{__name__}:job"
 
 
-def job(payload: dict[str, Any]) -> dict[str, Any]:
+def job(payload: dict[str, Any], device: str | None, report: Any) -> dict[str, Any]:
     """What each kind of payload asks the worker to do."""
     kind = payload["kind"]
+    if kind == "progress":
+        for k in range(1, 4):
+            report(k * 100, 300, 50.0)
+            time.sleep(0.6)
+        return {"pid": os.getpid()}
     if kind == "echo":
-        return {"pid": os.getpid(), "value": payload["value"], "device": payload.get("device"),
+        return {"pid": os.getpid(), "value": payload["value"], "device": device,
                 "omp": os.environ.get("OMP_WAIT_POLICY"),
                 "cuda": os.environ.get("CUDA_VISIBLE_DEVICES")}
     if kind == "sleep":
@@ -34,6 +40,8 @@ def job(payload: dict[str, Any]) -> dict[str, Any]:
         raise SimulationError("creature blew up in 90% of the worlds")
     if kind == "crash":
         raise ValueError("something broke")
+    if kind == "disk_full":
+        raise OSError(errno.ENOSPC, "No space left on device", "/x/checkpoint.pt")
     if kind == "suicide":
         os.kill(os.getpid(), signal.SIGKILL)
     raise AssertionError(kind)
@@ -122,3 +130,26 @@ def test_cancel_and_shutdown_stop_workers() -> None:
     time.sleep(0.2)
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
+
+
+def test_progress_reports_reach_the_engine_side() -> None:
+    with LocalExecutor(1, target=TARGET) as ex:
+        ex.submit(Job("a", {"kind": "progress"}))
+        seen = []
+        end = time.time() + 20
+        outs: list[Outcome] = []
+        while not outs and time.time() < end:
+            outs = ex.wait(0.5)
+            if "a" in ex.progress():
+                seen.append(ex.progress()["a"].env_steps)
+        assert outs and outs[0].ok
+        assert seen and seen == sorted(seen) and seen[-1] <= 300 and min(seen) >= 100
+        assert ex.progress() == {}  # a finished job has no progress left
+
+
+def test_a_full_disk_is_the_machines_fault_not_the_attempts() -> None:
+    with LocalExecutor(1, target=TARGET) as ex:
+        ex.submit(Job("a", {"kind": "disk_full"}))
+        (out,) = collect(ex, 1)
+        assert not out.ok and out.machine_errno == errno.ENOSPC
+        assert "writing /x/checkpoint.pt" in out.error

@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 
 from darlei import config as cfg
-from darlei.rl.api import torch_threads
 from darlei.rl.evaluate import evaluate
 from darlei.rl.runner import Runner
+from darlei.threads import torch_threads
 
 QUADRUPED = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
 STEPS = 500_000

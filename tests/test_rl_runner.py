@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from darlei import config as cfg
-from darlei.rl.api import TrainingInterrupted, train_on_task
 from darlei.rl.checkpoint import load_policy
 from darlei.rl.runner import Callback, Runner
+from darlei.rl.train import TrainingInterrupted, train_on_task
 from tests.fake_task import PointMassTask
 
 
@@ -88,8 +88,8 @@ def test_same_seed_same_parameters_other_seed_differs():
 
 def test_train_on_task_writes_outputs_and_round_trips(tmp_path):
     task = PointMassTask(num_envs=8, seed=0)
-    c = small_config()
-    result = train_on_task(task, c, 0, tmp_path, xml="<mujoco/>", total_steps=256)
+    c = small_config(**{"train.total_steps": 256})
+    result = train_on_task(task, c, 0, tmp_path, xml="<mujoco/>")
     assert (tmp_path / "checkpoint.pt").is_file() and (tmp_path / "tb").is_dir()
     curve = json.loads((tmp_path / "curve.json").read_text())
     summary = json.loads((tmp_path / "result.json").read_text())
@@ -123,7 +123,7 @@ class StopAfter(Callback):
 def test_ctrl_c_saves_a_usable_checkpoint(tmp_path):
     task = PointMassTask(num_envs=8, seed=0)
     with pytest.raises(TrainingInterrupted) as info:
-        train_on_task(task, small_config(), 0, tmp_path, total_steps=10_000,
+        train_on_task(task, small_config(**{"train.total_steps": 10_000}), 0, tmp_path,
                       callbacks=[StopAfter(2)])
     assert info.value.checkpoint == str(tmp_path / "checkpoint.pt")
     assert info.value.result.interrupted and info.value.result.env_steps == 128
@@ -137,8 +137,9 @@ def test_fake_task_learns():
     """A random policy earns ~0.5-1 reward per step on the strip; pushing along +x ~5."""
     task = PointMassTask(num_envs=64, seed=0)
     c = cfg.override(cfg.preset("smoke"), ["ppo.horizon=16", "ppo.minibatch_size=1024",
-                                          "train.fitness_window=2048"])
-    result = train_on_task(task, c, 0, None, total_steps=40_000)
+                                          "train.fitness_window=2048",
+                                          "train.total_steps=40000"])
+    result = train_on_task(task, c, 0, None)
     assert result.curve[0]["fitness"] < 2.0
     assert result.fitness > 3.5
 
@@ -158,3 +159,25 @@ def test_value_statistics_follow_values_and_returns_and_no_amp_on_cpu():
     # the value head is trained on normalized targets, stored values are in reward units
     v = torch.tensor([0.3])
     torch.testing.assert_close(runner.net.norm_value(runner.net.denorm_value(v)), v)
+
+
+class Desynchronised(PointMassTask):
+    """The fake task with the optional begin_training hook: it spreads the episode clocks."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.begun = 0
+
+    def begin_training(self):
+        self.begun += 1
+        self.steps = torch.randint(0, self.episode_length, (self.num_envs,), generator=self._gen)
+
+
+def test_training_calls_the_task_hook_once_after_the_first_reset():
+    task = Desynchronised(num_envs=8, seed=0, episode_length=50)
+    c = small_config()
+    runner = Runner(task, c.ppo, c.train, seed=0)
+    runner.train(64)
+    assert task.begun == 1
+    runner.train(128)  # continues where it stopped: no second reset, no second hook
+    assert task.begun == 1 and runner.env_steps == 128

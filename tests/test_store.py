@@ -14,11 +14,9 @@ from darlei.errors import RunError
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import SCHEMA_VERSION, Store
 from darlei.store.records import AgentRecord
+from tests.results import train_result
 
-RESULT = {"fitness": 1.5, "mean_return": 120.0, "mean_episode_length": 80.0,
-          "forward_speed": 0.4, "env_steps": 1000, "wall_s": 2.5, "env_steps_per_s": 400.0,
-          "sim_fraction": 0.5, "learn_fraction": 0.3, "other_fraction": 0.2,
-          "unstable_resets": 1, "curve": [], "checkpoint": None}
+RESULT = train_result()
 
 
 def pending(i: int, parent: str | None = None) -> AgentRecord:
@@ -67,7 +65,7 @@ def test_lifecycle_round_trip(store: Store, tmp_path: Path) -> None:
     store.mark_running("g0", "cpu:1")
     store.mark_pending("g0")  # lost with its worker
     store.mark_running("g0", "cpu:1")
-    assert store.mark_done("g0", RESULT | {"fitness": 2.0}, 220.0) == 1
+    assert store.mark_done("g0", train_result(fitness=2.0), 220.0) == 1
     store.mark_running("g2", "cpu:0")
     store.mark_failed("g2", "SimulationError: blew up\nwith a second line")
     done = store.agent("g1")
@@ -159,3 +157,14 @@ def test_agent_dir_rejects_paths(tmp_path: Path) -> None:
     for bad in ("", "..", "a/b"):
         with pytest.raises(RunError):
             layout.agent_dir(bad)
+
+
+def test_snapshot_reads_one_state_while_the_engine_writes(store: Store, tmp_path: Path) -> None:
+    store.add([pending(0), pending(1)])
+    with Store.open(tmp_path / "run", readonly=True) as reader:
+        with reader.snapshot():
+            assert reader.count() == 2
+            store.add([pending(2)])  # the engine commits meanwhile
+            assert reader.count() == 2 and len(reader.agents()) == 2
+            assert sum(reader.counts().values()) == 2
+        assert reader.count() == 3 and reader.counts()["pending"] == 3

@@ -43,7 +43,7 @@ def small(n: int = 4, **kw) -> TaskConfig:
 
 
 def unimal_xml() -> str:
-    mjcf = pytest.importorskip("darlei.morphology.mjcf", reason="engineer M's morphology missing")
+    from darlei.morphology import mjcf
     from darlei.morphology.sample import sample_genome
     from darlei.seeding import rng
 
@@ -164,3 +164,39 @@ def test_gymnasium_peer_matches_the_task():
         assert r_env == pytest.approx(r_task.item(), abs=1e-4)
         assert te_env == te_task.item() and tr_env == tr_task.item()
     env.close()
+
+
+def test_gymnasium_peer_matches_the_task_from_a_noisy_start_until_it_falls():
+    """Reset noise on, and a fall threshold high enough that the creature falls in a few
+    steps: both sides see the same noisy start, the same rewards, and end on the same step
+    with the death reward."""
+    pytest.importorskip("gymnasium")
+    from darlei.bench.gym_env import CreatureEnv
+
+    cfg = small(1, reset_joint_noise=0.3, reset_velocity_noise=0.5, termination_fraction=0.93)
+    task = LocomotionTask(quadruped_xml(), cfg, seed=3)
+    o_task = task.reset()
+    qpos, qvel = task._qpos[0].numpy().copy(), task._qvel[0].numpy().copy()
+    assert np.abs(qvel).max() > 0.01  # the start really is noisy
+    env = CreatureEnv(quadruped_xml(), cfg)
+    env.reset(seed=0)
+    env.set_state(qpos, qvel)
+    env._potential = env._potential_now()
+    np.testing.assert_allclose(env._obs()[0], o_task[0].numpy(), atol=1e-5)
+    gen = np.random.default_rng(1)
+    fell = False
+    for _ in range(200):
+        a = gen.uniform(-1, 1, 8).astype(np.float32)
+        o_env, r_env, te_env, tr_env, _ = env.step(a)
+        o_task, r_task, te_task, tr_task, info = task.step(torch.from_numpy(a)[None])
+        assert r_env == pytest.approx(r_task.item(), abs=1e-4)
+        assert (te_env, tr_env) == (bool(te_task.item()), bool(tr_task.item()))
+        if te_env:
+            assert r_env == cfg.death_cost
+            np.testing.assert_allclose(o_env, info["final_obs"][0].numpy(), atol=1e-4, rtol=1e-4)
+            fell = True
+            break
+        np.testing.assert_allclose(o_env, o_task[0].numpy(), atol=1e-4, rtol=1e-4)
+    assert fell
+    env.close()
+    task.close()

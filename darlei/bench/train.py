@@ -3,7 +3,9 @@
 Both trainers run in this one process, one after the other, on the same MJCF, task settings,
 seed, envs, horizon and env-step budget. Reported: env steps/s of each and their ratio (target
 >= 2x), fitness and forward speed over the same final window, our time split (simulation,
-network, other; target other < 10 %), and a deterministic evaluation of our final policy.
+network, other; target other < 10 %), a deterministic evaluation of our final policy, and the
+parts of a training measured alone (`darlei.bench.parts`): our throughput as a fraction of the
+limit they give (target >= 0.85).
 """
 
 from __future__ import annotations
@@ -17,10 +19,12 @@ from typing import Any
 import torch
 
 from darlei import config as cfg
+from darlei.bench.parts import measure_parts
 from darlei.errors import ConfigError
+from darlei.io import finite
 from darlei.rl.evaluate import evaluate
-from darlei.rl.result import finite
 from darlei.rl.runner import Runner
+from darlei.threads import torch_threads
 
 QUADRUPED = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
 
@@ -39,8 +43,8 @@ def bench_config(steps: int, envs: int, horizon: int, seed: int) -> cfg.RunConfi
 
 def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool) -> dict[str, Any]:
     """Train with our PPO; the TrainResult summary plus a deterministic evaluation."""
-    from darlei.rl.api import _result, torch_threads
     from darlei.rl.callbacks import ProgressBar
+    from darlei.rl.train import make_result
     from darlei.tasks.locomotion import LocomotionTask
 
     with torch_threads(config.train.torch_threads):
@@ -49,7 +53,7 @@ def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool) -> dict
         runner = Runner(task, config.ppo, config.train, seed, cbs)
         try:
             runner.train(config.train.total_steps)
-            result = _result(runner, task, None, False)
+            result = make_result(runner, task)
         finally:
             task.close()
         ev_task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=64), seed + 1)
@@ -73,7 +77,7 @@ def run_bench(steps: int, envs: int, horizon: int, seed: int, model: Path | None
         raise ConfigError(f"darlei bench train needs the bench extra ({e.name} is missing): "
                           "pip install 'darlei[bench]'") from None
     from darlei.bench.sb3_peer import probe_vec_env, train_sb3
-    from darlei.rl.api import load_model_file
+    from darlei.morphology.model_file import load_model_file
 
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ConfigError(f"--vec-env must be auto, dummy or subproc, got {vec_env!r}")
@@ -82,6 +86,9 @@ def run_bench(steps: int, envs: int, horizon: int, seed: int, model: Path | None
     name, xml = load_model_file(path, config.morphology)
     t0 = time.perf_counter()
     ours = run_ours(xml, config, seed, progress)
+    if progress:
+        print("the parts alone: simulation, inference, PPO update ...", flush=True)
+    parts = measure_parts(xml, config, seed)
     rates = {}
     if vec_env == "auto":
         rates = probe_vec_env(xml, config, seed)
@@ -93,11 +100,14 @@ def run_bench(steps: int, envs: int, horizon: int, seed: int, model: Path | None
     return finite({
         "benchmark": "train", "creature": name, "model_file": str(path),
         "env_steps": steps, "num_envs": envs, "horizon": horizon, "seed": seed,
-        "ours": ours, "sb3": peer, "sb3_vec_env_probe_steps_per_s": rates,
+        "ours": ours, "sb3": peer, "sb3_vec_env_probe_steps_per_s": rates, "parts": parts,
+        "fraction_of_limit": ours["env_steps_per_s"] / parts["limit_steps_per_s"],
         "steps_per_s_ratio": ours["env_steps_per_s"] / peer["env_steps_per_s"],
         "fitness_delta": ours["fitness"] - peer["fitness"],
         "speed_delta": ours["forward_speed"] - peer["forward_speed"],
-        "targets": {"steps_per_s_ratio_min": 2.0, "overhead_fraction_max": 0.10},
+        "targets": {"steps_per_s_ratio_min": 2.0, "overhead_fraction_max": 0.10,
+                    "fraction_of_limit_min": 0.85},
+        "meets_limit_target": ours["env_steps_per_s"] >= 0.85 * parts["limit_steps_per_s"],
         "meets_throughput_target": ours["env_steps_per_s"] >= 2.0 * peer["env_steps_per_s"],
         "meets_overhead_target": ours["other_fraction"] < 0.10,
         "meets_fitness_target": ours["fitness"] >= peer["fitness"],
@@ -129,6 +139,13 @@ def print_report(report: dict[str, Any]) -> None:
                   f"{p['forward_speed']:.3f}", _num(p['mean_return'], 1), f"{p['sim_fraction']:.0%}")
     console = Console()
     console.print(table)
+    parts = report["parts"]
+    console.print(f"the parts alone (µs per env step): simulation "
+                  f"{parts['sim_s_per_step'] * 1e6:.1f}, inference "
+                  f"{parts['inference_s_per_step'] * 1e6:.1f}, PPO update "
+                  f"{parts['update_s_per_step'] * 1e6:.1f}: limit "
+                  f"{parts['limit_steps_per_s']:,.0f} env steps/s; ours "
+                  f"{report['fraction_of_limit']:.0%} of it (target >= 85 %)")
     console.print(f"throughput ratio {report['steps_per_s_ratio']:.2f}x (target >= 2); our "
                   f"overhead {o['other_fraction']:.1%} (target < 10 %); learn "
                   f"{o['learn_fraction']:.0%}")

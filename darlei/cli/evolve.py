@@ -3,31 +3,114 @@
 from __future__ import annotations
 
 import json
-import math
+import os
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from darlei.cli.common import BACKEND_HELP, CONFIG_HELP, PRESET_HELP, SET_HELP, build_config
+from darlei import config as cfg
+from darlei.cli.common import (
+    BACKEND_HELP,
+    CONFIG_HELP,
+    PRESET_HELP,
+    SET_HELP,
+    build_config,
+    parse_ints,
+)
 from darlei.errors import ConfigError
+from darlei.formatting import number
 
 
 def parse_gpus(text: str | None) -> tuple[int, ...] | None:
     """'0,1' -> (0, 1); '' -> () (CPU); None -> None (not given)."""
     if text is None:
         return None
-    try:
-        gpus = tuple(int(p) for p in text.replace(" ", "").split(",") if p)
-    except ValueError:
-        raise ConfigError(f"--gpus {text!r} must be comma-separated GPU indices, e.g. 0,1") from None
-    if any(g < 0 for g in gpus) or len(set(gpus)) != len(gpus):
-        raise ConfigError(f"--gpus {text!r} must list distinct non-negative GPU indices")
-    return gpus
+    return parse_ints(text, "--gpus", low=0, distinct=True, non_empty=False)
 
 
-def _fmt(x: float | None, digits: int = 3) -> str:
-    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+def resume_conflict(stored: cfg.RunConfig, given: cfg.RunConfig,
+                    ignore: Collection[str] = ()) -> str | None:
+    """Why `given` (built from a --resume command line) cannot resume `stored`, or None.
+
+    The first field that differs, `ignore` (the execution fields) aside, is named with the
+    stored and the given value.
+    """
+    diff = cfg.first_difference(stored, given, ignore)
+    if diff is None:
+        return None
+    path, was, now = diff
+    return f"--resume: {path} is {cfg.show(was)} in the stored run, {cfg.show(now)} given"
+
+
+def named_paths(sets: list[str] | None, config_file: Path | None,
+                options: dict[str, object]) -> set[str]:
+    """The dotted config paths a command line names: --set keys, the file's keys, and the
+    dedicated options given (`options` maps paths, dots as '__', to values or None)."""
+    paths = {cfg.parse_assignment(s)[0] for s in sets or []}
+    paths |= {k.replace("__", ".") for k, v in options.items() if v is not None}
+
+    def walk(data: dict[Any, Any], prefix: str) -> None:
+        for key, value in data.items():
+            paths.add(f"{prefix}{key}")
+            if isinstance(value, dict):
+                walk(value, f"{prefix}{key}.")
+
+    if config_file is not None:
+        walk(cfg.load_yaml_dict(config_file), "")
+    return paths
+
+
+def _check_gpus(gpus: tuple[int, ...]) -> None:
+    """GPU placement needs CUDA here: refuse now rather than fail every agent in its worker."""
+    if not gpus:
+        return
+    import torch
+
+    if not torch.cuda.is_available():
+        raise ConfigError(f"evolution.gpus is {cfg.show(gpus)} but torch sees no CUDA GPU here "
+                          "(run on the CPU: --gpus '')")
+    count = torch.cuda.device_count()
+    if "CUDA_VISIBLE_DEVICES" not in os.environ and max(gpus) >= count:
+        raise ConfigError(f"evolution.gpus is {cfg.show(gpus)} but this machine has {count} "
+                          f"GPU{'s' if count != 1 else ''} (indices 0 to {count - 1})")
+
+
+EXECUTORS = ("local", "ray")
+"""The values of `darlei evolve --executor`."""
+
+
+def pick_executor(executor: str, ray_address: str | None, gpus: str | None,
+                  workers_named: bool) -> Callable[[cfg.RunConfig], Any]:
+    """The `make_executor` of `evolve` for the command line's --executor and --ray-address.
+
+    With Ray, `--workers` (or evolution.workers named by --set or a config file) caps the slots;
+    not named, the cluster's size decides. Ray places GPU trainings itself, so --gpus (local
+    GPU indices) does not apply; --workers-per-gpu does.
+    """
+    import importlib.util
+
+    from darlei.evolution.engine import local_executor
+
+    if executor not in EXECUTORS:
+        raise ConfigError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if executor == "local":
+        if ray_address is not None:
+            raise ConfigError("--ray-address needs --executor ray")
+        return local_executor
+    if gpus is not None:
+        raise ConfigError("--gpus picks GPUs of this machine; with --executor ray, Ray places "
+                          "trainings on the cluster's GPUs (give --workers-per-gpu only)")
+    if importlib.util.find_spec("ray") is None:
+        raise ConfigError("--executor ray needs Ray: pip install 'darlei[ray]'")
+    from darlei.evolution.ray_executor import ray_executor
+
+    def make(config: cfg.RunConfig) -> Any:
+        cap = config.evolution.workers if workers_named else None
+        return ray_executor(config, address=ray_address, workers=cap)
+
+    return make
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -35,41 +118,67 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     def evolve_cmd(
         run_dir: Annotated[Path, typer.Option("--run-dir", "-o", help="Run directory (created).")],
         preset: Annotated[str | None, typer.Option(
-            "--preset", "-p", help=PRESET_HELP + " Default: demo.")] = None,
+            "--preset", "-p", help=PRESET_HELP)] = None,
         config: Annotated[Path | None, typer.Option("--config", "-c", help=CONFIG_HELP)] = None,
         set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
         workers: Annotated[int | None, typer.Option(
             "--workers", "-w", help="Concurrent trainings (evolution.workers).")] = None,
         seed: Annotated[int | None, typer.Option("--seed", help="Run seed (seed).")] = None,
         resume: Annotated[bool, typer.Option(
-            "--resume", help="Finish the run already in --run-dir (its stored config).")] = False,
+            "--resume", help="Finish the run already in --run-dir with its stored config; the "
+            "other options may repeat the run's own values, and may change only evolution."
+            "workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
         gpus: Annotated[str | None, typer.Option(
             "--gpus", help="GPUs to place workers on, e.g. 0,1 (evolution.gpus).")] = None,
         workers_per_gpu: Annotated[int | None, typer.Option(
             "--workers-per-gpu", help="Workers per GPU (evolution.workers_per_gpu).")] = None,
         backend: Annotated[str | None, typer.Option("--backend", help=BACKEND_HELP)] = None,
+        executor: Annotated[str, typer.Option(
+            "--executor", help="Where trainings run: local (worker processes here) or ray (a "
+            "Ray cluster; see docs/cluster.md).")] = "local",
+        ray_address: Annotated[str | None, typer.Option(
+            "--ray-address", help="Ray cluster to join, e.g. HEAD:6379 or auto (--executor "
+            "ray; default: start a local Ray instance).")] = None,
         json_: Annotated[bool, typer.Option(
             "--json", help="No live display; print the final summary as JSON.")] = False,
     ) -> None:
         """Evolve a population: tournaments over an aging window, each child trained by PPO."""
-        from darlei.evolution.engine import evolve
+        from darlei.evolution.engine import EXECUTION_FIELDS, evolve
         from darlei.evolution.status import summarize
+        from darlei.store.db import Store
 
-        execution: dict[str, Any] = {"workers": workers, "gpus": parse_gpus(gpus),
-                                     "workers_per_gpu": workers_per_gpu}
-        if resume:
-            if (preset is not None or config is not None or set_ or seed is not None
-                    or backend is not None):
-                raise ConfigError("a resumed run keeps its stored config: only --workers, --gpus "
-                                  "and --workers-per-gpu may be given with --resume")
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ConfigError(f"--run-dir {run_dir} is a file, not a directory")
+        options: dict[str, object] = {
+            "seed": seed, "task__backend": backend, "evolution__workers": workers,
+            "evolution__gpus": parse_gpus(gpus), "evolution__workers_per_gpu": workers_per_gpu}
+        execution: dict[str, Any] = {}
+        if resume:  # every check before the engine touches the run
+            with Store.open(run_dir, readonly=True) as store:
+                stored = store.config()
+            base = stored if preset is None and config is None else None
+            given = build_config(preset, config, set_, base=base, **options)
+            conflict = resume_conflict(stored, given,
+                                       {f"evolution.{n}" for n in EXECUTION_FIELDS})
+            if conflict is not None:
+                raise ConfigError(conflict)
+            named = named_paths(set_, config, options)
+            execution = {n: getattr(given.evolution, n) for n in EXECUTION_FIELDS
+                         if f"evolution.{n}" in named or "evolution" in named}
+            if executor == "local":
+                _check_gpus(execution.get("gpus", stored.evolution.gpus))
             run_config = None
         else:
-            run_config = build_config(preset or "demo", config, set_, seed=seed,
-                                      task__backend=backend)
+            run_config = build_config(preset, config, set_, **options)
+            if executor == "local":
+                _check_gpus(run_config.evolution.gpus)
+        make_executor = pick_executor(executor, ray_address, gpus,
+                                      "evolution.workers" in named_paths(set_, config, options))
         if json_:
-            evolve(run_dir, run_config, resume=resume, execution=execution)
+            evolve(run_dir, run_config, resume=resume, execution=execution,
+                   make_executor=make_executor)
         else:
-            _evolve_live(run_dir, run_config, resume, execution)
+            _evolve_live(run_dir, run_config, resume, execution, make_executor)
         summary = summarize(run_dir)
         if json_:
             typer.echo(json.dumps(summary))
@@ -92,26 +201,24 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             _print_summary(summary)
 
 
-def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[str, Any]) -> None:
-    """Run the engine under a rich progress bar, printing each finished agent above it."""
+def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[str, Any],
+                 make_executor: Callable[[cfg.RunConfig], Any] | None = None) -> None:
+    """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
+    each finished agent printed above it. Without a terminal (a log file) the same events are
+    plain lines, with a progress line once a minute."""
     from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from darlei.evolution.engine import Snapshot, evolve
+    from darlei.evolution.engine import Snapshot, evolve, local_executor
+    from darlei.formatting import duration
 
     console = Console(stderr=True)
-    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+    live = console.is_terminal
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
-                        TextColumn("ETA"), TimeRemainingColumn(), console=console)
-    task = progress.add_task("agents", total=None, info="")
-    last = {"event": ""}
+                        TextColumn("ETA {task.fields[eta]}"), console=console, disable=not live)
+    task = progress.add_task("env steps", total=None, info="", eta="-")
+    last = {"event": "", "line": 0.0}
 
     def on_start(config: Any) -> None:
         ev = config.evolution
@@ -119,24 +226,33 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
                       f"T={ev.tournaments_per_generation} generations={ev.generations} "
                       f"workers={len(ev.gpus) * ev.workers_per_gpu if ev.gpus else ev.workers}"
                       f" seed={config.seed} steps/agent={config.train.total_steps:,}")
+        progress.start()  # only now: an error before this is one line, with no bar above it
 
     def on_progress(s: Snapshot) -> None:
         if s.event and s.event != last["event"] and " started on " not in s.event:
             progress.console.print(f"  {s.event}")
         last["event"] = s.event
-        best = f"best {_fmt(s.best_fitness)} ({s.best_id})" if s.best_id else "best -"
-        progress.update(task, total=s.total, completed=s.finished,
-                        info=f"gen {s.generation}  running {s.running}  failed {s.failed}  {best}")
+        best = f"best {number(s.best_fitness)} ({s.best_id})" if s.best_id else "best -"
+        rate = f"{s.steps_per_s:,.0f} steps/s" if s.steps_per_s else "- steps/s"
+        progress.update(task, total=s.steps_total, completed=s.steps_done, eta=duration(s.eta_s),
+                        info=f"agents {s.finished}/{s.total}  gen {s.generation}  running "
+                             f"{s.running}  failed {s.failed}  {rate}  {best}")
+        first = not last["line"] and s.steps_per_s is not None  # as soon as it is measured
+        if not live and (first or s.elapsed_s - last["line"] >= 60.0):
+            last["line"] = max(s.elapsed_s, 1e-9)
+            console.print(f"  progress: {s.progress_line()}; {best}")
 
-    with progress:
-        try:
-            evolve(run_dir, run_config, resume=resume, execution=execution,
-                   on_progress=on_progress, on_start=on_start)
-        except KeyboardInterrupt:
-            progress.stop()
-            console.print(f"darlei: interrupted; finish the run with "
-                          f"`darlei evolve --resume --run-dir {run_dir}`")
-            raise typer.Exit(130) from None
+    try:
+        evolve(run_dir, run_config, resume=resume, execution=execution,
+               make_executor=make_executor or local_executor,
+               on_progress=on_progress, on_start=on_start)
+    except KeyboardInterrupt:
+        progress.stop()
+        console.print(f"darlei: interrupted; finish the run with "
+                      f"`darlei evolve --resume --run-dir {run_dir}`")
+        raise typer.Exit(130) from None
+    finally:
+        progress.stop()
 
 
 def _print_summary(s: dict[str, Any]) -> None:
@@ -160,15 +276,15 @@ def _print_summary(s: dict[str, Any]) -> None:
         gens.add_column(col, justify="right")
     for g in s["per_generation"]:
         gens.add_row(str(g["generation"]), str(g["agents"]), str(g["done"]), str(g["failed"]),
-                     _fmt(g["best_fitness"]))
+                     number(g["best_fitness"]))
     console.print(gens)
     if s["best"]:
         best = Table(title="best agents")
         for col in ("id", "fitness", "speed m/s", "return", "gen", "lineage (to the ancestor)"):
             best.add_column(col)
         for b in s["best"]:
-            best.add_row(b["id"], _fmt(b["fitness"]), _fmt(b["forward_speed"]),
-                         _fmt(b["mean_return"], 1), str(b["generation"]),
+            best.add_row(b["id"], number(b["fitness"]), number(b["forward_speed"]),
+                         number(b["mean_return"], 1), str(b["generation"]),
                          " <- ".join(b["lineage"]))
         console.print(best)
     for f in s["failures"][:10]:

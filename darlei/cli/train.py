@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -17,13 +16,10 @@ from darlei.cli.common import (
     SetOption,
     build_config,
 )
+from darlei.formatting import number
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
                             "(default: train.device of the config).")
-
-
-def _fmt(x: float | None, digits: int = 3) -> str:
-    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -45,15 +41,18 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         backend: str | None = BackendOption,
     ) -> None:
         """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
-        from darlei.rl.api import TrainingInterrupted, load_model_file, train_creature
+        from darlei.morphology.model_file import load_model_file
+        from darlei.rl.job import TrainJob
+        from darlei.rl.train import TrainingInterrupted, train
 
         run = build_config(preset, config, set_, train__total_steps=steps,
                            task__num_envs=num_envs, seed=seed, train__device=device,
                            task__backend=backend)
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
+        job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir))
         try:
-            result = train_creature(xml, run, run.seed, out_dir, progress=True)
+            result = train(job, progress=True)
         except TrainingInterrupted as e:
             typer.echo(f"darlei: training interrupted after {e.result.env_steps} env steps; "
                        f"checkpoint saved to {e.checkpoint}", err=True)
@@ -61,9 +60,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if json_:
             typer.echo(json.dumps(result.summary()))
             return
-        typer.echo(f"{name}: fitness {_fmt(result.fitness)}  return {_fmt(result.mean_return, 1)}"
-                   f"  episode length {_fmt(result.mean_episode_length, 1)}  "
-                   f"speed {_fmt(result.forward_speed)} m/s")
+        typer.echo(f"{name}: fitness {number(result.fitness)}  return {number(result.mean_return, 1)}"
+                   f"  episode length {number(result.mean_episode_length, 1)}  "
+                   f"speed {number(result.forward_speed)} m/s")
         typer.echo(f"{result.env_steps} env steps in {result.wall_s:.1f} s "
                    f"({result.env_steps_per_s:,.0f}/s; sim {result.sim_fraction:.0%}, learn "
                    f"{result.learn_fraction:.0%}, other {result.other_fraction:.0%}); "
@@ -79,8 +78,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Run a checkpoint's deterministic policy; print mean return, length and speed."""
         from darlei.errors import CheckpointError
-        from darlei.rl.api import resolve_device
         from darlei.rl.checkpoint import load_policy
+        from darlei.rl.device import resolve_device
         from darlei.rl.evaluate import evaluate
 
         dev = resolve_device(device)

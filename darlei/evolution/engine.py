@@ -6,20 +6,26 @@ its store. The loop:
 1. Phase 1: the initial population (P unique genomes from candidate_factor x P candidates) is
    inserted as pending agents of generation 0 and trained by the W slots.
 2. Phase 2 starts once every initial agent is done or failed (a failed one no longer blocks the
-   run, unlike upstream, spec/darlei.md §5.6). Whenever a slot is free and fewer than
+   run; upstream DARLEI waited for it forever). Whenever a slot is free and fewer than
    P + T x generations agents exist, the engine computes G from the finished agents, draws a
    tournament from the aging window, mutates the winner and submits the child (generation G+1).
 3. The run ends when every agent created is done or failed: children still training when the
-   last one is made are waited for, not killed (upstream lost them, §5.4).
+   last one is made are waited for, not killed (upstream lost them).
 
 Every draw of child number k (its creation index) comes from `rng(seed, "tournament", k)` and
-`rng(seed, "mutation", k)`, never from a per-worker seed (upstream's §5.5 duplicates), and each
-agent trains with `derive_seed(seed, "train", id)`. With one worker, decisions depend only on
-the seed, so a run killed and resumed makes the same children as one left alone.
+`rng(seed, "mutation", k)`, never from a per-worker seed (upstream's per-worker seeds made
+duplicate children), and each agent trains with `derive_seed(seed, "train", id)`. With one
+worker, decisions depend only on the seed, so a run killed and resumed makes the same children
+as one left alone.
+
+Attempts are counted by what happened to them: a training lost because the engine died or was
+interrupted is re-queued on resume as a lost attempt and spends no retry; only a crash, a dead
+worker or a timeout under a live engine is a failed attempt that spends one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -30,10 +36,18 @@ from darlei import config as cfg
 from darlei.errors import GenomeError, RunError
 from darlei.evolution import selection
 from darlei.evolution.executors import Executor, Handle, Job, LocalExecutor, Outcome
+from darlei.evolution.worker import JobProgress
+from darlei.formatting import duration
+from darlei.io import write_atomic
+from darlei.rl.job import TrainJob
+from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed, rng
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
+
+SLOW_RUN_S = 86_400.0
+"""An estimate longer than this (a day) is worth a warning with the ways to go faster."""
 
 MAX_DRAWS = 100
 """Tournaments drawn for one child before the run gives up (every winner failed to mutate)."""
@@ -61,10 +75,39 @@ class Snapshot:
     """Seconds since this engine started."""
     event: str = ""
     """The last thing that happened, one line."""
+    steps_per_agent: int = 0
+    """Env steps each agent trains for."""
+    in_flight: tuple[tuple[str, int], ...] = ()
+    """(agent id, env steps done) of every running training that reported progress."""
+    steps_per_s: float | None = None
+    """Env steps per second of all running trainings together (None before any report)."""
 
     @property
     def finished(self) -> int:
         return self.done + self.failed
+
+    @property
+    def steps_total(self) -> int:
+        """Env steps of the whole run."""
+        return self.total * self.steps_per_agent
+
+    @property
+    def steps_done(self) -> int:
+        """Env steps behind us: finished agents (failed ones count as settled) and in flight."""
+        return self.finished * self.steps_per_agent + sum(s for _, s in self.in_flight)
+
+    @property
+    def eta_s(self) -> float | None:
+        """Seconds left at the measured throughput (None before it is measured)."""
+        if not self.steps_per_s:
+            return None
+        return max(0.0, self.steps_total - self.steps_done) / self.steps_per_s
+
+    def progress_line(self) -> str:
+        """'12/25 agents, 3.4M/25.0M env steps, 24.1k steps/s, ETA 14.2 min'."""
+        rate = f"{self.steps_per_s / 1e3:.1f}k steps/s" if self.steps_per_s else "- steps/s"
+        return (f"{self.finished}/{self.total} agents, {self.steps_done / 1e6:.1f}M/"
+                f"{self.steps_total / 1e6:.1f}M env steps, {rate}, ETA {duration(self.eta_s)}")
 
 
 ProgressFn = Callable[[Snapshot], None]
@@ -106,22 +149,24 @@ class Engine:
         self.in_flight: dict[str, Handle] = {}
         self.started = time.time()
         self.event = ""
+        self.warned_slow = False
+        self._slots_seen = -1
         ev = config.evolution
         self.total = selection.total_agents(ev)
-        threads = executor.threads_per_worker if isinstance(executor, LocalExecutor) else 0
+        threads = executor.threads_per_worker
         train_cfg = config
         if threads and config.train.torch_threads == 0:
             train_cfg = cfg.set_path(train_cfg, "train.torch_threads", threads)
         if threads and config.task.nthread == 0:
             train_cfg = cfg.set_path(train_cfg, "task.nthread", threads)
-        self._job_config = cfg.to_dict(train_cfg)
+        self._job_config = train_cfg
 
     # -- the loop -----------------------------------------------------------------------------
 
     def run(self, resumed: bool = False) -> Snapshot:
         lost = self.store.agents("running")
-        for r in lost:  # their trainings died with the last engine
-            self.store.mark_pending(r.id)
+        for r in lost:  # their trainings died with the last engine: lost, not failed
+            self.store.mark_pending(r.id, lost=True)
         self._emit(f"resumed ({len(lost)} lost trainings re-queued)" if resumed else "started")
         while True:
             while self.executor.free_slots() > 0:
@@ -135,7 +180,7 @@ class Engine:
                 continue
             for outcome in self.executor.wait(1.0):
                 self._record(outcome)
-            self._emit()
+            self._warn_if_slow(self._emit())
         return self._emit("finished")
 
     def _next_pending(self) -> AgentRecord | None:
@@ -148,8 +193,8 @@ class Engine:
         gfile = self.layout.genome_file(rec.id)
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
-        job = Job(rec.id, {"genome_json": rec.genome_json, "config": self._job_config,
-                           "seed": derive_seed(seed, "train", rec.id), "agent_dir": str(adir)})
+        job = Job(rec.id, TrainJob(config=self._job_config, seed=derive_seed(seed, "train", rec.id),
+                                   genome_json=rec.genome_json, name=rec.id, out_dir=str(adir)))
         handle = self.executor.submit(job)
         self.store.mark_running(rec.id, handle.worker, handle.started_at)
         self.in_flight[rec.id] = handle
@@ -157,23 +202,47 @@ class Engine:
 
     def _record(self, o: Outcome) -> None:
         self.in_flight.pop(o.agent_id, None)
-        rec = self.store.agent(o.agent_id)
         if o.ok:
-            assert o.result is not None
-            fitness = o.result.get("fitness")
-            if fitness is None or not math.isfinite(float(fitness)):
+            result: TrainResult = o.result
+            if o.artifacts:
+                result = self._write_artifacts(o.agent_id, result, o.artifacts)
+            if not math.isfinite(result.fitness):
                 self.store.mark_failed(o.agent_id, "training gave no finite fitness", o.finished_at)
                 self.event = f"{o.agent_id} failed: no finite fitness"
                 return
-            self.store.mark_done(o.agent_id, o.result, o.finished_at)
-            self.event = f"{o.agent_id} done: fitness {float(fitness):.4g}"
-        elif o.retry and rec.attempts <= self.config.evolution.max_retries:
-            self.store.mark_pending(o.agent_id)
-            self.event = f"{o.agent_id} retried (attempt {rec.attempts} lost: {o.error})"
-        else:
-            tries = f" after {rec.attempts} attempts" if o.retry else ""
-            self.store.mark_failed(o.agent_id, f"{o.error}{tries}", o.finished_at)
+            self.store.mark_done(o.agent_id, result, o.finished_at)
+            self.event = f"{o.agent_id} done: fitness {result.fitness:.4g}"
+            return
+        if o.machine_errno:  # not the creature's fault nor the attempt's: stop, resume later
+            self.store.mark_pending(o.agent_id, lost=True)
+            raise OSError(o.machine_errno, f"{o.error} (training {o.agent_id} on {o.worker})")
+        if not o.retry:
+            self.store.mark_failed(o.agent_id, o.error or "unknown failure", o.finished_at)
             self.event = f"{o.agent_id} failed: {o.error}"
+            return
+        rec = self.store.mark_pending(o.agent_id, failed=True)
+        if rec.failed_attempts <= self.config.evolution.max_retries:
+            self.event = f"{o.agent_id} retried (failed attempt {rec.failed_attempts}: {o.error})"
+        else:
+            self.store.mark_failed(o.agent_id, f"{o.error} after {rec.failed_attempts} failed "
+                                   "attempts", o.finished_at)
+            self.event = f"{o.agent_id} failed: {o.error}"
+
+    def _write_artifacts(self, agent_id: str, result: TrainResult,
+                         files: dict[str, bytes]) -> TrainResult:
+        """Write a remote training's files into the agent's folder (the engine is the only
+        writer of the run directory); the result then names the local checkpoint."""
+        adir = self.layout.agent_dir(agent_id)
+        for rel, data in files.items():
+            path = (adir / rel).resolve()
+            if adir.resolve() not in path.parents:
+                raise RunError(f"a training of {agent_id} returned a file outside its folder: "
+                               f"{rel!r}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(path, lambda tmp, data=data: tmp.write_bytes(data))
+        checkpoint = adir / "checkpoint.pt"
+        return dataclasses.replace(
+            result, checkpoint=str(checkpoint) if checkpoint.is_file() else None)
 
     # -- children -----------------------------------------------------------------------------
 
@@ -182,7 +251,7 @@ class Engine:
         from darlei.morphology.genome import Genome
         from darlei.morphology.mutate import MutationError, mutate
 
-        index = self.store.count()
+        index = self.store.next_created()
         if index >= self.total:
             return None
         records = self.store.agents()
@@ -222,18 +291,34 @@ class Engine:
     def _emit(self, event: str | None = None) -> Snapshot:
         if event is not None:
             self.event = event
-        snap = snapshot(self.store, self.config, self.started, self.event)
+        if self.executor.slots != self._slots_seen:  # a cluster grows and shrinks
+            self._slots_seen = self.executor.slots
+            self.store.set_live(slots=self._slots_seen)
+        snap = snapshot(self.store, self.config, self.started, self.event,
+                        self.executor.progress())
         if self.on_progress is not None:
             self.on_progress(snap)
         return snap
 
+    def _warn_if_slow(self, snap: Snapshot) -> None:
+        """Once, when the measured estimate runs past a day: say so, and how to go faster."""
+        if self.warned_slow or snap.eta_s is None or time.time() - self.started < 30:
+            return
+        self.warned_slow = True
+        if snap.eta_s > SLOW_RUN_S:
+            self._emit(f"warning: at the measured {snap.steps_per_s:,.0f} env steps/s this run "
+                       f"needs about {duration(snap.eta_s)} more; to go faster train on GPUs "
+                       "(--gpus 0,1 --workers-per-gpu K, --backend warp), add workers, or "
+                       "lower train.total_steps / the population")
 
-def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "") -> Snapshot:
-    """Where the run in `store` stands now."""
-    records = store.agents()
-    counts = {s: 0 for s in ("pending", "running", "done", "failed")}
-    for r in records:
-        counts[r.status] += 1
+
+def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "",
+             progress: dict[str, JobProgress] | None = None) -> Snapshot:
+    """Where the run in `store` stands now (`progress`: the executor's running jobs)."""
+    with store.snapshot():
+        records, counts = store.agents(), store.counts()
+    progress = progress or {}
+    rates = [p.steps_per_s for p in progress.values() if p.steps_per_s > 0]
     ev = config.evolution
     g, _ = selection.window(records, ev.population, ev.tournaments_per_generation)
     done = [r for r in records if r.status == "done" and r.fitness is not None]
@@ -243,7 +328,10 @@ def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "
                     pending=counts["pending"], generation=g,
                     best_id=best.id if best else None,
                     best_fitness=best.fitness if best else None,
-                    elapsed_s=time.time() - started, event=event)
+                    elapsed_s=time.time() - started, event=event,
+                    steps_per_agent=config.train.total_steps,
+                    in_flight=tuple((a, p.env_steps) for a, p in sorted(progress.items())),
+                    steps_per_s=sum(rates) if rates else None)
 
 
 def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool = False,
@@ -258,25 +346,25 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
     run, or if a resumed one has none. `on_start` sees the effective config once it is known.
     """
     run_dir = Path(run_dir)
-    layout = RunLayout(run_dir)
-    if not resume and layout.db.exists():
-        raise RunError(f"{run_dir} already holds a run (resume it with --resume)")
-    if resume and not layout.db.exists():
-        raise RunError(f"no run to resume in {run_dir} (missing {layout.db.name})")
+    layout = Store.require(run_dir, new=not resume)
+    pool = None
+    if not resume:  # everything checked and sampled before anything is written
+        if config is None:
+            raise RunError("a new run needs a config")
+        config = execution_config(config, **(execution or {}))
+        _check(config)
+        pool = _initial_records(config)
     with EngineLock(layout):
         if resume:
             store = Store.open(run_dir)
             config = execution_config(store.config(), **(execution or {}))
             _check(config)
         else:
-            if config is None:
-                raise RunError("a new run needs a config")
-            config = execution_config(config, **(execution or {}))
-            _check(config)
+            assert config is not None
             store = Store.create(run_dir, config)
         try:
-            if store.count() == 0:
-                _insert_initial(store, config)
+            if store.count() == 0:  # new, or killed between creating the store and this
+                store.add(pool if pool is not None else _initial_records(config))
             if on_start is not None:
                 on_start(config)
             with make_executor(config) as executor:
@@ -286,26 +374,26 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
 
 
 def _check(config: cfg.RunConfig) -> None:
-    ev = config.evolution
-    for name in ("population", "tournaments_per_generation", "participants"):
-        if getattr(ev, name) < 1:
-            raise RunError(f"evolution.{name} must be >= 1, got {getattr(ev, name)}")
-    if ev.generations < 0:
-        raise RunError(f"evolution.generations must be >= 0, got {ev.generations}")
-    if ev.max_retries < 0:
-        raise RunError(f"evolution.max_retries must be >= 0, got {ev.max_retries}")
-    # a backend that cannot run here fails now, not once per agent inside the workers
+    """What the config's own checks cannot know: a backend that cannot run on this machine
+    fails now, not once per agent inside the workers; morphology values no genome may hold."""
+    from darlei.morphology.validate import check_config
     from darlei.sim import resolve_backend
 
+    check_config(config.morphology)
     resolve_backend(config.task.backend)
 
 
-def _insert_initial(store: Store, config: cfg.RunConfig) -> None:
-    """The initial population as pending generation-0 agents, in one transaction."""
+def _initial_records(config: cfg.RunConfig) -> list[AgentRecord]:
+    """The initial population as pending generation-0 agents."""
     from darlei.morphology.sample import initial_pool
 
     pool = initial_pool(config.morphology, config.evolution.population, config.seed)
     now = time.time()
-    store.add(AgentRecord(id=g.id, created=i, generation=0, parent_id=None, mutation=None,
-                          genome_json=g.to_json(), status="pending", created_at=now)
-              for i, g in enumerate(pool))
+    return [AgentRecord(id=g.id, created=i, generation=0, parent_id=None, mutation=None,
+                        genome_json=g.to_json(), status="pending", created_at=now)
+            for i, g in enumerate(pool)]
+
+
+def _insert_initial(store: Store, config: cfg.RunConfig) -> None:
+    """The initial population as pending generation-0 agents, in one transaction."""
+    store.add(_initial_records(config))

@@ -1,10 +1,12 @@
 """Where trainings run: the Executor interface and its local worker-process implementation.
 
 The engine drives an executor from one thread: `submit` a job to a free slot, `wait` for
-outcomes. An outcome is always delivered for every submitted job — a result, a training that
-raised, a worker process that died (SIGKILL, out of memory), or a job past its time limit — so
-the engine never waits forever on a lost worker (spec/darlei.md §5.6). A Ray executor can
-implement the same four methods over `ray.remote` tasks and `ray.wait`.
+outcomes, and read how far the running jobs are (`progress`). An outcome is always delivered for
+every submitted job — a result, a training that raised, a worker process that died (SIGKILL, out
+of memory), or a job past its time limit — so the engine never waits forever on a lost worker
+(upstream DARLEI's engine hung when a worker died). Jobs and results are typed values (for
+training: `TrainJob` in, `TrainResult` out); a Ray executor can implement the same methods over
+`ray.remote` tasks and `ray.wait`.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import signal
+import threading
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -20,7 +24,7 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from darlei.errors import RunError
-from darlei.evolution.worker import TRAIN_JOB, worker_main
+from darlei.evolution.worker import TRAIN_JOB, JobProgress, Reply, worker_main
 
 
 @dataclass(frozen=True)
@@ -29,8 +33,8 @@ class Job:
 
     agent_id: str
     """Agent being trained."""
-    payload: dict[str, Any]
-    """Arguments of the job function (for training: genome_json, config, seed, agent_dir, ...)."""
+    work: Any
+    """What the job function receives (for training: a `darlei.rl.job.TrainJob`)."""
 
 
 @dataclass(frozen=True)
@@ -43,12 +47,18 @@ class Outcome:
     """Slot that ran it."""
     ok: bool
     """The job function returned normally."""
-    result: dict[str, Any] | None = None
-    """What it returned (ok only)."""
+    result: Any = None
+    """What it returned (ok only; for training a `darlei.rl.result.TrainResult`)."""
+    artifacts: dict[str, bytes] = field(default_factory=dict)
+    """Files the job made where the engine cannot see them (a remote node), by path relative
+    to the agent's folder; the engine writes them there. Empty for local workers, which write
+    the agent's folder themselves."""
     error: str | None = None
     """One-line reason (not ok)."""
     retry: bool = False
     """The failure is of the attempt (crash, dead worker, timeout), not of the creature."""
+    machine_errno: int = 0
+    """A fault of the machine (a full disk, `worker.MACHINE_ERRNOS`): the run stops."""
     started_at: float = 0.0
     """Unix time the job was sent to its worker."""
     finished_at: float = field(default_factory=time.time)
@@ -93,6 +103,16 @@ class Executor(ABC):
     def shutdown(self) -> None:
         """Stop every worker (running jobs are abandoned)."""
 
+    def progress(self) -> dict[str, JobProgress]:
+        """The last progress report of each running job that sent one, by agent id."""
+        return {}
+
+    @property
+    def threads_per_worker(self) -> int:
+        """CPU threads one training may use (its torch and simulation threads); 0: the
+        config decides."""
+        return 0
+
     def __enter__(self) -> Executor:
         return self
 
@@ -108,6 +128,7 @@ class _Slot:
     process: BaseProcess | None = None
     conn: Connection | None = None
     handle: Handle | None = None
+    progress: JobProgress | None = None
 
 
 def placements(workers: int, gpus: tuple[int, ...], workers_per_gpu: int
@@ -171,18 +192,23 @@ class LocalExecutor(Executor):
         if slot.process is None or not slot.process.is_alive():
             self._start(slot)
         assert slot.conn is not None
-        payload = {**job.payload, "device": slot.device or job.payload.get("device")}
         slot.handle = Handle(job, slot.name, slot.device, time.time())
+        slot.progress = None
         with contextlib.suppress(BrokenPipeError, OSError):
-            slot.conn.send(payload)  # if the worker died already, its sentinel tells wait()
+            slot.conn.send((job.work, slot.device))  # if the worker died, its sentinel tells
         return slot.handle
+
+    def progress(self) -> dict[str, JobProgress]:
+        return {s.handle.job.agent_id: s.progress for s in self._slots
+                if s.handle is not None and s.progress is not None}
 
     def _start(self, slot: _Slot) -> None:
         self._stop(slot, graceful=False)
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(target=worker_main, name=f"darlei-worker-{slot.name}",
                                  args=(child, slot.env, self._target, os.getpid()), daemon=True)
-        proc.start()
+        with _sigint_ignored():  # inherited through exec: a Ctrl-C while the worker is still
+            proc.start()         # importing is the engine's, not a traceback of the worker
         child.close()
         slot.process, slot.conn = proc, parent
 
@@ -202,19 +228,24 @@ class LocalExecutor(Executor):
     def _check(self, slot: _Slot) -> Outcome | None:
         handle = slot.handle
         assert handle is not None and slot.conn is not None and slot.process is not None
-        reply = None
+        reply: Reply | None = None
         try:
-            if slot.conn.poll():
-                reply = slot.conn.recv()
+            while reply is None and slot.conn.poll():
+                message = slot.conn.recv()
+                if isinstance(message, JobProgress):
+                    slot.progress = message
+                else:
+                    reply = message
         except (EOFError, OSError):
             reply = None
         base = {"agent_id": handle.job.agent_id, "worker": slot.name,
                 "started_at": handle.started_at}
         if reply is not None:
-            slot.handle = None
-            if reply["ok"]:
-                return Outcome(ok=True, result=reply["result"], **base)
-            return Outcome(ok=False, error=reply["error"], retry=bool(reply["retry"]), **base)
+            slot.handle = slot.progress = None
+            if reply.ok:
+                return Outcome(ok=True, result=reply.result, **base)
+            return Outcome(ok=False, error=reply.error, retry=reply.retry,
+                           machine_errno=reply.machine_errno, **base)
         if not slot.process.is_alive():
             code = slot.process.exitcode
             slot.handle = None
@@ -257,13 +288,24 @@ class LocalExecutor(Executor):
             s.handle = None
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in this process for the block (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _exit(code: int | None) -> str:
     if code is None:
         return "no exit code"
     if code < 0:
         try:
-            import signal
-
             return f"killed by {signal.Signals(-code).name}"
         except ValueError:
             return f"killed by signal {-code}"

@@ -1,6 +1,6 @@
 """Tournament selection over an aging window, as pure functions of the population's records.
 
-DARLEI (spec/darlei.md §5.3) computes the generation G = floor((Q - P) / T) from the Q agents
+DARLEI computes the generation G = floor((Q - P) / T) from the Q agents
 finished so far and draws the tournament from the window [T*G, Q) of finished agents in order
 of completion, so the oldest T*G agents can no longer become parents. Here "finished" means
 trained successfully: an agent's age is its completion order (`AgentRecord.order`, assigned by

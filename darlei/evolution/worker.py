@@ -2,10 +2,15 @@
 
 This module imports nothing heavy at the top: a worker sets its environment (OMP_WAIT_POLICY,
 CUDA_VISIBLE_DEVICES) before torch or MuJoCo are loaded by the first job.
+
+Messages on the pipe, all plain typed values: the engine sends `(work, device)` or None (stop);
+the worker answers with any number of `JobProgress` and then one `Reply` per job.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import importlib
 import os
 import shutil
@@ -15,14 +20,54 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-JobFn = Callable[[dict[str, Any]], dict[str, Any]]
+ReportFn = Callable[[int, int, float], None]
+"""report(env_steps done, env_steps in all, env steps per second) from inside a job."""
+
+JobFn = Callable[[Any, "str | None", ReportFn], Any]
+"""A job function: (work, torch device of the slot or None, report) -> result."""
 
 TRAIN_JOB = "darlei.evolution.worker:train_job"
 """The default job function: train one creature."""
+
+
+@dataclass(frozen=True)
+class JobProgress:
+    """How far a running job is, as its last report said."""
+
+    env_steps: int
+    """Env steps done."""
+    total_steps: int
+    """Env steps the job will do in all."""
+    steps_per_s: float
+    """Its measured throughput so far."""
+    at: float = 0.0
+    """Unix time of the report."""
+
+
+@dataclass(frozen=True)
+class Reply:
+    """How a job ended inside the worker."""
+
+    ok: bool
+    """The job function returned normally."""
+    result: Any = None
+    """What it returned (ok only)."""
+    error: str = ""
+    """One-line reason (not ok)."""
+    retry: bool = False
+    """The failure is of the attempt (a crash), not of the creature."""
+    machine_errno: int = 0
+    """The errno of a fault of the machine that retrying cannot mend (a full disk): the run
+    stops with it instead of spending the creature's retries."""
+
+
+MACHINE_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+"""Errors of the machine, not of the attempt or the creature."""
 
 
 def load_target(target: str) -> JobFn:
@@ -40,23 +85,32 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: int) -> None:
-    """Serve jobs from `conn` until it sends None or closes; one reply per job."""
-    os.environ.update(env)
+    """Serve jobs from `conn` until it sends None or closes; one Reply per job."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the engine's to handle
+    os.environ.update(env)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     fn = load_target(target)
+    last = [0.0]
+
+    def report(env_steps: int, total: int, sps: float) -> None:
+        now = time.time()
+        if now - last[0] >= 1.0 or env_steps >= total:  # at most one message a second
+            last[0] = now
+            conn.send(JobProgress(int(env_steps), int(total), float(sps), now))
+
     while True:
         try:
-            job = conn.recv()
+            message = conn.recv()
         except EOFError:
             return
-        if job is None:
+        if message is None:
             return
-        conn.send(run_guarded(fn, job))
+        work, device = message
+        conn.send(run_guarded(fn, work, device, report))
 
 
-def run_guarded(fn: JobFn, job: dict[str, Any]) -> dict[str, Any]:
-    """fn(job) as a reply: {"ok": True, "result": ...} or {"ok": False, "error", "retry"}.
+def run_guarded(fn: JobFn, work: Any, device: str | None, report: ReportFn) -> Reply:
+    """fn(work, device, report) as a Reply.
 
     A DarleiError (an unstable creature, a bad genome or model) is a property of the creature:
     retrying gives the same answer, so it is final. Anything else is a crash of this attempt,
@@ -65,41 +119,45 @@ def run_guarded(fn: JobFn, job: dict[str, Any]) -> dict[str, Any]:
     from darlei.errors import DarleiError
 
     try:
-        return {"ok": True, "result": fn(job)}
+        return Reply(ok=True, result=fn(work, device, report))
     except DarleiError as e:
-        return {"ok": False, "retry": False, "error": f"{type(e).__name__}: {_line(str(e))}"}
+        return Reply(ok=False, retry=False, error=f"{type(e).__name__}: {_line(str(e))}")
+    except OSError as e:
+        if e.errno not in MACHINE_ERRNOS:
+            return _crash(e)
+        where = f" writing {e.filename}" if e.filename else ""
+        return Reply(ok=False, retry=True, machine_errno=e.errno,
+                     error=f"{os.strerror(e.errno)}{where}")
     except Exception as e:  # the process boundary: any crash is reported, not lost
-        where = traceback.extract_tb(e.__traceback__)[-1]
-        print(traceback.format_exc(), file=sys.stderr, flush=True)
-        return {"ok": False, "retry": True,
-                "error": f"{type(e).__name__}: {_line(str(e))} "
-                         f"(at {Path(where.filename).name}:{where.lineno})"}
+        return _crash(e)
+
+
+def _crash(e: BaseException) -> Reply:
+    """A crash of this attempt: its traceback to the worker's stderr, one line to the engine."""
+    where = traceback.extract_tb(e.__traceback__)[-1]
+    print(traceback.format_exc(), file=sys.stderr, flush=True)
+    return Reply(ok=False, retry=True,
+                 error=f"{type(e).__name__}: {_line(str(e))} "
+                       f"(at {Path(where.filename).name}:{where.lineno})")
 
 
 def _line(text: str) -> str:
     return " ".join(text.split())[:300]
 
 
-def train_job(job: dict[str, Any]) -> dict[str, Any]:
-    """Genome JSON -> MJCF -> PPO training; returns TrainResult.to_dict().
-
-    job: genome_json, config (RunConfig as a dict), seed, agent_dir, device (None: the config's
-    train.device).
-    """
-    from darlei import config as cfg
-    from darlei.morphology.genome import Genome
-    from darlei.morphology.mjcf import to_xml
-    from darlei.rl.api import train_creature
+def train_job(work: Any, device: str | None, report: ReportFn) -> Any:
+    """A TrainJob trained into its out_dir (cleared of a lost attempt's files first)."""
+    from darlei.rl.job import TrainJob
+    from darlei.rl.train import train
     from darlei.store.artifacts import TRAINING_ARTIFACTS
 
-    config = cfg.from_dict(job["config"])
-    genome = Genome.from_json(job["genome_json"])
-    xml = to_xml(genome, config.morphology)
-    out = Path(job["agent_dir"])
-    out.mkdir(parents=True, exist_ok=True)
-    for name in TRAINING_ARTIFACTS:  # leftovers of a lost attempt
-        (out / name).unlink(missing_ok=True)
-    shutil.rmtree(out / "tb", ignore_errors=True)
-    (out / "model.xml").write_text(xml)
-    result = train_creature(xml, config, int(job["seed"]), out, device=job.get("device"))
-    return result.to_dict()
+    job: TrainJob = work
+    if device is not None:
+        job = dataclasses.replace(job, device=device)
+    if job.out_dir is not None:
+        out = Path(job.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for name in TRAINING_ARTIFACTS:
+            (out / name).unlink(missing_ok=True)
+        shutil.rmtree(out / "tb", ignore_errors=True)
+    return train(job, on_progress=report)

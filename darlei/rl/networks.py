@@ -1,8 +1,10 @@
-"""The actor-critic of rl_games' `continuous_a2c_logstd` with a shared trunk (spec §3.1).
+"""The actor-critic of rl_games' `continuous_a2c_logstd` with a shared trunk (the Ant settings).
 
 One MLP trunk feeds a linear mean head and a linear value head; the policy's log standard
-deviation is a learned vector that does not depend on the state. The input normalizer and the
-value normalizer are submodules, so one state dict holds everything a checkpoint needs.
+deviation is a learned vector that does not depend on the state. Weights keep PyTorch's default
+initialisation and every bias starts at zero (rl_games' `default` initializer zeroes the biases
+of all its Linear layers). The input normalizer and the value normalizer are submodules, so one
+state dict holds everything a checkpoint needs.
 """
 
 from __future__ import annotations
@@ -15,6 +17,10 @@ from darlei.errors import ConfigError
 from darlei.rl.normalization import RunningNorm
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh}
+
+VALUE_CLIP = 5.0
+"""Normalized values and returns are clamped to +-5, and so is the value head's output before it
+is denormalized (rl_games' RunningMeanStd, where the bound is fixed)."""
 
 
 class ActorCritic(nn.Module):
@@ -37,10 +43,13 @@ class ActorCritic(nn.Module):
         self.mu = nn.Linear(width, act_dim)
         self.value = nn.Linear(width, 1)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(cfg.init_log_std)))
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.zeros_(m.bias)
         self.normalize_input = cfg.normalize_input
         self.normalize_value = cfg.normalize_value
         self.obs_norm = RunningNorm(obs_dim, clip=cfg.obs_clip)
-        self.value_norm = RunningNorm(1)
+        self.value_norm = RunningNorm(1, clip=VALUE_CLIP)
 
     def norm_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """Observations as the network sees them (normalized and clamped when configured)."""
@@ -52,11 +61,14 @@ class ActorCritic(nn.Module):
         return self.mu(h), self.log_std, self.value(h).squeeze(-1)
 
     def denorm_value(self, v: torch.Tensor) -> torch.Tensor:
-        """Values in reward units (scaled rewards) from the value head's normalized output."""
-        return self.value_norm.denormalize(v.unsqueeze(-1)).squeeze(-1) if self.normalize_value else v
+        """Values in reward units (scaled rewards) from the value head's normalized output
+        (clamped to +-VALUE_CLIP first when values are normalized)."""
+        if not self.normalize_value:
+            return v
+        return self.value_norm.denormalize(v.unsqueeze(-1)).squeeze(-1)
 
     def norm_value(self, v: torch.Tensor) -> torch.Tensor:
-        """Values as the value head predicts them (normalized when configured)."""
+        """Values as the value head predicts them (normalized and clamped when configured)."""
         return self.value_norm.normalize(v.unsqueeze(-1)).squeeze(-1) if self.normalize_value else v
 
     @torch.inference_mode()

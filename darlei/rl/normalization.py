@@ -1,8 +1,9 @@
 """Running mean/std normalizers for observations and values (rl_games' RunningMeanStd).
 
 Statistics are merged per batch with the parallel-variance formula (Chan et al.), starting from
-a tiny count so the first batch dominates. They are buffers, so they travel in the state dict and
-therefore in every checkpoint.
+a tiny count so the first batch dominates (rl_games starts from a count of 1 with mean 0 and
+variance 1: after a first batch of thousands of samples the difference is not measurable). They
+are buffers, so they travel in the state dict and therefore in every checkpoint.
 """
 
 from __future__ import annotations
@@ -44,5 +45,8 @@ class RunningNorm(nn.Module):
         return y.clamp(-self.clip, self.clip) if self.clip is not None else y
 
     def denormalize(self, y: torch.Tensor) -> torch.Tensor:
-        """The inverse of `normalize` (without the clamp)."""
+        """The inverse of `normalize`; `y` is clamped to +-clip first when a clip is set (as
+        rl_games does, so a value head that strays far out of range is bounded)."""
+        if self.clip is not None:
+            y = y.clamp(-self.clip, self.clip)
         return y * torch.sqrt(self.var.to(y.dtype) + self.eps) + self.mean.to(y.dtype)

@@ -1,9 +1,15 @@
-"""The PPO update of rl_games' a2c_continuous, as DARLEI configured it (spec §3.1).
+"""The PPO update of rl_games' a2c_continuous with the Isaac Gym Ant settings DARLEI used.
 
 loss = actor + 0.5 * critic_coef * critic - entropy_coef * entropy + bounds_loss_coef * bounds,
 with the clipped surrogate for the actor, the clipped value loss for the critic (on normalized
 values), and after every minibatch the legacy adaptive learning rate driven by the KL between
-the old and new Gaussian policies.
+the minibatch's policy now and at its previous visit (the rollout's policy at the first visit).
+
+As in rl_games (1.4.0 to 1.6.5): the batch is laid out env-major (each env's `horizon` steps
+together) and cut into contiguous minibatches, visited in the same order every mini-epoch; each
+minibatch's new mean and sigma are written back as the reference of its next visit, so the KL
+measures one step of change and does not pile up over the mini-epochs (it did here when every
+minibatch was compared with the rollout's policy: the learning rate was cut again and again).
 """
 
 from __future__ import annotations
@@ -44,10 +50,24 @@ def bounds_loss(mu: torch.Tensor, soft: float) -> torch.Tensor:
 
 def gaussian_kl(mu_old: torch.Tensor, log_std_old: torch.Tensor, mu: torch.Tensor,
                 log_std: torch.Tensor) -> torch.Tensor:
-    """Mean KL(old || new) of diagonal Gaussians, summed over action dims."""
+    """Mean KL(new || old) of diagonal Gaussians, summed over action dims (rl_games' policy_kl,
+    whose +1e-5 guards are left out: here sigma is exp(log_std) and never 0)."""
     var_old, var = torch.exp(2 * log_std_old), torch.exp(2 * log_std)
-    kl = log_std - log_std_old + (var_old + (mu_old - mu).square()) / (2 * var) - 0.5
+    kl = log_std_old - log_std + (var + (mu_old - mu).square()) / (2 * var_old) - 0.5
     return kl.sum(-1).mean()
+
+
+def value_targets(net: ActorCritic, values: torch.Tensor, returns: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The rollout's values and returns as the value head predicts them, in rl_games' order:
+    the values enter the value statistics and are normalized, then the returns enter them and
+    are normalized (both clamped to +-VALUE_CLIP). Without value normalization, unchanged."""
+    if not net.normalize_value:
+        return values, returns
+    net.value_norm.update(values.unsqueeze(1))
+    values_n = net.norm_value(values)
+    net.value_norm.update(returns.unsqueeze(1))
+    return values_n, net.norm_value(returns)
 
 
 def adapt_lr(lr: float, kl: float, cfg: PPOConfig) -> float:
@@ -72,18 +92,20 @@ class UpdateStats:
     kl: float
     lr: float
     sigma: float
+    epoch_kl: tuple[float, ...] = ()
+    """Mean KL of each mini-epoch (each against the previous step on the same minibatch)."""
 
 
 class PPO:
     """Owns the optimizer and the current learning rate of one actor-critic."""
 
-    def __init__(self, net: ActorCritic, cfg: PPOConfig, device: torch.device,
-                 generator: torch.Generator) -> None:
-        self.net, self.cfg, self.device, self.gen = net, cfg, device, generator
+    def __init__(self, net: ActorCritic, cfg: PPOConfig, device: torch.device) -> None:
+        self.net, self.cfg, self.device = net, cfg, device
         self.lr = cfg.learning_rate
         self.opt = torch.optim.Adam(net.parameters(), lr=self.lr, eps=1e-8)
         self.amp = cfg.mixed_precision and device.type == "cuda"
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
+        self._log_std_old = net.log_std.detach().clone()
 
     def _autocast(self) -> contextlib.AbstractContextManager:
         if self.amp:
@@ -94,36 +116,38 @@ class PPO:
         """Mini-epochs of minibatch steps over the rollout in `buf` (GAE already computed)."""
         cfg, net = self.cfg, self.net
         n = buf.horizon * buf.num_envs
-        obs = buf.obs.reshape(n, -1)
+
+        def flat(x: torch.Tensor) -> torch.Tensor:  # (H, N, ...) -> (N * H, ...), env-major
+            return x.transpose(0, 1).reshape(n, *x.shape[2:])
+
+        obs = flat(buf.obs)
         if net.normalize_input:
             net.obs_norm.update(obs)
         obs_n = net.norm_obs(obs)
-        actions = buf.actions.reshape(n, -1)
-        mu_old = buf.mu.reshape(n, -1)
-        log_std_old = self._log_std_old
-        neglogp_old = buf.neglogp.reshape(n)
-        values = buf.values.reshape(n)
-        returns = buf.returns.reshape(n)
-        adv = buf.advantages.reshape(n)
+        actions = flat(buf.actions)
+        neglogp_old = flat(buf.neglogp)
+        values, returns = flat(buf.values), flat(buf.returns)
+        adv = flat(buf.advantages)
         if cfg.normalize_advantage:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        if net.normalize_value:  # rl_games updates the value statistics with values and returns
-            net.value_norm.update(values.unsqueeze(1))
-            net.value_norm.update(returns.unsqueeze(1))
-        values_n, returns_n = net.norm_value(values), net.norm_value(returns)
+        values_n, returns_n = value_targets(net, values, returns)
         mb = min(cfg.minibatch_size, n)
+        starts = range(0, n - mb + 1, mb)
+        # the KL reference: the rollout's policy, then each minibatch's policy of its last step
+        mu_ref = flat(buf.mu).clone()
+        log_std_ref = self._log_std_old.float().expand(len(starts), -1).clone()
         sums = torch.zeros(5, dtype=torch.float64)
-        count = 0
+        epoch_kl: list[float] = []
         clip_v = cfg.clip_ratio if cfg.clip_value else None
         for _ in range(cfg.mini_epochs):
-            perm = torch.randperm(n, generator=self.gen).to(self.device)
-            for start in range(0, n - mb + 1, mb):
-                idx = perm[start:start + mb]
+            kl_sum = 0.0
+            for j, start in enumerate(starts):
+                sl = slice(start, start + mb)
                 with self._autocast():
-                    mu, log_std, v = net(obs_n[idx])
-                    nlp = neg_log_prob(actions[idx], mu, log_std)
-                    a_loss = actor_loss(neglogp_old[idx], nlp, adv[idx], cfg.clip_ratio)
-                    c_loss = critic_loss(values_n[idx], v, returns_n[idx], clip_v)
+                    mu, log_std, v = net(obs_n[sl])
+                    nlp = neg_log_prob(actions[sl], mu, log_std)
+                    a_loss = actor_loss(neglogp_old[sl], nlp, adv[sl], cfg.clip_ratio)
+                    c_loss = critic_loss(values_n[sl], v, returns_n[sl], clip_v)
                     b_loss = bounds_loss(mu, cfg.bounds_soft)
                     entropy = (log_std + 0.5 * 2.8378770664093453).sum()
                     loss = (a_loss + 0.5 * cfg.critic_coef * c_loss
@@ -136,18 +160,23 @@ class PPO:
                 self.scaler.step(self.opt)
                 self.scaler.update()
                 with torch.no_grad():
-                    kl = gaussian_kl(mu_old[idx], log_std_old, mu.float(), log_std.float())
+                    mu_f, log_std_f = mu.detach().float(), log_std.detach().float()
+                    kl = gaussian_kl(mu_ref[sl], log_std_ref[j], mu_f, log_std_f)
+                    mu_ref[sl] = mu_f
+                    log_std_ref[j] = log_std_f
                     stats = torch.stack([a_loss.detach().float(), c_loss.detach().float(),
                                          b_loss.detach().float(), entropy.detach().float(), kl])
                 kl_f = float(kl)
+                kl_sum += kl_f
                 self.lr = adapt_lr(self.lr, kl_f, cfg)
                 for g in self.opt.param_groups:
                     g["lr"] = self.lr
                 sums += stats.double().cpu()
-                count += 1
-        s = (sums / max(count, 1)).tolist()
+            epoch_kl.append(kl_sum / max(len(starts), 1))
+        s = (sums / max(len(starts) * cfg.mini_epochs, 1)).tolist()
         return UpdateStats(actor_loss=s[0], critic_loss=s[1], bounds_loss=s[2], entropy=s[3],
-                           kl=s[4], lr=self.lr, sigma=float(net.log_std.detach().exp().mean()))
+                           kl=s[4], lr=self.lr, sigma=float(net.log_std.detach().exp().mean()),
+                           epoch_kl=tuple(epoch_kl))
 
     def begin_rollout(self) -> None:
         """Remember the state-independent log-sigma that the coming rollout is sampled with."""

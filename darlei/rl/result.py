@@ -1,31 +1,14 @@
-"""The result of training one creature, as the evolution store and the CLI consume it."""
+"""The typed result of training one creature: what crosses the process boundary back."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-
-def finite(x: Any) -> Any:
-    """JSON-safe copy: NaN and infinities become None (strict JSON has no NaN)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [finite(v) for v in x]
-    return x
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write `data` as strict JSON (NaN as null), atomically via a temporary file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(finite(data), indent=1))
-    tmp.replace(path)
+from darlei.errors import RunError
+from darlei.io import finite
 
 
 @dataclass(frozen=True)
@@ -33,7 +16,7 @@ class TrainResult:
     """Fitness and diagnostics of one training run (see docs/training.md)."""
 
     fitness: float
-    """Mean unscaled reward per env step over the last `train.fitness_window` env steps."""
+    """The measure `train.fitness` names (by default `mean_reward`, the paper's fitness)."""
     mean_return: float
     """Mean undiscounted return of the last 100 completed episodes (NaN if none ended)."""
     mean_episode_length: float
@@ -54,18 +37,46 @@ class TrainResult:
     """The rest: buffers, bookkeeping, callbacks (progress bar, TensorBoard)."""
     unstable_resets: int
     """Worlds the task reset because their simulation blew up."""
-    curve: tuple[dict[str, float], ...]
+    curve: tuple[dict[str, float], ...] = ()
     """One record per update: env_steps, fitness, mean_return, forward_speed, lr, kl, losses..."""
-    checkpoint: str | None
+    checkpoint: str | None = None
     """Path of the saved checkpoint, if one was written."""
     interrupted: bool = False
     """True when training stopped early on Ctrl-C."""
+    mean_reward: float = math.nan
+    """Mean unscaled reward per env step over the last `train.fitness_window` env steps."""
+    fitness_key: str = "mean_reward"
+    """Which measure `fitness` is (train.fitness)."""
+    eval_return: float = math.nan
+    """Mean return of the deterministic evaluation after training (NaN: none was run)."""
+    eval_episode_length: float = math.nan
+    """Mean episode length (control steps) of that evaluation."""
+    eval_speed: float = math.nan
+    """Mean speed towards the target (m/s) over the evaluation's steps."""
 
-    def to_dict(self) -> dict:
-        """A JSON-safe mapping (NaN as None), curve included."""
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-safe mapping (NaN as None), curve included; `from_dict` reads it back."""
         return finite(dataclasses.asdict(self))
 
-    def summary(self) -> dict:
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainResult:
+        """The result `to_dict` wrote (None back to NaN for the float fields)."""
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = set(data) - set(names)
+        if unknown:
+            raise RunError(f"a training result has unknown fields: {', '.join(sorted(unknown))}")
+        values: dict[str, Any] = {}
+        for name, value in data.items():
+            kind = names[name].type
+            if value is None and kind == "float":
+                value = math.nan
+            elif name == "curve":
+                value = tuple({k: math.nan if v is None else v for k, v in rec.items()}
+                              for rec in value)
+            values[name] = value
+        return cls(**values)
+
+    def summary(self) -> dict[str, Any]:
         """`to_dict` without the curve."""
         d = self.to_dict()
         d.pop("curve")

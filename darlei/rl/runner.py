@@ -99,8 +99,7 @@ class Runner:
             self.net = ActorCritic(task.obs_dim, task.act_dim, ppo_cfg).to(self.device)
         self.act_gen = torch.Generator(device=self.device)
         self.act_gen.manual_seed(derive_seed(seed, "ppo", "actions"))
-        mb_gen = torch.Generator().manual_seed(derive_seed(seed, "ppo", "minibatches"))
-        self.ppo = PPO(self.net, ppo_cfg, self.device, mb_gen)
+        self.ppo = PPO(self.net, ppo_cfg, self.device)
         n, h = task.num_envs, ppo_cfg.horizon
         self.buf = RolloutBuffer(h, n, task.obs_dim, task.act_dim, self.device)
         self.episodes = EpisodeTracker(n, self.device)
@@ -186,6 +185,9 @@ class Runner:
     def train(self, total_steps: int) -> None:
         """Collect and update until `total_steps` env steps are done (at least one update).
 
+        The first call resets the task and then calls its optional `begin_training()` (a task
+        without one is fine): LocomotionTask draws its envs' episode clocks there.
+
         On KeyboardInterrupt the loop stops where it is and calls the callbacks' on_end before
         re-raising, so the caller can save a checkpoint of the (consistent) current policy.
         """
@@ -194,6 +196,9 @@ class Runner:
         if self._obs is None:
             t0 = time.perf_counter()
             self._obs = self.task.reset()
+            begin = getattr(self.task, "begin_training", None)
+            if begin is not None:  # e.g. LocomotionTask spreads its episode clocks here
+                begin()
             self.times["sim"] += time.perf_counter() - t0
         for cb in self.callbacks:
             cb.on_start(self)

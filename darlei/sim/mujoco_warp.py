@@ -273,30 +273,40 @@ class WarpPhysics:
         first = self.first_step_s is None
         t0 = time.perf_counter()
         with self._scope():
-            self._run(nstep)
-            for _ in range(_MAX_GROWTH):
-                seen = int(self._seen.numpy()[0])
-                if not seen:
-                    break
-                for name, snap in self._snap.items():  # undo the step
-                    wp.copy(getattr(self._d, name), snap)
-                self._grow(seen)
-                mjw.forward(self._m, self._d)  # the step1 stage the step continues from
-                self._run(nstep)
-            else:
-                self._give_up()
+            self._until_fits(nstep, lambda: self._control_step(nstep), self._undo_step)
         if first:
             wp.synchronize_device(self._wpdev)
             self.first_step_s = time.perf_counter() - t0
         return self._bad_t.bool()
 
-    def _run(self, nstep: int) -> None:
+    def _undo_step(self) -> None:
+        """Back to the state before the step (after its buffers grew): snapshot and step1."""
+        for name, snap in self._snap.items():
+            wp.copy(getattr(self._d, name), snap)
+        mjw.forward(self._m, self._d)  # the step1 stage the step continues from
+
+    def _launch(self, key: int | str, body: Callable[[], None]) -> None:
+        """Run `body`, through its CUDA graph (captured on first use) when graphs are on."""
         if not self.use_graph:
-            self._control_step(nstep)
+            body()
             return
-        if nstep not in self._graphs:
-            self._graphs[nstep] = self._capture(lambda: self._control_step(nstep))
-        wp.capture_launch(self._graphs[nstep])
+        if key not in self._graphs:
+            self._graphs[key] = self._capture(body)
+        wp.capture_launch(self._graphs[key])
+
+    def _until_fits(self, key: int | str, body: Callable[[], None],
+                    undo: Callable[[], None] | None = None) -> None:
+        """Launch `body` until no buffer overflows: after an overflow the buffers that
+        overflowed double, `undo` (if any) restores what `body` changed, and it runs again."""
+        for _ in range(_MAX_GROWTH + 1):
+            self._launch(key, body)
+            seen = int(self._seen.numpy()[0])
+            if not seen:
+                return
+            self._grow(seen)
+            if undo is not None:
+                undo()
+        self._give_up()
 
     def _capture(self, body: Callable[[], None]) -> object:
         """A CUDA graph of `body`. The first capture loads the kernels by stepping a one-world
@@ -368,19 +378,7 @@ class WarpPhysics:
         self._skip_t.zero_()
         self._skip_t[ids] = 1
         with self._scope():
-            for _ in range(_MAX_GROWTH):
-                if not self.use_graph:
-                    self._reset_pass()
-                else:
-                    if "reset" not in self._graphs:
-                        self._graphs["reset"] = self._capture(self._reset_pass)
-                    wp.capture_launch(self._graphs["reset"])
-                seen = int(self._seen.numpy()[0])
-                if not seen:
-                    break
-                self._grow(seen)  # and run the pass again (it is idempotent)
-            else:
-                self._give_up()
+            self._until_fits("reset", self._reset_pass)  # the pass is idempotent: no undo
 
     def _reset_pass(self) -> None:
         """Forward pass of all worlds; the acc-stage sensors of the worlds not reset put back."""

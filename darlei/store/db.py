@@ -29,20 +29,17 @@ import yaml
 
 import darlei
 from darlei import config as cfg
-from darlei.errors import ConfigError, RunError
+from darlei.errors import ConfigError, RunError, one_line
+from darlei.rl.result import TrainResult
+from darlei.store import health
 from darlei.store.artifacts import RunLayout
-from darlei.store.records import STATUSES, AgentRecord
+from darlei.store.records import STATUSES, AgentRecord, result_fields
 
 SCHEMA_VERSION = 1
 
 _FIELDS = [f.name for f in dataclasses.fields(AgentRecord)]
-_RESULT_FIELDS = {  # TrainResult key -> AgentRecord field
-    "fitness": "fitness", "mean_return": "mean_return",
-    "mean_episode_length": "mean_episode_length", "forward_speed": "forward_speed",
-    "env_steps": "env_steps", "wall_s": "train_wall_s", "env_steps_per_s": "env_steps_per_s",
-    "sim_fraction": "sim_fraction", "learn_fraction": "learn_fraction",
-    "unstable_resets": "unstable_resets",
-}
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(AgentRecord)
+             if isinstance(f.default, (int, float)) and not isinstance(f.default, bool)}
 
 
 def _sql_type(tp: Any) -> str:
@@ -71,10 +68,8 @@ class Store:
     @classmethod
     def create(cls, run_dir: Path, config: cfg.RunConfig) -> Store:
         """A new, empty store for `config` in `run_dir`; RunError if the directory has one."""
-        layout = RunLayout(run_dir)
-        if layout.db.exists():
-            raise RunError(f"{run_dir} already holds a run (resume it with --resume)")
-        layout.run_dir.mkdir(parents=True, exist_ok=True)
+        layout = cls.require(run_dir, new=True)
+        layout.make()
         tmp = layout.db.with_name(layout.db.name + ".new")  # renamed once complete, so a
         tmp.unlink(missing_ok=True)                          # kill never leaves half a store
         conn = cls._connect(tmp, readonly=False)
@@ -97,22 +92,34 @@ class Store:
         cfg.dump_yaml(config, layout.config)
         return cls(cls._connect(layout.db, readonly=False), layout, readonly=False)
 
+    @staticmethod
+    def require(run_dir: Path, *, new: bool) -> RunLayout:
+        """The layout of `run_dir`; RunError unless it holds no run (new) or one (not new)."""
+        layout = RunLayout(run_dir)
+        if new and layout.db.exists():
+            raise RunError(f"{run_dir} already holds a run (resume it with --resume)")
+        if not new and not layout.db.is_file():
+            raise RunError(f"no run in {run_dir} (missing {layout.db.name})")
+        return layout
+
     @classmethod
     def open(cls, run_dir: Path, *, readonly: bool = False) -> Store:
         """The store of an existing run; RunError if `run_dir` has none or it is unreadable."""
-        layout = RunLayout(run_dir)
-        if not layout.db.is_file():
-            raise RunError(f"no run in {run_dir} (missing {layout.db.name})")
+        layout = cls.require(run_dir, new=False)
         try:
             conn = cls._connect(layout.db, readonly=readonly)
         except sqlite3.DatabaseError as e:
-            raise RunError(f"{layout.db} is not a darlei store: {e}") from None
+            if not health.is_damage(e):
+                raise  # a full disk or a lock: the CLI says what to do
+            raise _unreadable(layout, e) from None
         store = cls(conn, layout, readonly)
         try:
             version = int(store._meta("schema_version"))
         except (sqlite3.DatabaseError, ValueError, RunError) as e:
             conn.close()
-            raise RunError(f"{layout.db} is not a darlei store: {e}") from None
+            if isinstance(e, sqlite3.DatabaseError) and not health.is_damage(e):
+                raise
+            raise _unreadable(layout, e) from None
         if version > SCHEMA_VERSION:
             conn.close()
             raise RunError(f"{layout.db} has schema {version}; this darlei reads up to "
@@ -133,12 +140,15 @@ class Store:
         return conn
 
     def _migrate(self) -> None:
-        """Add the columns of record fields newer than the store (their values stay NULL)."""
+        """Add the columns of record fields newer than the store (NULL, or the field's number)."""
         have = {row["name"] for row in self._conn.execute("PRAGMA table_info(agents)")}
         with self._conn:
             for name in _FIELDS:
                 if name not in have:
-                    self._conn.execute(f"ALTER TABLE agents ADD COLUMN {_q(name)} {_TYPES[name]}")
+                    default = _DEFAULTS.get(name)
+                    tail = f" NOT NULL DEFAULT {default!r}" if default is not None else ""
+                    self._conn.execute(
+                        f"ALTER TABLE agents ADD COLUMN {_q(name)} {_TYPES[name]}{tail}")
 
     def close(self) -> None:
         self._conn.close()
@@ -151,8 +161,33 @@ class Store:
 
     # -- reading ------------------------------------------------------------------------------
 
+    @contextmanager
+    def _reading(self) -> Iterator[None]:
+        """A damaged page becomes a RunError that names the table and how to recover."""
+        try:
+            yield
+        except sqlite3.DatabaseError as e:
+            damaged = health.damage_error(self.layout.db, e, self.layout.run_dir)
+            if damaged is None:
+                raise
+            raise damaged from None
+
+    @contextmanager
+    def snapshot(self) -> Iterator[Store]:
+        """Several reads that see one state of the store (WAL: the engine's commits in between
+        are not seen), e.g. the records and the per-status counts of `darlei status`."""
+        own = not self._conn.in_transaction
+        if own:
+            self._conn.execute("BEGIN")
+        try:
+            yield self
+        finally:
+            if own:
+                self._conn.execute("ROLLBACK")  # nothing was written
+
     def _meta(self, key: str) -> str:
-        row = self._conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        with self._reading():
+            row = self._conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         if row is None:
             raise RunError(f"store {self.layout.db} lacks meta key {key!r}")
         return row["value"]
@@ -170,29 +205,45 @@ class Store:
 
     def agents(self, status: str | None = None) -> list[AgentRecord]:
         """Every agent (or those with `status`), ordered by `created`."""
-        if status is None:
-            rows = self._conn.execute('SELECT * FROM agents ORDER BY "created"')
-        else:
+        if status is not None:
             _check_status(status)
-            rows = self._conn.execute('SELECT * FROM agents WHERE status = ? ORDER BY "created"',
-                                      (status,))
-        return [_record(row) for row in rows]
+        with self._reading():
+            if status is None:
+                rows = self._conn.execute('SELECT * FROM agents ORDER BY "created"')
+            else:
+                rows = self._conn.execute(
+                    'SELECT * FROM agents WHERE status = ? ORDER BY "created"', (status,))
+            return [_record(row, self.layout) for row in rows]
 
     def agent(self, id: str) -> AgentRecord:
-        row = self._conn.execute("SELECT * FROM agents WHERE id = ?", (id,)).fetchone()
+        with self._reading():
+            row = self._conn.execute("SELECT * FROM agents WHERE id = ?", (id,)).fetchone()
         if row is None:
             raise RunError(f"no agent {id!r} in {self.layout.run_dir}")
-        return _record(row)
+        return _record(row, self.layout)
 
     def count(self) -> int:
         """Agents created so far (every status)."""
-        return int(self._conn.execute("SELECT COUNT(*) FROM agents").fetchone()[0])
+        with self._reading():
+            return int(self._conn.execute("SELECT COUNT(*) FROM agents").fetchone()[0])
+
+    def next_created(self) -> int:
+        """The creation number of the next agent: one past the largest (a recovered store may
+        have gaps, so not the count)."""
+        with self._reading():
+            row = self._conn.execute('SELECT COALESCE(MAX("created") + 1, 0) FROM agents')
+            return int(row.fetchone()[0])
 
     def counts(self) -> dict[str, int]:
         """Agents per status (every status present, zeros included)."""
         out = dict.fromkeys(STATUSES, 0)
-        for row in self._conn.execute("SELECT status, COUNT(*) AS n FROM agents GROUP BY status"):
-            out[row["status"]] = int(row["n"])
+        with self._reading():
+            rows = self._conn.execute(
+                "SELECT status, COUNT(*) AS n, MIN(id) AS first FROM agents GROUP BY status")
+            for row in rows:
+                if row["status"] not in out:
+                    raise _bad_status(row["first"], row["status"], self.layout)
+                out[row["status"]] = int(row["n"])
         return out
 
     # -- writing (the engine) -----------------------------------------------------------------
@@ -231,20 +282,37 @@ class Store:
                          " AND status IN ('pending', 'running')")
         return self.agent(id)
 
-    def mark_pending(self, id: str) -> None:
-        """Back to the queue (its training was lost with a dead engine or worker)."""
+    def mark_pending(self, id: str, *, lost: bool = False, failed: bool = False) -> AgentRecord:
+        """Back to the queue; count the attempt as lost with the engine or as failed."""
         with self._write() as c:
+            if lost or failed:
+                column = "lost_attempts" if lost else "failed_attempts"
+                c.execute(f"UPDATE agents SET {column} = COALESCE({column}, 0) + 1 WHERE id = ?",
+                          (id,))
             self._update(c, id, {"status": "pending"}, " AND status IN ('pending', 'running')")
+        return self.agent(id)
 
-    def mark_done(self, id: str, result: dict[str, Any], finished_at: float | None = None) -> int:
-        """Record a finished training (a TrainResult dict); returns the agent's completion order."""
-        values: dict[str, Any] = {f: result.get(k) for k, f in _RESULT_FIELDS.items()}
+    def mark_done(self, id: str, result: TrainResult, finished_at: float | None = None) -> int:
+        """Record a finished training; returns the agent's completion order."""
+        values: dict[str, Any] = result_fields(result)
         with self._write() as c:
             nxt = c.execute('SELECT COALESCE(MAX("order") + 1, 0) FROM agents').fetchone()[0]
             values.update(status="done", order=int(nxt), failure=None,
                           finished_at=finished_at or time.time())
             self._update(c, id, values, " AND status IN ('pending', 'running')")
         return int(nxt)
+
+    def set_live(self, **values: int | float | str) -> None:
+        """Facts of the running engine (e.g. `slots`, the trainings the executor can hold now),
+        kept in meta as `live.<name>` for `darlei status`; not part of the run's result."""
+        with self._write() as c:
+            c.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                          [(f"live.{k}", str(v)) for k, v in values.items()])
+
+    def live(self) -> dict[str, str]:
+        """What `set_live` last wrote."""
+        rows = self._conn.execute("SELECT key, value FROM meta WHERE key LIKE 'live.%'")
+        return {row["key"][5:]: row["value"] for row in rows}
 
     def mark_failed(self, id: str, reason: str, finished_at: float | None = None) -> None:
         """The agent failed for `reason` (one line); a finished agent keeps its order."""
@@ -259,6 +327,26 @@ def _check_status(status: str) -> None:
         raise RunError(f"unknown agent status {status!r} (one of {', '.join(STATUSES)})")
 
 
-def _record(row: sqlite3.Row) -> AgentRecord:
+def _record(row: sqlite3.Row, layout: RunLayout) -> AgentRecord:
+    """The record of a row; RunError for a status darlei never writes (a store edited by hand
+    or damaged content that still reads)."""
     keys = row.keys()
+    if row["status"] not in STATUSES:
+        raise _bad_status(row["id"], row["status"], layout)
     return AgentRecord(**{n: row[n] for n in _FIELDS if n in keys})
+
+
+def _bad_status(agent_id: object, status: object, layout: RunLayout) -> RunError:
+    shown = repr(status)[:40]
+    return RunError(f"agent {agent_id!r} in {layout.db} has status {shown}, which darlei never "
+                    f"writes (one of {', '.join(STATUSES)}): the store was changed outside "
+                    "darlei; set the row's status to one of these")
+
+
+def _unreadable(layout: RunLayout, error: BaseException) -> RunError:
+    """Why a store cannot be opened: damaged (with how to recover) or not a store at all."""
+    if health.is_damage(error):
+        state = health.check(layout.db)
+        if not state.ok and not state.unreadable:  # a SQLite file with a schema: damaged
+            return state.error(layout.run_dir)
+    return RunError(f"{layout.db} is not a darlei store: {one_line(error)}")

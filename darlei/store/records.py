@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from darlei.errors import RunError
+from darlei.rl.result import TrainResult
 
 STATUSES = ("pending", "running", "done", "failed")
 
@@ -35,7 +37,7 @@ class AgentRecord:
     order: int | None = None
     """Completion order among finished ('done') agents, 0-based: the age used by the window."""
     fitness: float | None = None
-    """Mean reward over the final fitness window of training (the selection criterion)."""
+    """The selection criterion: the measure train.fitness names (the paper's mean reward)."""
     mean_return: float | None = None
     """Mean undiscounted episode return at the end of training."""
     mean_episode_length: float | None = None
@@ -49,7 +51,11 @@ class AgentRecord:
     failure: str | None = None
     """Why the agent failed (status 'failed'), one line."""
     attempts: int = 0
-    """Trainings started for this agent (retries included)."""
+    """Trainings started for this agent (retries and re-queued ones included)."""
+    failed_attempts: int = 0
+    """Trainings that crashed, lost their worker or ran past the time limit (spend a retry)."""
+    lost_attempts: int = 0
+    """Trainings lost because the engine died or was interrupted (re-queued; spend no retry)."""
     worker: str | None = None
     """Worker that trained it (e.g. 'cpu:1', 'cuda:0/2')."""
     created_at: float | None = None
@@ -66,6 +72,32 @@ class AgentRecord:
     """Fraction of the training's wall time spent in PPO updates."""
     unstable_resets: int | None = None
     """Worlds reset during training because the simulation blew up."""
+    mean_reward: float | None = None
+    """The paper's fitness: mean reward per env step over the fitness window."""
+    eval_return: float | None = None
+    """Mean return of the deterministic evaluation after training (train.eval_episodes)."""
+    eval_episode_length: float | None = None
+    """Mean episode length of that evaluation."""
+    eval_speed: float | None = None
+    """Mean speed towards the target (m/s) in that evaluation."""
+
+
+RESULT_FIELDS = {
+    "fitness": "fitness", "mean_return": "mean_return",
+    "mean_episode_length": "mean_episode_length", "forward_speed": "forward_speed",
+    "env_steps": "env_steps", "wall_s": "train_wall_s", "env_steps_per_s": "env_steps_per_s",
+    "sim_fraction": "sim_fraction", "learn_fraction": "learn_fraction",
+    "unstable_resets": "unstable_resets", "mean_reward": "mean_reward",
+    "eval_return": "eval_return", "eval_episode_length": "eval_episode_length",
+    "eval_speed": "eval_speed",
+}
+"""TrainResult field -> AgentRecord field: what a finished training adds to its agent."""
+
+
+def result_fields(result: TrainResult) -> dict[str, Any]:
+    """The AgentRecord fields of a finished training (non-finite numbers as None)."""
+    data = result.to_dict()
+    return {field: data[key] for key, field in RESULT_FIELDS.items()}
 
 
 def lineage_of(index: Mapping[str, AgentRecord], agent_id: str) -> list[str]:

@@ -1,4 +1,4 @@
-"""The observation of the locomotion task (spec/darlei.md §2.4), as batched torch functions.
+"""The observation of the locomotion task (DARLEI's, docs/task.md), as batched torch functions.
 
 Layout, A = motors, F = feet:
 

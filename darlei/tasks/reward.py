@@ -1,4 +1,4 @@
-"""The reward of the locomotion task (spec/darlei.md §2.5, equation (1)), batched in torch.
+"""The reward of the locomotion task (the paper's equation (1), docs/task.md), batched in torch.
 
 r = progress + alive + up + heading - action cost - energy cost - joint-limit cost, replaced by
 the death cost on the step the torso falls. Progress is the speed towards the target in m/s:

@@ -1,0 +1,44 @@
+"""`darlei noise`: retrain chosen agents of a run with other seeds; their fitness spread."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from darlei.formatting import number
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    @app.command("noise")
+    def noise_cmd(
+        run_dir: Annotated[Path, typer.Argument(help="Run directory of `darlei evolve`.")],
+        agents: Annotated[str, typer.Option(
+            "--agents", help="best:K (the K fittest) or comma-separated agent ids.")] = "best:4",
+        seeds: Annotated[int, typer.Option(
+            "--seeds", help="Retrainings per agent, each with a seed of its own.")] = 2,
+        workers: Annotated[int, typer.Option(
+            "--workers", "-w", help="Concurrent trainings.")] = 1,
+        json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    ) -> None:
+        """Retrain agents with other seeds (resumable); per-agent spread and tournament flip
+        rate. Results go into the run's store, and `darlei report` shows them."""
+        from darlei.evolution.noise import flip_rate, measure
+
+        say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
+        spread = measure(run_dir, agents, seeds, workers=workers, on_event=say)
+        flips = flip_rate(spread)
+        if json_:
+            typer.echo(json.dumps({
+                "agents": [{"id": s.agent_id, "run_fitness": s.run_fitness,
+                            "retrains": list(s.retrains), "mean": s.mean, "sd": s.sd}
+                           for s in spread], "flip_rate": flips}))
+            return
+        for s in spread:
+            others = ", ".join(number(f) for f in s.retrains)
+            typer.echo(f"{s.agent_id:>8}  run {number(s.run_fitness)}  retrains {others}  "
+                       f"mean {number(s.mean)} ± {number(s.sd)}")
+        typer.echo(f"tournament flip rate among them: {number(flips, 2)} (how often a "
+                   "4-way tournament's winner changes with another training of each)")

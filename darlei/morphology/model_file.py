@@ -1,0 +1,39 @@
+"""Reading a creature from a file: a genome JSON (built into MJCF here) or an MJCF file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from darlei.config import MorphologyConfig
+from darlei.errors import ModelError
+
+
+def read_model_file(path: Path) -> str:
+    """The text of a model file; ModelError when it is missing or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"model file {path} does not exist")
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ModelError(f"cannot read model file {path}: {e}") from None
+
+
+def is_genome_text(path: Path, text: str) -> bool:
+    """A genome JSON (by suffix or content) rather than an MJCF file."""
+    return Path(path).suffix.lower() == ".json" or text.lstrip().startswith("{")
+
+
+def load_model_file(path: Path, morphology: MorphologyConfig) -> tuple[str, str]:
+    """(name, MJCF text) of a genome JSON or an MJCF file; ModelError otherwise."""
+    path = Path(path)
+    text = read_model_file(path)
+    if is_genome_text(path, text):
+        from darlei.morphology.genome import Genome
+        from darlei.morphology.mjcf import to_xml
+
+        genome = Genome.from_json(text)
+        return genome.id, to_xml(genome, morphology)
+    if "<mujoco" in text.lstrip()[:2000]:
+        return path.stem, text
+    raise ModelError(f"model file {path} is neither a genome JSON nor an MJCF (<mujoco>) file")

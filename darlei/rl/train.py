@@ -1,0 +1,161 @@
+"""The front door for "train one creature": a TrainJob in, a TrainResult out.
+
+The CLI, the evolution's workers, the sweeps and the benchmarks all call `train`; `train_on_task`
+does the work on any task with the contract of darlei/tasks/base.py (tests use a tiny fake one).
+With an output folder, a training writes `model.xml`, `checkpoint.pt`, `curve.json`,
+`result.json` and TensorBoard logs in `tb/`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from darlei.config import RunConfig
+from darlei.errors import ConfigError
+from darlei.io import write_json, write_text
+from darlei.rl.callbacks import ProgressBar, TensorBoard
+from darlei.rl.checkpoint import save_checkpoint
+from darlei.rl.device import resolve_device
+from darlei.rl.job import TrainJob
+from darlei.rl.result import TrainResult
+from darlei.rl.runner import Callback, Runner
+from darlei.seeding import derive_seed
+from darlei.tasks.base import Task
+from darlei.threads import torch_threads
+
+ProgressFn = Callable[[int, int, float], None]
+"""progress(env_steps done, env_steps in all, env steps per second), after every update."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during training; the checkpoint of the policy so far was saved to `checkpoint`."""
+
+    def __init__(self, checkpoint: str | None, result: TrainResult) -> None:
+        super().__init__(checkpoint)
+        self.checkpoint = checkpoint
+        self.result = result
+
+
+class _Report(Callback):
+    """Calls a ProgressFn after every update (the worker forwards it to the engine)."""
+
+    def __init__(self, fn: ProgressFn, total: int) -> None:
+        self.fn, self.total = fn, total
+
+    def on_update(self, runner: Runner, record: dict[str, float]) -> None:
+        self.fn(runner.env_steps, self.total, runner.env_steps / max(record["wall_s"], 1e-9))
+
+
+def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
+                interrupted: bool = False, evaluation: dict[str, float] | None = None,
+                fitness_key: str = "mean_reward") -> TrainResult:
+    """The TrainResult of a runner that has trained on `task` (and, if given, the figures of
+    its deterministic evaluation); `fitness` is the measure `fitness_key` names."""
+    ret, length = runner.episodes.means()
+    wall = max(runner.times["wall"], 1e-9)
+    sim, learn = runner.times["sim"] / wall, runner.times["learn"] / wall
+    ev = evaluation or {}
+    measures = {"mean_reward": runner.fitness(), "mean_return": ret,
+                "forward_speed": runner.forward_speed(),
+                "eval_return": ev.get("mean_return", math.nan),
+                "eval_speed": ev.get("forward_speed", math.nan)}
+    return TrainResult(
+        fitness=measures[fitness_key], mean_return=ret, mean_episode_length=length,
+        forward_speed=measures["forward_speed"], env_steps=runner.env_steps, wall_s=wall,
+        env_steps_per_s=runner.env_steps / wall, sim_fraction=sim, learn_fraction=learn,
+        other_fraction=max(0.0, 1.0 - sim - learn), unstable_resets=int(task.unstable_resets),
+        curve=tuple(runner.curve), checkpoint=checkpoint, interrupted=interrupted,
+        mean_reward=measures["mean_reward"], fitness_key=fitness_key,
+        eval_return=measures["eval_return"],
+        eval_episode_length=ev.get("mean_episode_length", math.nan),
+        eval_speed=measures["eval_speed"])
+
+
+def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None, *,
+                  xml: str = "", progress: bool = False, callbacks: Sequence[Callback] = (),
+                  on_progress: ProgressFn | None = None,
+                  eval_task: Callable[[int], Task] | None = None) -> TrainResult:
+    """Train a fresh policy on `task` for `config.train.total_steps` env steps (see module).
+
+    With `train.eval_episodes` = K > 0, `eval_task(K)` makes a task of K envs on which the
+    trained policy's mean action runs one episode each from fresh resets. Raises
+    TrainingInterrupted (a KeyboardInterrupt) after saving the checkpoint on Ctrl-C.
+    """
+    steps = config.train.total_steps
+    cbs = list(callbacks)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        cbs.append(TensorBoard(out_dir / "tb"))
+    if progress:
+        cbs.append(ProgressBar(steps))
+    if on_progress is not None:
+        cbs.append(_Report(on_progress, steps))
+    with torch_threads(config.train.torch_threads):
+        runner = Runner(task, config.ppo, config.train, seed, tuple(cbs))
+        interrupted = False
+        try:
+            runner.train(steps)
+        except KeyboardInterrupt:
+            interrupted = True
+        checkpoint = None
+        if out_dir is not None:
+            checkpoint = str(save_checkpoint(out_dir / "checkpoint.pt", runner.net, config, xml,
+                                             env_steps=runner.env_steps, seed=seed))
+        evaluation = None
+        k = config.train.eval_episodes
+        if k > 0 and not interrupted:
+            if eval_task is None:
+                raise ConfigError("train.eval_episodes needs a task to evaluate on")
+            evaluation = _evaluate(runner, eval_task(k), config)
+        key = config.train.fitness
+        if key.startswith("eval_") and evaluation is None:  # interrupted before evaluating
+            key = "mean_reward"
+        result = make_result(runner, task, checkpoint, interrupted, evaluation, key)
+        if out_dir is not None:
+            write_json(out_dir / "curve.json", list(result.curve))
+            write_json(out_dir / "result.json", result.summary())
+    if interrupted:
+        raise TrainingInterrupted(checkpoint, result)
+    return result
+
+
+def _evaluate(runner: Runner, task: Task, config: RunConfig) -> dict[str, float]:
+    """One deterministic episode per env of `task` (closed after)."""
+    from darlei.rl.evaluate import evaluate
+
+    try:
+        return evaluate(runner.net, task, max_steps=config.task.episode_length)
+    finally:
+        task.close()
+
+
+def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback] = (),
+          on_progress: ProgressFn | None = None) -> TrainResult:
+    """Build the creature's LocomotionTask and train it (see `train_on_task`).
+
+    `progress` shows a progress bar on stderr; `on_progress` is called after every update.
+    """
+    config = job.config
+    dev = resolve_device(job.device or config.train.device)
+    xml = job.model_xml()
+    out_dir = Path(job.out_dir) if job.out_dir is not None else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_text(out_dir / "model.xml", xml)
+    from darlei.tasks.locomotion import LocomotionTask  # lazy: the task imports MuJoCo
+
+    with torch_threads(config.train.torch_threads):
+        task = LocomotionTask(xml, config.task, job.seed, device=dev)
+    def eval_task(k: int) -> Task:
+        cfg = dataclasses.replace(config.task, num_envs=k)
+        return LocomotionTask(xml, cfg, derive_seed(job.seed, "evaluation"), device=dev)
+
+    try:
+        return train_on_task(task, config, job.seed, out_dir, xml=xml, progress=progress,
+                             callbacks=callbacks, on_progress=on_progress, eval_task=eval_task)
+    finally:
+        task.close()

@@ -1,0 +1,20 @@
+"""TrainResult values made by hand, for tests of the store, the engine and the analysis."""
+
+from __future__ import annotations
+
+import math
+
+from darlei.rl.result import TrainResult
+
+
+def train_result(**fields: object) -> TrainResult:
+    """A TrainResult with plausible figures; `fields` replaces any of them."""
+    base: dict[str, object] = dict(
+        fitness=1.5, mean_return=120.0, mean_episode_length=80.0, forward_speed=0.4,
+        env_steps=1000, wall_s=2.5, env_steps_per_s=400.0, sim_fraction=0.5,
+        learn_fraction=0.3, other_fraction=0.2, unstable_resets=1)
+    base.update(fields)
+    return TrainResult(**base)  # type: ignore[arg-type]
+
+
+NAN = math.nan

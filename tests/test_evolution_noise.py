@@ -1,0 +1,72 @@
+"""`darlei noise`: choosing agents, spreads and the tournament flip rate; a real retraining."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from darlei.cli import main
+from darlei.errors import ConfigError
+from darlei.evolution.noise import Spread, choose, flip_rate, seeds_for, spreads
+from darlei.store.records import AgentRecord
+from darlei.store.retrains import Retrain
+
+
+def rec(i: int, fitness: float | None, status: str = "done") -> AgentRecord:
+    return AgentRecord(id=f"a{i}", created=i, generation=0, parent_id=None, mutation=None,
+                       genome_json="{}", status=status, fitness=fitness)
+
+
+def test_choose_best_and_by_id() -> None:
+    records = [rec(0, 1.0), rec(1, 3.0), rec(2, None, "failed"), rec(3, 2.0)]
+    assert [r.id for r in choose(records, "best:2")] == ["a1", "a3"]
+    assert [r.id for r in choose(records, "a0, a3")] == ["a0", "a3"]
+    for bad in ("best:0", "best:x", "a2", "nobody", ""):
+        with pytest.raises(ConfigError):
+            choose(records, bad)
+
+
+def test_seeds_are_per_agent_and_stable() -> None:
+    assert seeds_for(0, "a1", 2) == seeds_for(0, "a1", 3)[:2]
+    assert set(seeds_for(0, "a1", 2)).isdisjoint(seeds_for(0, "a2", 2))
+
+
+def test_flip_rate_zero_without_noise_and_high_for_a_lottery() -> None:
+    clear = [Spread("a", 3.0, (3.0, 3.0)), Spread("b", 2.0, (2.0, 2.0)),
+             Spread("c", 1.0, (1.0, 1.0))]
+    assert flip_rate(clear) == 0.0
+    # the same three outcomes for every agent: the run's winner is pure luck
+    lottery = [Spread("a", 3.0, (1.0, 2.0)), Spread("b", 2.0, (1.0, 3.0)),
+               Spread("c", 1.0, (2.0, 3.0))]
+    assert 0.3 < flip_rate(lottery) < 0.8
+    # overlapping spreads flip less often than a lottery, more than none
+    overlap = [Spread("a", 3.0, (2.8, 3.1)), Spread("b", 2.9, (2.5, 2.6)),
+               Spread("c", 1.0, (1.1, 0.9))]
+    assert 0.0 < flip_rate(overlap) < flip_rate(lottery)
+    assert flip_rate(overlap) == flip_rate(overlap)  # seeded
+
+
+def test_spreads_from_rows() -> None:
+    records = [rec(0, 1.0), rec(1, 3.0)]
+    rows = [Retrain("a1", 5, "done", fitness=2.0), Retrain("a1", 6, "done", fitness=4.0),
+            Retrain("a0", 5, "failed", failure="x"), Retrain("a0", 6, "pending")]
+    (s,) = spreads(records, rows)
+    assert (s.agent_id, s.all, s.mean) == ("a1", (3.0, 2.0, 4.0), 3.0)
+    assert s.sd == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
+    run = tmp_path / "run"
+    assert main(["evolve", "--preset", "smoke", "--run-dir", str(run), "--json",
+                 "--set", "evolution.generations=0", "--set", "train.total_steps=2048"]) == 0
+    capsys.readouterr()
+    assert main(["noise", str(run), "--agents", "best:2", "--seeds", "1", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert len(first["agents"]) == 2 and all(len(a["retrains"]) == 1 for a in first["agents"])
+    assert all((run / "agents" / a["id"] / "noise").is_dir() for a in first["agents"])
+    assert main(["noise", str(run), "--agents", "best:2", "--seeds", "1", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == first  # nothing trained again
+    assert main(["noise", str(run), "--agents", "best:0"]) == 2
