@@ -12,7 +12,7 @@ from darlei.threads import torch_threads
 
 QUADRUPED = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
 STEPS = 500_000
-THRESHOLD = 0.4  # m/s, see the docstring
+THRESHOLD = 0.6  # m/s, see the docstring
 
 
 @pytest.mark.slow
@@ -20,15 +20,15 @@ def test_quadruped_walks_towards_target_after_500k_steps():
     """256 envs x 32 steps (the demo preset), 500k env steps, seed 0: ~25 s on an idle 2-core
     machine, ~90-135 s when other jobs share it.
 
-    Measured before setting the threshold (docs/training.md has the table), seeds 0/1/2:
+    Measured with the rl_games-matching PPO (per-minibatch KL reference, docs/training.md):
     untrained policy: deterministic -0.004 to 0.005 m/s over whole 64-env episodes (it stands
-    still for 1000 steps), stochastic -0.01 to 0.05 m/s in the first rollout; after 500k steps:
-    stochastic speed over the last 100k training steps 0.63-0.78 m/s, deterministic
-    evaluation 0.78-0.98 m/s (wall 87-135 s on the shared machine). At 300k steps the seeds
-    were still apart (deterministic 0.02-0.13 m/s), so 500k is the smallest budget measured
-    with a clear margin. THRESHOLD = 0.4 m/s is 8x the fastest untrained measurement and
-    > 0.2 m/s below the slowest trained seed, so the test fails when learning breaks and
-    tolerates seed-to-seed noise.
+    still for 1000 steps), stochastic -0.01 to 0.05 m/s in the first rollout; after 500k steps,
+    seed 0 (this test): 0.80 m/s over the last 100k training steps, 1.20 m/s in the
+    deterministic evaluation; seed 1: 0.88 / 1.21; seed 2: 0.40 / 0.41 (one seed of three
+    learns late). THRESHOLD = 0.6 m/s is 0.2 m/s below seed 0's training speed and 0.6 below
+    its evaluation, and 12x the fastest untrained measurement: the test fails when learning
+    breaks and holds the fixed seed 0 with margin (raised from 0.4 m/s, which the previous
+    PPO's 0.63-0.78 m/s had set).
     """
     from darlei.tasks.locomotion import LocomotionTask
 

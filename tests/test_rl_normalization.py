@@ -24,6 +24,9 @@ def test_normalize_clamps_and_denormalize_inverts():
     assert norm.normalize(torch.tensor([[100.0, -100.0]])).tolist() == [[5.0, -5.0]]
     x = torch.tensor([[1.5, -0.3]])
     torch.testing.assert_close(norm.denormalize(RunningNorm.normalize(norm, x)), x)
+    # out-of-range inputs are clamped before denormalizing, as rl_games does for values
+    torch.testing.assert_close(norm.denormalize(torch.tensor([[100.0, -100.0]])),
+                               norm.denormalize(torch.tensor([[5.0, -5.0]])))
     unclipped = RunningNorm(1)
     unclipped.update(torch.tensor([[0.0], [2.0]]))
     assert unclipped.normalize(torch.tensor([[100.0]])).item() > 90

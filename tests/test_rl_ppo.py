@@ -5,10 +5,21 @@ import math
 import pytest
 import torch
 
+from darlei import config as cfg
 from darlei.config import PPOConfig
-from darlei.rl.networks import neg_log_prob
-from darlei.rl.ppo import actor_loss, adapt_lr, bounds_loss, critic_loss, gaussian_kl
+from darlei.rl.networks import VALUE_CLIP, ActorCritic, neg_log_prob
+from darlei.rl.ppo import (
+    PPO,
+    actor_loss,
+    adapt_lr,
+    bounds_loss,
+    critic_loss,
+    gaussian_kl,
+    value_targets,
+)
+from darlei.rl.runner import Runner
 from darlei.rl.storage import gae_adv
+from tests.fake_task import PointMassTask
 
 
 def test_gae_hand_computed_with_termination():
@@ -54,9 +65,13 @@ def test_bounds_loss_only_beyond_soft_bound():
 def test_gaussian_kl_known_values():
     z = torch.zeros(1, 1)
     assert gaussian_kl(z, torch.zeros(1), z, torch.zeros(1)).item() == 0.0
-    assert gaussian_kl(z, torch.zeros(1), torch.ones(1, 1), torch.zeros(1)).item() == pytest.approx(0.5)
-    # KL(N(0,1) || N(0, e^2)) = 1 + 1/(2 e^2) - 0.5
+    one = torch.ones(1, 1)
+    assert gaussian_kl(z, torch.zeros(1), one, torch.zeros(1)).item() == pytest.approx(0.5)
+    # KL(new || old) as rl_games: new N(0, e^2), old N(0, 1): log(1/e) + e^2/2 - 0.5
     kl = gaussian_kl(z, torch.zeros(1), z, torch.ones(1)).item()
+    assert kl == pytest.approx(math.exp(2) / 2 - 1.5)
+    # and the other way round: new N(0, 1), old N(0, e^2): 1 + 1/(2 e^2) - 0.5
+    kl = gaussian_kl(z, torch.ones(1), z, torch.zeros(1)).item()
     assert kl == pytest.approx(0.5 + 0.5 * math.exp(-2))
 
 
@@ -78,3 +93,77 @@ def test_adaptive_lr_bounds_and_fixed_schedule():
     assert adapt_lr(1.2e-6, 1.0, cfg) == 1e-6
     assert adapt_lr(9e-3, 0.0, cfg) == 1e-2
     assert adapt_lr(3e-4, 1.0, PPOConfig(lr_schedule="fixed")) == 3e-4
+
+
+def test_every_linear_bias_starts_at_zero():
+    net = ActorCritic(5, 2, PPOConfig())
+    linears = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
+    assert len(linears) == 5  # three trunk layers, the mean and the value head
+    for m in linears:
+        assert torch.count_nonzero(m.bias) == 0
+        assert torch.count_nonzero(m.weight) == m.weight.numel()
+
+
+def test_value_targets_normalize_values_before_returns_enter_and_clamp():
+    net = ActorCritic(3, 1, PPOConfig())
+    g = torch.Generator().manual_seed(0)
+    values = torch.randn(4000, generator=g) * 3 + 1
+    returns = values + 2
+    returns[0] = 1e4  # far beyond 5 sd: clamped
+    v_n, r_n = value_targets(net, values, returns)
+    v64, both = values.double(), torch.cat([values, returns]).double()
+    exp_v = (v64 - v64.mean()) / torch.sqrt(v64.var(unbiased=False) + 1e-5)
+    exp_r = (returns.double() - both.mean()) / torch.sqrt(both.var(unbiased=False) + 1e-5)
+    torch.testing.assert_close(v_n.double(), exp_v.clamp(-5, 5), atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(r_n.double(), exp_r.clamp(-5, 5), atol=1e-4, rtol=1e-4)
+    assert r_n[0].item() == VALUE_CLIP
+    # the value head's output is clamped before it is denormalized (rl_games' denorm)
+    assert net.denorm_value(torch.tensor([50.0])).item() == pytest.approx(
+        net.denorm_value(torch.tensor([VALUE_CLIP])).item())
+    off = ActorCritic(3, 1, PPOConfig(normalize_value=False))
+    v2, r2 = value_targets(off, values, returns)
+    assert v2 is values and r2 is returns
+
+
+def _collected(**sets) -> Runner:
+    """A runner on the fake task with one rollout collected: 8 envs x 8 steps, 4 minibatches."""
+    c = cfg.override(cfg.preset("smoke"), ["ppo.horizon=8", "ppo.minibatch_size=16",
+                                          "ppo.normalize_input=false", "train.torch_threads=1"])
+    c = cfg.override(c, [f"{k}={v}" for k, v in sets.items()])
+    runner = Runner(PointMassTask(num_envs=8, seed=0), c.ppo, c.train, seed=0)
+    runner._obs = runner.task.reset()
+    runner.collect()
+    return runner
+
+
+def _freeze(ppo: PPO) -> None:
+    """Learning rate 0 under the fixed schedule: Adam's steps leave every parameter as it is."""
+    assert ppo.cfg.lr_schedule == "fixed"
+    ppo.lr = 0.0
+    for g in ppo.opt.param_groups:
+        g["lr"] = 0.0
+
+
+def test_kl_is_zero_in_every_mini_epoch_when_the_policy_does_not_change():
+    runner = _collected(**{"ppo.lr_schedule": "fixed"})
+    _freeze(runner.ppo)
+    stats = runner.ppo.update(runner.buf)
+    assert stats.epoch_kl == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_kl_measures_one_visit_of_change_not_the_distance_to_the_rollout():
+    """rl_games writes each minibatch's new mean and sigma back as its next reference: after the
+    policy moved away from the rollout's, an update that does not move it any further shows a
+    KL only in its first mini-epoch (against the rollout), none in the next ones."""
+    runner = _collected(**{"ppo.lr_schedule": "fixed", "ppo.learning_rate": 3e-3})
+    moved = runner.ppo.update(runner.buf)
+    assert all(kl > 0 for kl in moved.epoch_kl)
+    frozen = PPO(runner.net, runner.cfg, runner.device)
+    _freeze(frozen)
+    before = [p.detach().clone() for p in runner.net.parameters()]
+    stats = frozen.update(runner.buf)
+    assert stats.epoch_kl[0] > 1e-6
+    assert stats.epoch_kl[1:] == (0.0, 0.0, 0.0)
+    for p, q in zip(runner.net.parameters(), before, strict=True):
+        assert torch.equal(p, q)
+

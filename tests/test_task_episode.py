@@ -53,6 +53,38 @@ def test_time_limit_truncates_the_transition_that_hits_it():
             assert not torch.equal(obs, info["final_obs"])
 
 
+def test_training_start_spreads_the_episode_clocks_over_the_whole_episode():
+    length, n = 40, 64
+    task = make(n, episode_length=length)
+    task.reset()
+    assert task._ep_len.eq(0).all()  # a plain reset (evaluation, films) starts whole episodes
+    task.begin_training()
+    zero = torch.zeros(n, task.act_dim)
+    first_end = torch.zeros(n, dtype=torch.int64)
+    for step in range(1, length + 1):
+        _, _, term, trunc, _ = task.step(zero)
+        assert not term.any()  # the quadruped stands: every end here is the time limit
+        first_end[trunc & (first_end == 0)] = step
+    assert first_end.min() >= 1 and first_end.max() <= length  # every env ended once
+    # the first episodes end at steps spread over the whole episode, not all at step 40
+    ends = torch.bincount(first_end - 1, minlength=length).view(4, length // 4).sum(1)
+    assert first_end.unique().numel() >= length // 2
+    assert (ends >= n // 8).all(), ends.tolist()  # each quarter of the episode has >= 8 of 64
+    # and afterwards they keep their phases: the next ends are exactly one episode later
+    later = torch.zeros(n, dtype=torch.int64)
+    for step in range(length + 1, 2 * length + 1):
+        trunc = task.step(zero)[3]
+        later[trunc & (later == 0)] = step
+    torch.testing.assert_close(later, first_end + length)
+
+
+def test_episode_clocks_stay_in_step_when_switched_off():
+    task = make(8, episode_length=30, random_episode_start=False)
+    task.reset()
+    task.begin_training()
+    assert task._ep_len.eq(0).all()
+
+
 def test_reset_observation_comes_from_the_applied_state():
     task = make(2)
     obs = task.reset()

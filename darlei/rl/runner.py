@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from typing import Any, Protocol
 
 import torch
 
@@ -20,22 +19,10 @@ from darlei.rl.networks import ActorCritic, neg_log_prob
 from darlei.rl.ppo import PPO
 from darlei.rl.storage import RolloutBuffer
 from darlei.seeding import derive_seed
+from darlei.tasks.base import Task
 
 GAMES_TO_TRACK = 100
 """Completed episodes averaged for the mean return and length (rl_games' games_to_track)."""
-
-
-class Task(Protocol):
-    """What the runner needs of a task: the LocomotionTask API (see contracts)."""
-
-    num_envs: int
-    obs_dim: int
-    act_dim: int
-    device: torch.device
-    unstable_resets: int
-
-    def reset(self) -> torch.Tensor: ...
-    def step(self, actions: torch.Tensor) -> tuple[Any, Any, Any, Any, dict[str, Any]]: ...
 
 
 class Callback:

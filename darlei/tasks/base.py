@@ -16,6 +16,11 @@ all at once; everything crossing this contract is a torch tensor of shape (num_e
 - `unstable_resets`: the number of envs reset so far because their simulation blew up (the
   trainer reports it; a task raises SimulationError when it happens too often).
 - `close()`: release the simulator.
+- `begin_training()` (optional): called once by the trainer after its first `reset()`. The
+  locomotion task draws each env's episode clock uniformly from [0, episode_length) there
+  (`task.random_episode_start`), so episodes end out of step and the fitness window samples
+  every phase of an episode; evaluations, `darlei play` and films call only `reset()` and so
+  see whole episodes.
 
 `tests/fake_task.py` is a tiny task with this contract for fast tests of the trainer.
 """

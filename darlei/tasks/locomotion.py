@@ -75,7 +75,7 @@ class LocomotionTask:
         self.num_feet = len(body.feet)
         self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench)
         self.dt = cfg.substeps * cfg.timestep
-        self.termination_height = cfg.termination_fraction * body.init_height
+        self.termination_height = cfg.termination_fraction * body.reference_height
         self.unstable_resets = 0
         self._setup_indices(m)
         self._setup_state(arena)
@@ -195,6 +195,16 @@ class LocomotionTask:
         obs = self._observe()[0]
         self._obs.copy_(obs)
         return self._obs.clone()
+
+    def begin_training(self) -> None:
+        """Called by the trainer once, after its first `reset()`: with `task.random_episode_start`
+        every env's episode clock (steps towards the time limit) is drawn uniformly from
+        [0, episode_length), so the envs' episodes end out of step from the first one on, as
+        legged-robot trainers do. Evaluation and rendering reset without it (whole episodes)."""
+        if self.cfg.random_episode_start:
+            clocks = torch.randint(0, self.cfg.episode_length, (self.num_envs,),
+                                   generator=self._gen)
+            self._ep_len.copy_(clocks.to(self.device))
 
     def step(self, actions: torch.Tensor
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
