@@ -48,8 +48,8 @@ def test_presets_change_only_what_they_name():
         "train.total_steps", "train.fitness_window", "evolution.population",
         "evolution.tournaments_per_generation", "evolution.generations"}
     assert changed["paper"] == {
-        "task.num_envs", "task.backend", "ppo.horizon", "train.total_steps",
-        "evolution.population", "evolution.tournaments_per_generation", "evolution.generations",
+        "task.num_envs", "task.backend", "task.collisions", "task.floor_friction",
+        "ppo.horizon", "train.total_steps", "evolution.population", "evolution.tournaments_per_generation", "evolution.generations",
         "evolution.workers", "evolution.workers_per_gpu"}
 
 

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 import torch
 
+from darlei import config as cfg
 from darlei.config import TaskConfig
-from darlei.tasks.arena import agents_per_world
-from darlei.tasks.body import quadruped_xml
+from darlei.tasks.arena import agents_per_world, build_arena
+from darlei.tasks.body import ParentContactWarning, load_task_body, quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 
 
@@ -86,3 +89,19 @@ def test_shared_world_agents_have_own_origin_target_and_reset():
     # the others kept walking from where they were (moved by one step only)
     assert (task._qpos[[0, 2, 3], 0:3] - before[[0, 2, 3], 0:3]).abs().max() < 0.05
     assert mujoco.mj_name2id(task.arena.model, mujoco.mjtObj.mjOBJ_BODY, "agent3/torso") > 0
+
+
+def test_shared_world_keeps_the_bodys_floor_friction_and_parent_filter():
+    """The paper's scene (collisions on, ground friction 1.0) with parent contacts turned off:
+    one floor for the block, with the body's friction, and the body's filterparent flag."""
+    task = dataclasses.replace(cfg.preset("paper").task, num_envs=16, filter_parent="off")
+    with pytest.warns(ParentContactWarning):  # the quadruped's legs start at their parent
+        body = load_task_body(quadruped_xml(), task)
+    arena = build_arena(body, task.num_envs, task.env_radius, task.collisions)
+    model = arena.model
+    assert arena.agents_per_world == 16
+    planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    assert len(planes) == 1 and model.geom_friction[planes[0], 0] == 1.0
+    assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT
+    creature = model.geom_bodyid > 0
+    np.testing.assert_array_equal(model.geom_friction[creature, 0], 0.7)  # limbs keep theirs

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 import pytest
 
 from darlei.errors import ConfigError, ModelError
@@ -19,7 +20,9 @@ def test_adds_feet_sensors_floor_and_timestep():
     model = body.spec.compile()
     assert body.root == "t" and body.init_height == pytest.approx(0.4)
     (foot,) = body.feet
-    assert model.site(f"{foot}/foot").id >= 0
+    site = model.site(f"{foot}/foot")
+    assert model.site_bodyid[site.id] == model.body(foot).id  # on the foot, at its frame origin
+    np.testing.assert_allclose(model.site_pos[site.id], 0.0)
     assert model.sensor(f"{foot}/force").dim[0] == 3 and model.sensor(f"{foot}/torque").dim[0] == 3
     assert model.geom("floor").type[0] == 0  # mjGEOM_PLANE
     assert model.opt.timestep == 0.002

@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 
 from darlei.config import TaskConfig
-from darlei.tasks.body import foot_sensor_columns, load_body
+from darlei.tasks.body import foot_sensor_columns, load_task_body
 from darlei.tasks.observation import obs_dim
 
 
@@ -32,7 +32,7 @@ class CreatureEnv(MujocoEnv):
     def __init__(self, xml: str, cfg: TaskConfig | None = None, render_mode: str | None = None,
                  **kwargs) -> None:
         self.cfg = cfg or TaskConfig()
-        self._body = load_body(xml, self.cfg.timestep, self.cfg.friction_cone)
+        self._body = load_task_body(xml, self.cfg)
         super().__init__(".", self.cfg.substeps, None, render_mode=render_mode, **kwargs)
         m = self.model
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
@@ -48,7 +48,7 @@ class CreatureEnv(MujocoEnv):
         self._jlow = np.where(jl, m.jnt_range[j, 0], -np.inf)
         self._jhigh = np.where(jl, m.jnt_range[j, 1], np.inf)
         self._target = np.array([self.cfg.target_distance, 0.0])
-        self._term_height = self.cfg.termination_fraction * self._body.init_height
+        self._term_height = self.cfg.termination_fraction * self._body.reference_height
         dim = obs_dim(m.nu, len(self._body.feet), self.cfg.full_foot_wrench)
         self.observation_space = spaces.Box(-np.inf, np.inf, (dim,), np.float64)
         self._actions = np.zeros(m.nu)

@@ -4,17 +4,25 @@ The task accepts a UNIMAL from darlei.morphology or any user MJCF whose one free
 body holds the creature. Feet are the leaf bodies of the creature's body tree; each gets a site
 "B/foot" at its frame origin and sensors "B/force" and "B/torque" on it unless the file already
 has them, so the observation layout is the same for every source.
+
+Bodies from elsewhere are judged as darlei's own are: one spawned in the air (DERL's files: 0.2 m)
+takes its fall threshold from the height it settles at, limbs that touch their parent at rest
+are reported (`ParentContactWarning`), and `task.filter_parent` / `task.floor_friction` give the
+parent filtering DERL trained with and DARLEI's ground friction (docs/task.md).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from darlei.config.schema import FALL_REFERENCES, FILTER_PARENT_MODES, TaskConfig
 from darlei.errors import ConfigError, ModelError, one_line
+from darlei.tasks import rest
 
 QUADRUPED_PATH = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
 """darlei's fixed four-legged creature (tests, bring-your-own-body example, learning checks)."""
@@ -29,6 +37,7 @@ _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
 _HINGE_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 _JOINT_TRN = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+_FILTERPARENT = int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
 
 
 @dataclass(frozen=True)
@@ -43,6 +52,24 @@ class Body:
     """Names of the foot bodies (leaves of the body tree), in body order."""
     init_height: float
     """Initial torso height: the root body's pos z in the MJCF (m)."""
+    start_gap: float
+    """Lowest point of the creature above the floor in the start pose (m)."""
+    settled_height: float
+    """Torso height after settling on the floor with zero control (m; NaN when the body does not
+    settle and its fall reference is the initial height)."""
+    fall_reference: str
+    """'initial' or 'settled': which of the two heights the fall threshold is a fraction of."""
+    parent_contacts: int
+    """Contacts between a body and its parent in the start pose (0 when they are filtered)."""
+
+    @property
+    def reference_height(self) -> float:
+        """The height (m) the task's fall threshold is `termination_fraction` of."""
+        return self.settled_height if self.fall_reference == "settled" else self.init_height
+
+
+class ParentContactWarning(UserWarning):
+    """Limbs touch their parent at rest because filterparent is disabled (DERL's saved files)."""
 
 
 def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
@@ -59,8 +86,23 @@ def _name_of(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int) -> str:
 _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 
 
-def load_body(xml: str, timestep: float, friction_cone: str = "model") -> Body:
-    """Parse, check and complete a creature MJCF; ModelError (one line) when it does not fit."""
+def load_task_body(xml: str, cfg: TaskConfig) -> Body:
+    """`load_body` with every choice the task config makes about the body."""
+    return load_body(xml, cfg.timestep, cfg.friction_cone, fall_reference=cfg.fall_reference,
+                     filter_parent=cfg.filter_parent, floor_friction=cfg.floor_friction)
+
+
+def load_body(xml: str, timestep: float, friction_cone: str = "model", *,
+              fall_reference: str = "auto", filter_parent: str = "model",
+              floor_friction: float = 0.0) -> Body:
+    """Parse, check and complete a creature MJCF; ModelError (one line) when it does not fit.
+
+    The arguments after `friction_cone` are the `task.` fields of the same names (docs/task.md).
+    """
+    _check_choice("fall_reference", fall_reference, FALL_REFERENCES)
+    _check_choice("filter_parent", filter_parent, FILTER_PARENT_MODES)
+    if not floor_friction >= 0.0:
+        raise ConfigError(f"task.floor_friction must be >= 0, got {floor_friction!r}")
     try:
         spec = mujoco.MjSpec.from_string(xml)
     except ValueError as e:
@@ -129,14 +171,50 @@ def load_body(xml: str, timestep: float, friction_cone: str = "model") -> Body:
             raise ConfigError(f"task.friction_cone must be model, pyramidal or elliptic, got "
                               f"{friction_cone!r}")
         spec.option.cone = _CONES[friction_cone]
+    if filter_parent == "on":
+        spec.option.disableflags &= ~_FILTERPARENT
+    elif filter_parent == "off":
+        spec.option.disableflags |= _FILTERPARENT
+    if floor_friction > 0.0:
+        for geom in spec.worldbody.geoms:
+            if geom.type == mujoco.mjtGeom.mjGEOM_PLANE:
+                geom.friction = [floor_friction, geom.friction[1], geom.friction[2]]
     init_height = float(model.body_pos[root_id, 2])
     if init_height <= 0.0:
         raise ModelError(f"root body pos z is {init_height:g}; it must be the torso's initial "
                          "height above the floor (> 0)")
-    body = Body(spec=spec, root=root, feet=feet, init_height=init_height)
     check = _compile(spec, "MJCF with the task's sites and sensors")
     _check_sensors(check, feet)
-    return body
+    return _at_rest(spec, check, root, feet, init_height, fall_reference)
+
+
+def _check_choice(name: str, value: str, options: tuple[str, ...]) -> None:
+    if value not in options:
+        raise ConfigError(f"task.{name} must be one of {', '.join(options)}, got {value!r}")
+
+
+def _at_rest(spec: mujoco.MjSpec, model: mujoco.MjModel, root: str, feet: tuple[str, ...],
+             init_height: float, fall_reference: str) -> Body:
+    """The Body with its start gap, settled height and parent contacts measured on `model`."""
+    data = rest.initial_data(model)
+    gap = rest.start_gap(model, data)
+    contacts = rest.parent_contacts(model, data)
+    if fall_reference == "auto":
+        fall_reference = "initial" if gap <= rest.STANDING_GAP else "settled"
+    try:
+        settled = rest.settle(model)
+    except ModelError:
+        if fall_reference == "settled":
+            raise
+        settled = float("nan")  # the paper's rule does not need it
+    if contacts:
+        warnings.warn(f"MJCF: {contacts} contacts between limbs and their parent at rest "
+                      "(filterparent is disabled), so each such limb pushes on its parent; set "
+                      "task.filter_parent=on to filter them, as DERL's training did",
+                      ParentContactWarning, stacklevel=1)
+    return Body(spec=spec, root=root, feet=feet, init_height=init_height, start_gap=gap,
+                settled_height=settled, fall_reference=fall_reference,
+                parent_contacts=contacts)
 
 
 def _check_sensors(model: mujoco.MjModel, feet: tuple[str, ...]) -> None:

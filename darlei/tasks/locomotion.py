@@ -28,7 +28,7 @@ from darlei.errors import ConfigError, SimulationError
 from darlei.seeding import derive_seed
 from darlei.sim import make_physics
 from darlei.tasks.arena import build_arena
-from darlei.tasks.body import foot_sensor_columns, load_body
+from darlei.tasks.body import foot_sensor_columns, load_task_body
 from darlei.tasks.observation import obs_dim, observe, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
 
@@ -61,7 +61,7 @@ class LocomotionTask:
         self.cfg = cfg
         self.device = torch.device(device)
         self.num_envs = cfg.num_envs
-        body = load_body(xml, cfg.timestep, cfg.friction_cone)
+        body = load_task_body(xml, cfg)
         self.body = body
         arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions)
         self.arena = arena
