@@ -18,6 +18,8 @@ phi 135; "down" = an in-plane torso limb pointing straight down):
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from darlei.morphology.genome import Genome, Hinge, Limb
 from darlei.store.records import AgentRecord
 
@@ -85,3 +87,38 @@ def population() -> list[AgentRecord]:
             created_at=1000.0 + created, finished_at=1010.0 + created))
         done += status == "done"
     return out
+
+
+def write_run(run: Path) -> Path:
+    """A run directory holding the population above in a real store, as a crashed run leaves it.
+
+    The hand-built lineage gets real random UNIMAL bodies (so every agent can be drawn), plus an
+    agent k (a child of g) that was still training when the engine died.
+    """
+    from darlei import config as cfg
+    from darlei.morphology.sample import initial_pool
+    from darlei.store.db import Store
+    from tests.results import train_result
+
+    config = cfg.preset("smoke")
+    hand = population()
+    pool = initial_pool(config.morphology, len(hand) + 1, seed=5)
+    extra = AgentRecord(id="k", created=len(hand), generation=2, parent_id="g",
+                        mutation="grow_limb", genome_json="", status="pending")
+    with Store.create(run, config) as store:
+        records = []
+        for r, g in zip([*hand, extra], pool, strict=True):
+            body = g.with_id(r.id, parent_id=r.parent_id, mutation=r.mutation)
+            records.append(AgentRecord(id=r.id, created=r.created, generation=r.generation,
+                                       parent_id=r.parent_id, mutation=r.mutation,
+                                       genome_json=body.to_json(), status="pending"))
+        store.add(records)
+        for r in hand:
+            store.mark_running(r.id, "cpu:0")
+            if r.status == "done":
+                store.mark_done(r.id, train_result(fitness=r.fitness, wall_s=r.train_wall_s,
+                                                  env_steps=r.env_steps, forward_speed=0.5))
+            else:
+                store.mark_failed(r.id, "simulation unstable in 60% of the steps")
+        store.mark_running("k", "cpu:1")  # the engine died while training k
+    return run

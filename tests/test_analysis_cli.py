@@ -7,11 +7,12 @@ import json
 import imageio.v3 as iio
 import pytest
 
-from darlei.analysis import sweep
+from darlei.bench import sweep
 from darlei.cli import main
 from darlei.config import MorphologyConfig
 from darlei.errors import ConfigError
 from darlei.morphology.sample import initial_pool
+from tests.render_support import needs_gl
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,7 @@ def genome_file(tmp_path_factory):
     return path
 
 
+@needs_gl
 def test_render_a_genome_to_png(genome_file, tmp_path):
     out = tmp_path / "pic.png"
     assert main(["render", str(genome_file), "--out", str(out), "--width", "160",

@@ -15,48 +15,30 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from darlei import config as cfg
-from darlei.analysis import frames, render
-from darlei.analysis.report import build_report, read_run
-from darlei.morphology.sample import initial_pool
-from darlei.store.db import Store
-from darlei.store.records import AgentRecord
-from tests.analysis_population import population
+from darlei.analysis import frames
+from darlei.analysis.report import build_report
+from darlei.analysis.rundata import read_run, status_line
+from darlei.render.films import write_video
+from darlei.render.report_pictures import make_pictures
+from tests.analysis_population import write_run
+from tests.render_support import needs_gl
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
-    run = tmp_path_factory.mktemp("run")
-    config = cfg.preset("smoke")
-    hand = population()
-    pool = initial_pool(config.morphology, len(hand) + 1, seed=5)
-    extra = AgentRecord(id="k", created=len(hand), generation=2, parent_id="g",
-                        mutation="grow_limb", genome_json="", status="pending")
-    with Store.create(run, config) as store:
-        records = []
-        for r, g in zip([*hand, extra], pool, strict=True):
-            genome = g.with_id(r.id, parent_id=r.parent_id, mutation=r.mutation)
-            records.append(AgentRecord(id=r.id, created=r.created, generation=r.generation,
-                                       parent_id=r.parent_id, mutation=r.mutation,
-                                       genome_json=genome.to_json(), status="pending"))
-        store.add(records)
-        for r in hand:
-            store.mark_running(r.id, "cpu:0")
-            if r.status == "done":
-                store.mark_done(r.id, {"fitness": r.fitness, "wall_s": r.train_wall_s,
-                                       "env_steps": r.env_steps, "forward_speed": 0.5})
-            else:
-                store.mark_failed(r.id, "simulation unstable in 60% of the steps")
-        store.mark_running("k", "cpu:1")  # the engine died while training k
+    run = write_run(tmp_path_factory.mktemp("run"))
     # a film made earlier by `darlei render --video` into the agent's folder
-    frames = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(4)]
-    render.write_video(run / "agents" / "g" / "video.mp4", frames, fps=4)
+    stills = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(4)]
+    write_video(run / "agents" / "g" / "video.mp4", stills, fps=4)
     return run
 
 
 @pytest.fixture(scope="module")
 def report(run_dir) -> Path:
-    return build_report(run_dir, best_k=5)
+    run = read_run(run_dir)
+    pictures = make_pictures(run, run_dir / "report")
+    assert pictures.unavailable is None and not pictures.thumb_errors
+    return build_report(run, best_k=5, pictures=pictures)
 
 
 def test_the_store_holds_the_known_lineage(run_dir):
@@ -67,7 +49,6 @@ def test_the_store_holds_the_known_lineage(run_dir):
 
 
 def test_a_running_engine_is_seen(run_dir):
-    from darlei.analysis.report import status_line
     from darlei.store.artifacts import EngineLock, RunLayout
 
     assert not read_run(run_dir).engine_running
@@ -76,6 +57,7 @@ def test_a_running_engine_is_seen(run_dir):
         assert run.engine_running and status_line(run).startswith("running")
 
 
+@needs_gl
 def test_report_is_a_self_contained_folder(report, run_dir):
     assert report == run_dir / "report" / "index.html"
     text = report.read_text()
@@ -102,6 +84,24 @@ def test_report_is_a_self_contained_folder(report, run_dir):
     assert 'href="videos/g.mp4"' in best and (report.parent / "videos" / "g.mp4").is_file()
 
 
+def test_a_report_without_pictures_has_every_figure_and_table_and_says_why(run_dir, tmp_path):
+    from darlei.analysis.report import Pictures
+
+    why = "no OpenGL backend works here (tried egl: gone); to get pictures, install them"
+    index = build_report(read_run(run_dir), out_dir=tmp_path / "plain", best_k=5,
+                         pictures=Pictures(unavailable=why))
+    text = index.read_text()
+    assert 'id="pictures-note"' in text and why in text
+    for section in ("Summary", "Figures", "Generations", "Best agents", "Family tree"):
+        assert f"<h2>{section}</h2>" in text
+    for stem in ("cycles", "lineages", "generations", "diversity"):
+        assert (index.parent / "figures" / f"{stem}.png").is_file()
+    assert "<img class=" not in text and not (index.parent / "thumbs").exists()
+    assert text.count("(no picture)") >= 10  # every agent in the tree, each saying why
+    # the film an agent's folder holds is a file, not a picture to draw: it is still linked
+    assert 'href="videos/g.mp4"' in text
+
+
 def _chromium() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -121,6 +121,7 @@ window.addEventListener('load', () => {
 
 @pytest.mark.skipif(_chromium() is None, reason="chromium is not installed "
                     "(apt-get install -y chromium) - the browser check cannot run")
+@needs_gl
 def test_report_opens_in_headless_chromium(report, tmp_path):
     # A copy of the page with a probe script, next to it so its relative paths still work.
     probe_page = report.parent / "_probe.html"

@@ -1,17 +1,57 @@
-"""The HTML of the run report: static markup and inline CSS, no script, relative links only."""
+"""The HTML of the run report: static markup and inline CSS, no script, relative links only.
+
+`page` takes a `PageData`, plain values the report gathered (the run, its figures, the pictures
+found in the report folder and why any are missing), so the markup knows nothing of how they
+were made.
+"""
 
 from __future__ import annotations
 
 import html
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 from darlei import config as cfg
 from darlei.analysis import frames
+from darlei.analysis.rundata import RunData, status_line
+from darlei.formatting import number
 from darlei.store.records import AgentRecord
 
-if TYPE_CHECKING:
-    from darlei.analysis.report import ReportBuilder
+
+@dataclass(frozen=True)
+class Figure:
+    """One figure of the report, paths relative to the report folder."""
+
+    png: str
+    """The PNG shown in the page."""
+    svg: str
+    """The same figure as SVG (linked)."""
+    caption: str
+    """What it shows."""
+
+
+@dataclass(frozen=True)
+class PageData:
+    """Everything index.html shows."""
+
+    run: RunData
+    """The run reported."""
+    figures: tuple[Figure, ...]
+    """The figures, in page order."""
+    best_k: int
+    """Rows of the best-agents table."""
+    thumbs: Mapping[str, str] = field(default_factory=dict)
+    """Agent id -> thumbnail path (relative to the report folder)."""
+    videos: Mapping[str, str] = field(default_factory=dict)
+    """Agent id -> video path (relative)."""
+    thumb_errors: Mapping[str, str] = field(default_factory=dict)
+    """Agent id -> why it has no thumbnail (its MJCF could not be built, say)."""
+    video_errors: Mapping[str, str] = field(default_factory=dict)
+    """Agent id -> why its film failed."""
+    pictures_note: str | None = None
+    """Why pictures and videos were left out, and how to get them (None: they were not)."""
+
 
 CSS = """
 body { font: 14px/1.45 system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222;
@@ -37,6 +77,7 @@ ul.tree > li::before, ul.tree > li::after { display: none; }
 .node img { width: 64px; height: 48px; }
 .node:target { outline: 2px solid #e07020; }
 pre { background: #f7f7f7; padding: 1em; overflow-x: auto; }
+.note { background: #fff6dd; border: 1px solid #e0c060; border-radius: 4px; padding: .6em 1em; }
 """
 
 
@@ -45,13 +86,13 @@ def _e(x: object) -> str:
 
 
 def _fmt(x: float | None, digits: int = 2) -> str:
-    return "–" if x is None else f"{x:.{digits}f}"
+    return number(x, digits, missing="–")
 
 
-def _thumb(b: ReportBuilder, agent_id: str, cls: str = "thumb") -> str:
-    if agent_id in b.thumbs:
-        return f'<img class="{cls}" src="{_e(b.thumbs[agent_id])}" alt="agent {_e(agent_id)}">'
-    why = b.thumb_errors.get(agent_id, "no picture")
+def _thumb(d: PageData, agent_id: str, cls: str = "thumb") -> str:
+    if agent_id in d.thumbs:
+        return f'<img class="{cls}" src="{_e(d.thumbs[agent_id])}" alt="agent {_e(agent_id)}">'
+    why = d.thumb_errors.get(agent_id) or d.pictures_note or "no picture"
     return f'<span title="{_e(why)}">(no picture)</span>'
 
 
@@ -59,10 +100,8 @@ def _link(agent_id: str) -> str:
     return f'<a href="#agent-{_e(agent_id)}">{_e(agent_id)}</a>'
 
 
-def _summary(b: ReportBuilder) -> str:
-    from darlei.analysis.report import status_line
-
-    run, c = b.run, b.run.config
+def _summary(run: RunData) -> str:
+    c = run.config
     done = [r for r in run.records if r.status == "done" and r.fitness is not None]
     best = max(done, key=lambda r: r.fitness) if done else None
     train_s = sum(r.train_wall_s or 0.0 for r in run.records)
@@ -88,10 +127,10 @@ def _summary(b: ReportBuilder) -> str:
     return f"<table>{body}</table>"
 
 
-def _figures(figures: list[tuple[str, str, str]]) -> str:
+def _figures(figures: tuple[Figure, ...]) -> str:
     return "".join(
-        f'<figure><img src="{_e(png)}" alt="{_e(cap)}"><figcaption>{_e(cap)} '
-        f'(<a href="{_e(svg)}">SVG</a>)</figcaption></figure>' for png, svg, cap in figures)
+        f'<figure><img src="{_e(f.png)}" alt="{_e(f.caption)}"><figcaption>{_e(f.caption)} '
+        f'(<a href="{_e(f.svg)}">SVG</a>)</figcaption></figure>' for f in figures)
 
 
 def _generations(recs: list[AgentRecord]) -> str:
@@ -108,19 +147,19 @@ def _generations(recs: list[AgentRecord]) -> str:
     return f"<table>{head}{body}</table>"
 
 
-def _best(b: ReportBuilder, best_k: int) -> str:
-    recs = b.run.records
+def _best(d: PageData) -> str:
+    recs = d.run.records
     index = frames.by_id(recs)
     cycles, imp = frames.mutation_cycles(recs), frames.improvements(recs)
     rows = []
-    for rank, r in enumerate(frames.best_agents(recs, best_k), 1):
+    for rank, r in enumerate(frames.best_agents(recs, d.best_k), 1):
         chain = " → ".join(f"{_link(i)} ({_fmt(index[i].fitness)})"
                            for i in frames.lineage(recs, r.id))
-        video = (f'<a href="{_e(b.videos[r.id])}">video</a>' if r.id in b.videos else
-                 f'<span title="{_e(b.video_errors[r.id])}">failed</span>'
-                 if r.id in b.video_errors else "–")
+        video = (f'<a href="{_e(d.videos[r.id])}">video</a>' if r.id in d.videos else
+                 f'<span title="{_e(d.video_errors[r.id])}">failed</span>'
+                 if r.id in d.video_errors else "–")
         rows.append(
-            f"<tr><td class=num>{rank}</td><td>{_thumb(b, r.id)}</td><td>{_link(r.id)}</td>"
+            f"<tr><td class=num>{rank}</td><td>{_thumb(d, r.id)}</td><td>{_link(r.id)}</td>"
             f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.forward_speed)}</td>"
             f"<td class=num>{r.generation}</td><td class=num>{cycles[r.id]}</td>"
             f"<td class=num>{_fmt(imp[r.id], 1)}</td><td class=lineage>{chain}</td>"
@@ -145,14 +184,14 @@ def _unfinished(recs: list[AgentRecord]) -> str:
             f"<th>attempts</th><th>reason</th></tr>{rows}</table>")
 
 
-def _tree(b: ReportBuilder) -> str:
-    recs = b.run.records
+def _tree(d: PageData) -> str:
+    recs = d.run.records
     kids = frames.children(recs)
     index = frames.by_id(recs)
 
     def node(agent_id: str, depth: int) -> str:
         r = index[agent_id]
-        label = (f'<span class="node" id="agent-{_e(r.id)}">{_thumb(b, r.id, "")}'
+        label = (f'<span class="node" id="agent-{_e(r.id)}">{_thumb(d, r.id, "")}'
                  f"<span><b>{_e(r.id)}</b> gen {r.generation}<br>"
                  f"<span class='status-{_e(r.status)}'>"
                  f"{_fmt(r.fitness) if r.status == 'done' else _e(r.status)}</span>"
@@ -164,22 +203,31 @@ def _tree(b: ReportBuilder) -> str:
     return f'<ul class="tree">{"".join(node(i, 0) for i in roots)}</ul>'
 
 
-def page(b: ReportBuilder, figures: list[tuple[str, str, str]], best_k: int) -> str:
+def _note(d: PageData) -> str:
+    if d.pictures_note is None:
+        return ""
+    return (f'<p class="note" id="pictures-note"><b>Pictures and videos are left out.</b> '
+            f"{_e(d.pictures_note)}. Then run <code>darlei report</code> again: figures and "
+            "tables do not need them.</p>")
+
+
+def page(d: PageData) -> str:
     """The complete index.html."""
-    recs = b.run.records
-    name = b.run.layout.run_dir.name
+    recs = d.run.records
+    name = d.run.layout.run_dir.name
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>darlei report: {_e(name)}</title>
 <style>{CSS}</style></head><body>
 <h1>darlei run <code>{_e(name)}</code></h1>
-<h2>Summary</h2>{_summary(b)}
-<h2>Figures</h2>{_figures(figures)}
+{_note(d)}
+<h2>Summary</h2>{_summary(d.run)}
+<h2>Figures</h2>{_figures(d.figures)}
 <h2>Generations</h2>{_generations(recs)}
-<h2>Best agents</h2>{_best(b, best_k)}
+<h2>Best agents</h2>{_best(d)}
 <h2>Failed and unfinished agents</h2>{_unfinished(recs)}
 <h2>Family tree</h2><p>Initial agents at the left, each child under its parent
-(fitness, or status when not done; then the mutation that made it).</p>{_tree(b)}
-<h2>Config</h2><details><summary>config.yaml</summary><pre>{_e(cfg.dump_yaml(b.run.config))}</pre>
+(fitness, or status when not done; then the mutation that made it).</p>{_tree(d)}
+<h2>Config</h2><details><summary>config.yaml</summary><pre>{_e(cfg.dump_yaml(d.run.config))}</pre>
 </details>
 </body></html>
 """

@@ -1,5 +1,8 @@
 """Training sweeps of the paper's figures 3 and 4: env count vs horizon, and env radius.
 
+Sweeps are experiments: they train (through the one front door, `darlei.rl.train.train`), so they
+live here with the benchmarks rather than in the analysis, which only reads stores.
+
 The same creatures are trained once per setting, every training from a seed derived from the
 config's seed, the creature and the setting. Results go to OUT/results.jsonl, one JSON object per
 training, appended as each finishes, so an interrupted sweep keeps what it measured and a rerun
@@ -18,6 +21,8 @@ from typing import Any
 
 from darlei import config as cfg
 from darlei.errors import ConfigError, DarleiError
+from darlei.rl.job import TrainJob
+from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed
 
 ENV_SWEEPS: dict[str, tuple[tuple[int, int], ...]] = {
@@ -72,14 +77,14 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
-Trainer = Callable[[str, cfg.RunConfig, int, Path], dict[str, Any]]
-"""trainer(xml, config, seed, out_dir) -> TrainResult.summary()-like dict."""
+Trainer = Callable[[TrainJob], TrainResult]
+"""What trains one job (the front door `darlei.rl.train.train`; tests may pass a cheaper one)."""
 
 
-def _train(xml: str, config: cfg.RunConfig, seed: int, out_dir: Path) -> dict[str, Any]:
-    from darlei.rl.api import train_creature
+def _train(job: TrainJob) -> TrainResult:
+    from darlei.rl.train import train
 
-    return train_creature(xml, config, seed, out_dir).summary()
+    return train(job)
 
 
 def run_sweep(kind: str, settings: Sequence[Setting], creatures: Sequence[tuple[str, str]],
@@ -108,11 +113,13 @@ def run_sweep(kind: str, settings: Sequence[Setting], creatures: Sequence[tuple[
                 "env_radius": config.task.env_radius, "collisions": config.task.collisions,
                 "total_steps": config.train.total_steps}
             try:
-                summary = trainer(xml, config, seed, out / s.name / name)
-                row.update({key: summary.get(key) for key in (
+                job = TrainJob(config=config, seed=seed, xml=xml, name=name,
+                               out_dir=str(out / s.name / name))
+                summary = trainer(job).summary()
+                row.update({key: summary[key] for key in (
                     "fitness", "mean_return", "mean_episode_length", "forward_speed",
                     "env_steps", "env_steps_per_s", "unstable_resets")})
-                row["train_wall_s"] = summary.get("wall_s")
+                row["train_wall_s"] = summary["wall_s"]
                 row["failure"] = None
             except DarleiError as e:  # an unstable creature or bad model: recorded, sweep goes on
                 row.update({"fitness": None, "train_wall_s": None, "failure": str(e)})
@@ -141,7 +148,7 @@ def sweep_creatures(base: cfg.RunConfig, count: int,
                     models: Sequence[Path]) -> list[tuple[str, str]]:
     """(name, xml) of the creatures to sweep: the model files given, else `count` sampled ones."""
     if models:
-        from darlei.rl.api import load_model_file
+        from darlei.morphology.model_file import load_model_file
 
         return [load_model_file(m, base.morphology) for m in models]
     if count < 1:

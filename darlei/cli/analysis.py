@@ -9,7 +9,6 @@ from typing import Annotated
 
 import typer
 
-from darlei.analysis.gl import check_env
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
 from darlei.errors import ConfigError, RunError
 
@@ -54,16 +53,25 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "(repeatable).")] = None,
     ) -> None:
         """Write RUN_DIR/report/index.html: summary, figures, best agents, family tree."""
-        check_env()
-        from darlei.analysis.report import build_report
+        from darlei.analysis.report import Pictures, build_report, default_out
+        from darlei.analysis.rundata import read_run
 
         for path in [run_dir, *(compare or [])]:
             if not _is_run_dir(path):
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
+        run = read_run(run_dir)
+        out_dir = out if out is not None else default_out(run)
+        pictures = Pictures()
         with _bar("report") as update:
-            index = build_report(run_dir, out_dir=out, best_k=best, videos=videos,
-                                 video_seconds=seconds, thumbnails=not no_thumbs,
-                                 compare=compare or [], progress=update)
+            if not no_thumbs or videos > 0:
+                from darlei.render.report_pictures import make_pictures
+
+                pictures = make_pictures(run, out_dir, thumbnails=not no_thumbs, videos=videos,
+                                         seconds=seconds, progress=update)
+            index = build_report(run, out_dir=out_dir, best_k=best, thumbnails=not no_thumbs,
+                                 compare=[read_run(c) for c in compare or []], pictures=pictures)
+        if pictures.unavailable:
+            typer.echo(f"darlei: pictures left out: {pictures.unavailable}", err=True)
         typer.echo(f"report: {index}")
 
     @app.command("render")
@@ -83,16 +91,21 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         set_: list[str] | None = SetOption,
     ) -> None:
         """Draw a creature (PNG), or film a trained agent walking (MP4)."""
-        check_env()
         if out is None and video is None:
             raise ConfigError("say what to write: --out FILE.png and/or --video FILE.mp4")
-        from darlei.analysis import render
-        from darlei.analysis import video as video_mod
+        run_dir = _is_run_dir(model)
+        if run_dir and agent is None:
+            raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
+        if not run_dir and video is not None:
+            raise ConfigError("--video films a trained agent: give a run directory and --agent ID")
+        from darlei.render import gl
 
-        if _is_run_dir(model):
-            if agent is None:
-                raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
-            from darlei.analysis.report import agent_xml, read_run
+        gl.backend()  # one line naming what was tried, before anything imports mujoco
+        from darlei.render import films, pictures
+
+        if run_dir:
+            from darlei.analysis.rundata import read_run
+            from darlei.render.report_pictures import agent_xml
 
             run = read_run(model)
             record = next((r for r in run.records if r.id == agent), None)
@@ -100,25 +113,21 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                 raise RunError(f"no agent {agent!r} in {model}")
             xml = agent_xml(run.layout, record, run.config.morphology)
         else:
-            if video is not None:
-                raise ConfigError("--video films a trained agent: give a run directory and "
-                                  "--agent ID")
-            from darlei.rl.api import load_model_file
+            from darlei.morphology.model_file import load_model_file
 
             run_cfg = build_config(preset, config, set_)
             _, xml = load_model_file(model, run_cfg.morphology)
         if out is not None:
-            render.write_image(out, render.picture(xml, width, height))
+            pictures.write_image(out, pictures.picture(xml, width, height))
             typer.echo(f"picture: {out}")
         if video is not None:
-            video_mod.film_agent(model, agent, video, seconds=seconds, width=width,
-                                 height=height)
+            films.film_agent(model, agent, video, seconds=seconds, width=width, height=height)
             typer.echo(f"video: {video}")
 
     def _sweep(kind: str, settings, out: Path, preset: str, config: Path | None,
                sets: list[str] | None, steps: int | None, creatures: int,
                models: list[Path] | None) -> None:
-        from darlei.analysis import sweep
+        from darlei.bench import sweep
 
         base = sweep.replace_steps(build_config(preset, config, sets), steps)
         bodies = sweep.sweep_creatures(base, creatures, models or [])
@@ -152,7 +161,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Env count against horizon at constant experience per update (paper: 2048x64 ..
         16384x8; demo and smoke presets: 64 .. 512 envs)."""
-        from darlei.analysis import sweep
+        from darlei.bench import sweep
 
         pairs = list(sweep.ENV_SWEEPS.get(preset, sweep.ENV_SWEEPS["paper"]))
         if envs is not None or horizons is not None:
@@ -178,7 +187,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         set_: list[str] | None = SetOption,
     ) -> None:
         """Env radius with inter-agent collisions on (paper's figure 4: 1, 2, 5 m)."""
-        from darlei.analysis import sweep
+        from darlei.bench import sweep
 
         try:
             values = [float(v) for v in radii.split(",") if v.strip()]
