@@ -19,17 +19,30 @@ from __future__ import annotations
 import errno
 import importlib
 import os
+import signal
 import sqlite3
 import sys
 from pathlib import Path
+
+
+def _quiet_interrupt(signum: int, frame: object) -> None:
+    """Ctrl-C while the command line loads its modules or shuts down: no traceback."""
+    print("darlei: interrupted", file=sys.stderr, flush=True)
+    os._exit(130)
+
+
+# Installed before the heavy imports below (torch, MuJoCo, typer, rich take seconds); `main`
+# puts Python's KeyboardInterrupt back while a command runs, and this one after it.
+signal.signal(signal.SIGINT, _quiet_interrupt)
 
 # Before torch is imported anywhere: idle OpenMP workers that spin stall the simulator threads
 # and other processes by 10-30x on a small CPU; passive waiting bounds that.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import typer
+import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
-from darlei.errors import DarleiError, one_line
+from darlei.cli.common import Interrupted  # noqa: E402
+from darlei.errors import DarleiError, one_line  # noqa: E402
 
 EXIT_ERROR = 2
 EXIT_RESOURCE = 75
@@ -152,8 +165,21 @@ def _usage_line(error: typer.TyperException) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `darlei` script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        code = _run(args)
+    finally:
+        signal.signal(signal.SIGINT, _quiet_interrupt)
+    return code
+
+
+def _run(args: list[str]) -> int:
+    """The command, with every error a user or the machine can cause as one line."""
     try:
         code = app(args=args, prog_name="darlei", standalone_mode=False)
+    except Interrupted as e:  # Ctrl-C that a command handled: it says what it kept
+        print(f"darlei: {e}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except DarleiError as e:
         print(f"darlei: error: {one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
@@ -164,8 +190,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"darlei: error: {_usage_line(e)}", file=sys.stderr)
         return e.exit_code
     except (KeyboardInterrupt, typer.Abort):
-        print("darlei: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        code = EXIT_INTERRUPTED
+    except ImportError as e:
+        if not _caused_by_interrupt(e):
+            raise
+        code = EXIT_INTERRUPTED  # Ctrl-C inside a C extension's import (MuJoCo's does this)
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
     except (OSError, sqlite3.DatabaseError) as e:
@@ -174,7 +203,27 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"darlei: error: {known[0]}", file=sys.stderr)
         return known[1]
+    if code == EXIT_INTERRUPTED:  # typer turns a KeyboardInterrupt into this exit status
+        print(f"darlei: interrupted{_after_interrupt(args)}", file=sys.stderr)
     return code if isinstance(code, int) else 0
+
+
+def _caused_by_interrupt(error: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is behind `error` (its cause or context chain)."""
+    seen: BaseException | None = error
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
+def _after_interrupt(argv: list[str]) -> str:
+    """What to do after Ctrl-C: a run with a store is finished by resuming it."""
+    run_dir = run_dir_of(argv)
+    if argv[:1] == ["evolve"] and run_dir is not None and (run_dir / "population.sqlite").is_file():
+        return f"; finish the run with `darlei evolve --resume --run-dir {run_dir}`"
+    return ""
 
 
 if __name__ == "__main__":

@@ -64,3 +64,7 @@ def parse_ints(text: str, option: str, *, low: int | None = None, distinct: bool
     if distinct and len(set(values)) != len(values):
         raise ConfigError(f"{option} values must be distinct, got {text!r}")
     return values
+
+
+class Interrupted(Exception):  # noqa: N818 - a Ctrl-C, not an error
+    """Ctrl-C that a command handled; its message says what was kept (exit status 130)."""

@@ -81,14 +81,15 @@ EXECUTORS = ("local", "ray")
 """The values of `darlei evolve --executor`."""
 
 
-def pick_executor(executor: str, ray_address: str | None, gpus: str | None,
-                  workers_named: bool) -> Callable[[cfg.RunConfig], Any]:
+def pick_executor(executor: str, ray_address: str | None,
+                  gpus: str | None) -> Callable[[cfg.RunConfig], Any]:
     """The `make_executor` of `evolve` for the command line's --executor and --ray-address.
 
-    With Ray, `--workers` (or evolution.workers named by --set or a config file) caps the slots;
-    not named, the cluster's size decides. Ray places GPU trainings itself, so --gpus (local
-    GPU indices) does not apply; --workers-per-gpu does.
+    With Ray, evolution.workers (--workers) caps the slots and the cluster may offer fewer;
+    Ray places GPU trainings itself, so --gpus (this machine's GPU indices) does not apply and
+    --workers-per-gpu does. Called before anything runs: a missing Ray is one line now.
     """
+    import functools
     import importlib.util
 
     from darlei.evolution.engine import local_executor
@@ -106,11 +107,7 @@ def pick_executor(executor: str, ray_address: str | None, gpus: str | None,
         raise ConfigError("--executor ray needs Ray: pip install 'darlei[ray]'")
     from darlei.evolution.ray_executor import ray_executor
 
-    def make(config: cfg.RunConfig) -> Any:
-        cap = config.evolution.workers if workers_named else None
-        return ray_executor(config, address=ray_address, workers=cap)
-
-    return make
+    return functools.partial(ray_executor, address=ray_address)
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -172,8 +169,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             run_config = build_config(preset, config, set_, **options)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
-        make_executor = pick_executor(executor, ray_address, gpus,
-                                      "evolution.workers" in named_paths(set_, config, options))
+        make_executor = pick_executor(executor, ray_address, gpus)
         if json_:
             evolve(run_dir, run_config, resume=resume, execution=execution,
                    make_executor=make_executor)
@@ -201,6 +197,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             _print_summary(summary)
 
 
+GPU_SIZED_ENVS = 4096
+"""Envs per creature from which a run without GPUs gets a note at the start (the paper's 8192)."""
+
+
 def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[str, Any],
                  make_executor: Callable[[cfg.RunConfig], Any] | None = None) -> None:
     """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
@@ -226,6 +226,11 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
                       f"T={ev.tournaments_per_generation} generations={ev.generations} "
                       f"workers={len(ev.gpus) * ev.workers_per_gpu if ev.gpus else ev.workers}"
                       f" seed={config.seed} steps/agent={config.train.total_steps:,}")
+        if not ev.gpus and config.task.num_envs >= GPU_SIZED_ENVS:
+            console.print(f"  note: {config.task.num_envs} envs per creature x "
+                          f"{config.train.total_steps:,} steps is sized for GPUs; on CPU workers "
+                          "this runs for days (the ETA follows once trainings report). Faster: "
+                          "--gpus 0,1 --workers-per-gpu K, or a cluster (docs/cluster.md)")
         progress.start()  # only now: an error before this is one line, with no bar above it
 
     def on_progress(s: Snapshot) -> None:
@@ -246,12 +251,7 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
         evolve(run_dir, run_config, resume=resume, execution=execution,
                make_executor=make_executor or local_executor,
                on_progress=on_progress, on_start=on_start)
-    except KeyboardInterrupt:
-        progress.stop()
-        console.print(f"darlei: interrupted; finish the run with "
-                      f"`darlei evolve --resume --run-dir {run_dir}`")
-        raise typer.Exit(130) from None
-    finally:
+    finally:  # on Ctrl-C too: the CLI then says how to finish the run
         progress.stop()
 
 

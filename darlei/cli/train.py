@@ -12,6 +12,7 @@ import typer
 from darlei.cli.common import (
     BackendOption,
     ConfigOption,
+    Interrupted,
     PresetOption,
     SetOption,
     build_config,
@@ -54,9 +55,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         try:
             result = train(job, progress=True)
         except TrainingInterrupted as e:
-            typer.echo(f"darlei: training interrupted after {e.result.env_steps} env steps; "
-                       f"checkpoint saved to {e.checkpoint}", err=True)
-            raise typer.Exit(130) from None
+            raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
+                              f"checkpoint saved to {e.checkpoint}") from None
         if json_:
             typer.echo(json.dumps(result.summary()))
             return

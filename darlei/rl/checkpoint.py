@@ -7,6 +7,7 @@ and read with `torch.load(weights_only=True)`, so loading never runs pickled cod
 
 from __future__ import annotations
 
+import io
 import pickle
 import zipfile
 from pathlib import Path
@@ -16,6 +17,7 @@ import torch
 
 from darlei import config as cfg
 from darlei.errors import CheckpointError, ConfigError
+from darlei.io import write_atomic
 from darlei.rl.networks import ActorCritic
 
 FORMAT = "darlei-ppo-checkpoint"
@@ -27,18 +29,19 @@ MAX_DIM = 100_000
 
 def save_checkpoint(path: Path, net: ActorCritic, config: cfg.RunConfig, xml: str, *,
                     env_steps: int, seed: int, extra: dict[str, Any] | None = None) -> Path:
-    """Write the checkpoint atomically (temporary file, then rename) and return its path."""
+    """Write the checkpoint atomically (temporary file, then rename) and return its path.
+
+    It is serialised in memory first: torch's own file writer reports a full disk as a
+    RuntimeError, Python's file writes report it as the OSError (ENOSPC) it is."""
     data = {
         "format": FORMAT, "version": VERSION,
         "model": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
         "config": cfg.to_dict(config), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
         "xml": xml, "env_steps": int(env_steps), "seed": int(seed), "extra": extra or {},
     }
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(data, tmp)
-    tmp.replace(path)
-    return path
+    buffer = io.BytesIO()
+    torch.save(data, buffer)
+    return write_atomic(Path(path), lambda tmp: tmp.write_bytes(buffer.getbuffer()))
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
