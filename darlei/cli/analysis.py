@@ -1,34 +1,14 @@
-"""`darlei report`, `darlei render` and `darlei sweep envs|radius`: looking at runs."""
+"""`darlei report` and `darlei render`: looking at runs and creatures."""
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, stage_bar
 from darlei.errors import ConfigError, RunError
-
-sweep_app = typer.Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
-                        no_args_is_help=True)
-
-
-@contextlib.contextmanager
-def _bar(description: str) -> Iterator:
-    """A rich progress bar driven by progress(stage, done, total) callbacks."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  transient=True) as bar:
-        task = bar.add_task(description, total=None)
-
-        def update(stage: str, done: int, total: int) -> None:
-            bar.update(task, description=f"{description}: {stage}", completed=done, total=total)
-
-        yield update
 
 
 def _is_run_dir(path: Path) -> bool:
@@ -36,8 +16,6 @@ def _is_run_dir(path: Path) -> bool:
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
-    app.add_typer(sweep_app, name="sweep")
-
     @app.command("report")
     def report(
         run_dir: Annotated[Path, typer.Argument(help="Run directory (holds population.sqlite).")],
@@ -62,7 +40,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         run = read_run(run_dir)
         out_dir = out if out is not None else default_out(run)
         pictures = Pictures()
-        with _bar("report") as update:
+        with stage_bar("report") as update:
             if not no_thumbs or videos > 0:
                 from darlei.render.report_pictures import make_pictures
 
@@ -123,82 +101,3 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if video is not None:
             films.film_agent(model, agent, video, seconds=seconds, width=width, height=height)
             typer.echo(f"video: {video}")
-
-    def _sweep(kind: str, settings, out: Path, preset: str, config: Path | None,
-               sets: list[str] | None, steps: int | None, creatures: int,
-               models: list[Path] | None) -> None:
-        from darlei.bench import sweep
-
-        base = sweep.replace_steps(build_config(preset, config, sets), steps)
-        bodies = sweep.sweep_creatures(base, creatures, models or [])
-        with _bar(f"sweep {kind}") as update:
-            rows = sweep.run_sweep(kind, settings, bodies, base, out, progress=update)
-        paths = sweep.sweep_figure(rows, kind, out)
-        for r in rows:
-            fit = "failed: " + r["failure"] if r.get("failure") else f"fitness {r['fitness']:.2f}"
-            wall = f"{r['train_wall_s']:.1f} s" if r.get("train_wall_s") is not None else ""
-            typer.echo(f"{r['setting']:>18} {r['creature']:>8}  {fit}  {wall}")
-        typer.echo(f"results: {out / 'results.jsonl'}; figure: {paths[0]}")
-
-    StepsOption = typer.Option(None, "--steps", help="Env steps per training (train.total_steps).")
-    CreaturesOption = typer.Option(3, "--creatures", min=0,
-                                   help="Creatures sampled from the seed (ignored with --model).")
-    ModelsOption = typer.Option(None, "--model", help="Creature file (repeatable).")
-
-    @sweep_app.command("envs")
-    def sweep_envs(
-        out: Annotated[Path, typer.Option("--out", help="Results folder.")] = Path("sweep-envs"),
-        envs: Annotated[str | None, typer.Option(
-            "--envs", help="Comma-separated env counts (default: by preset).")] = None,
-        horizons: Annotated[str | None, typer.Option(
-            "--horizons", help="Comma-separated horizons, one per env count.")] = None,
-        steps: int | None = StepsOption,
-        creatures: int = CreaturesOption,
-        model: list[Path] | None = ModelsOption,
-        preset: str = PresetOption,
-        config: Path | None = ConfigOption,
-        set_: list[str] | None = SetOption,
-    ) -> None:
-        """Env count against horizon at constant experience per update (paper: 2048x64 ..
-        16384x8; demo and smoke presets: 64 .. 512 envs)."""
-        from darlei.bench import sweep
-
-        pairs = list(sweep.ENV_SWEEPS.get(preset, sweep.ENV_SWEEPS["paper"]))
-        if envs is not None or horizons is not None:
-            if envs is None or horizons is None:
-                raise ConfigError("give --envs and --horizons together")
-            ns, hs = _ints(envs, "--envs"), _ints(horizons, "--horizons")
-            if len(ns) != len(hs):
-                raise ConfigError("--envs and --horizons need the same number of values")
-            pairs = list(zip(ns, hs, strict=True))
-        _sweep("envs", sweep.env_settings(pairs), out, preset, config, set_, steps, creatures,
-               model)
-
-    @sweep_app.command("radius")
-    def sweep_radius(
-        out: Annotated[Path, typer.Option("--out", help="Results folder.")] = Path("sweep-radius"),
-        radii: Annotated[str, typer.Option(
-            "--radii", help="Comma-separated env radii (m).")] = "1,2,5",
-        steps: int | None = StepsOption,
-        creatures: int = CreaturesOption,
-        model: list[Path] | None = ModelsOption,
-        preset: str = PresetOption,
-        config: Path | None = ConfigOption,
-        set_: list[str] | None = SetOption,
-    ) -> None:
-        """Env radius with inter-agent collisions on (paper's figure 4: 1, 2, 5 m)."""
-        from darlei.bench import sweep
-
-        try:
-            values = [float(v) for v in radii.split(",") if v.strip()]
-        except ValueError:
-            raise ConfigError(f"--radii: expected numbers, got {radii!r}") from None
-        _sweep("radius", sweep.radius_settings(values), out, preset, config, set_, steps,
-               creatures, model)
-
-
-def _ints(text: str, what: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise ConfigError(f"{what}: expected comma-separated integers, got {text!r}") from None

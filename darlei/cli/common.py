@@ -1,8 +1,10 @@
 """Pieces shared by the command modules: the config options, building a RunConfig from them,
-and the parser of comma-separated integer lists."""
+the parser of comma-separated integer lists, and a progress bar for staged work."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import typer
@@ -68,3 +70,18 @@ def parse_ints(text: str, option: str, *, low: int | None = None, distinct: bool
 
 class Interrupted(Exception):  # noqa: N818 - a Ctrl-C, not an error
     """Ctrl-C that a command handled; its message says what was kept (exit status 130)."""
+
+
+@contextlib.contextmanager
+def stage_bar(description: str) -> Iterator[Callable[[str, int, int], None]]:
+    """A transient rich bar driven by progress(stage, done, total) callbacks (report, sweeps)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  transient=True) as bar:
+        task = bar.add_task(description, total=None)
+
+        def update(stage: str, done: int, total: int) -> None:
+            bar.update(task, description=f"{description}: {stage}", completed=done, total=total)
+
+        yield update
