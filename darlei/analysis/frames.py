@@ -15,6 +15,7 @@ built by hand. Definitions (also in docs/analysis.md):
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
@@ -166,3 +167,46 @@ def children(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
         if r.parent_id is not None and r.parent_id in out:
             out[r.parent_id].append(r.id)
     return out
+
+
+MEASURES = ("fitness", "mean_reward", "mean_return", "forward_speed", "eval_return",
+            "eval_speed")
+"""The per-agent measures a training records (train.fitness picks which one is `fitness`)."""
+
+
+def measure_agreement(records: Sequence[AgentRecord]
+                      ) -> tuple[tuple[str, ...], list[list[float | None]], int]:
+    """(measures present, their Spearman rank correlations, agents compared) over the done
+    agents: how far choosing by one measure would choose the same bodies as by another."""
+    done = [r for r in records if r.status == "done"]
+    cols = {m: [getattr(r, m) for r in done] for m in MEASURES}
+    present = tuple(m for m, v in cols.items()
+                    if len(v) >= 3 and all(x is not None and math.isfinite(x) for x in v)
+                    and len(set(v)) > 1)
+    if "mean_reward" in present and cols["mean_reward"] == cols["fitness"]:
+        present = tuple(m for m in present if m != "mean_reward")  # the same numbers twice
+    ranks = {m: _ranks(cols[m]) for m in present}
+    matrix = [[_pearson(ranks[a], ranks[b]) for b in present] for a in present]
+    return present, matrix, len(done)
+
+
+def _ranks(values: Sequence[float]) -> list[float]:
+    """Ranks 0..n-1, ties given their mean rank."""
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    ranks = [0.0] * len(values)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and values[order[j + 1]] == values[order[i]]:
+            j += 1
+        for k in range(i, j + 1):
+            ranks[order[k]] = (i + j) / 2
+        i = j + 1
+    return ranks
+
+
+def _pearson(a: Sequence[float], b: Sequence[float]) -> float | None:
+    ma, mb = statistics.fmean(a), statistics.fmean(b)
+    num = sum((x - ma) * (y - mb) for x, y in zip(a, b, strict=True))
+    den = math.sqrt(sum((x - ma) ** 2 for x in a) * sum((y - mb) ** 2 for y in b))
+    return num / den if den > 0 else None

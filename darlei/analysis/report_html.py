@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from darlei import config as cfg
 from darlei.analysis import frames
+from darlei.analysis.noise import flip_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
 from darlei.store.records import AgentRecord
@@ -172,6 +173,40 @@ def _best(d: PageData) -> str:
     return f"<table>{head}{''.join(rows)}</table>"
 
 
+def _measures(recs: list[AgentRecord]) -> str:
+    names, matrix, n = frames.measure_agreement(recs)
+    if len(names) < 2:
+        return ("<p>Only one fitness measure was recorded (set <code>train.eval_episodes</code> "
+                "for a deterministic evaluation of every agent).</p>")
+    head = "<tr><th></th>" + "".join(f"<th>{_e(m)}</th>" for m in names) + "</tr>"
+    body = "".join(f"<tr><th>{_e(a)}</th>" + "".join(
+        f"<td class=num>{_fmt(v)}</td>" for v in row) + "</tr>" for a, row in zip(
+        names, matrix, strict=True))
+    return (f"<p>Spearman rank correlation between the measures over the {n} finished agents "
+            "(1: they rank the bodies alike; tournaments would pick the same winners). "
+            "<code>fitness</code> is the tournament key (train.fitness).</p>"
+            f"<table>{head}{body}</table>")
+
+
+def _noise(d: PageData) -> str:
+    agents = spreads(d.run.records, d.run.retrains)
+    if not agents:
+        return ("<p>Not measured. <code>darlei noise RUN_DIR --agents best:4 --seeds 2</code> "
+                "retrains chosen agents with other seeds; their spread shows here.</p>")
+    rows = "".join(
+        f"<tr><td>{_link(a.agent_id)}</td><td class=num>{_fmt(a.run_fitness, 3)}</td>"
+        f"<td class=num>{', '.join(_fmt(f, 3) for f in a.retrains)}</td>"
+        f"<td class=num>{_fmt(a.mean, 3)}</td><td class=num>{_fmt(a.sd, 3)}</td></tr>"
+        for a in agents)
+    flips = flip_rate(agents, d.run.config.evolution.participants)
+    return ("<table><tr><th>agent</th><th>fitness in the run</th><th>retrained (other seeds)"
+            "</th><th>mean</th><th>sd</th></tr>" + rows + "</table>"
+            f"<p>Tournament flip rate among them: <b>{_fmt(flips)}</b>: how often a "
+            f"{d.run.config.evolution.participants}-way tournament of these agents would pick "
+            "another winner had each been trained with another seed (0: never; near "
+            f"{1 - 1 / d.run.config.evolution.participants:.2f}: a lottery).</p>")
+
+
 def _unfinished(recs: list[AgentRecord]) -> str:
     bad = [r for r in recs if r.status != "done"]
     if not bad:
@@ -224,6 +259,8 @@ def page(d: PageData) -> str:
 <h2>Figures</h2>{_figures(d.figures)}
 <h2>Generations</h2>{_generations(recs)}
 <h2>Best agents</h2>{_best(d)}
+<h2>Fitness measures</h2>{_measures(recs)}
+<h2>Fitness noise</h2>{_noise(d)}
 <h2>Failed and unfinished agents</h2>{_unfinished(recs)}
 <h2>Family tree</h2><p>Initial agents at the left, each child under its parent
 (fitness, or status when not done; then the mutation that made it).</p>{_tree(d)}

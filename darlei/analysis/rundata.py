@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.store import retrains
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.records import AgentRecord
+from darlei.store.retrains import Retrain
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,8 @@ class RunData:
     """When the store was created (Unix time)."""
     engine_running: bool
     """An engine holds the run's lock now."""
+    retrains: list[Retrain] = field(default_factory=list)
+    """Retrainings of chosen agents with other seeds (`darlei noise`), if any."""
 
 
 def read_run(run_dir: Path) -> RunData:
@@ -34,7 +38,7 @@ def read_run(run_dir: Path) -> RunData:
     layout = RunLayout(run_dir)
     with Store.open(layout.run_dir, readonly=True) as store:
         return RunData(layout, store.config(), store.agents(), store.created_at(),
-                       EngineLock(layout).held())
+                       EngineLock(layout).held(), retrains.read(store))
 
 
 def status_line(run: RunData) -> str:

@@ -25,10 +25,16 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Retrain agents with other seeds (resumable); per-agent spread and tournament flip
         rate. Results go into the run's store, and `darlei report` shows them."""
-        from darlei.evolution.noise import flip_rate, measure
+        from darlei.analysis.noise import flip_rate, spreads
+        from darlei.evolution.noise import measure
+        from darlei.store import retrains
+        from darlei.store.db import Store
 
         say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
-        spread = measure(run_dir, agents, seeds, workers=workers, on_event=say)
+        chosen = measure(run_dir, agents, seeds, workers=workers, on_event=say)
+        with Store.open(run_dir, readonly=True) as store:
+            spread = [s for s in spreads(store.agents(), retrains.read(store))
+                      if s.agent_id in chosen]
         flips = flip_rate(spread)
         if json_:
             typer.echo(json.dumps({

@@ -3,60 +3,23 @@
 `darlei noise RUN_DIR --agents best:K --seeds S` trains each chosen agent S more times, each
 with a seed of its own (`derive_seed(run seed, "noise", agent, k)`), on the run's config, and
 stores the results (`darlei.store.retrains`), so an interrupted measurement resumes where it
-stopped. From the trainings of each agent (the run's own one and the retrains):
-
-- the spread: mean and standard deviation of the fitness per agent;
-- the tournament flip rate: draw a tournament of `participants` of the chosen agents (as the
-  engine does, uniformly with replacement), and give every participant the fitness of one of
-  its trainings drawn at random; the flip rate is how often that tournament's winner differs
-  from the winner by the fitness the run recorded. 0 means the run's choice never depends on
-  which training happened; near 1 - 1/participants means it is a lottery.
+stopped. `darlei.analysis.noise` turns them into each agent's spread and the tournament flip
+rate.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from darlei.errors import ConfigError, RunError
 from darlei.evolution.executors import Executor, Job, LocalExecutor
 from darlei.rl.job import TrainJob
-from darlei.seeding import derive_seed, rng
+from darlei.seeding import derive_seed
 from darlei.store import retrains
 from darlei.store.artifacts import EngineLock
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
-
-FLIP_TRIALS = 20_000
-"""Tournaments drawn to estimate the flip rate (its standard error is below 0.004)."""
-
-
-@dataclass(frozen=True)
-class Spread:
-    """The fitness of one agent over its trainings."""
-
-    agent_id: str
-    run_fitness: float
-    """The fitness the run recorded (its first training)."""
-    retrains: tuple[float, ...]
-    """The fitness of each finished retraining."""
-
-    @property
-    def all(self) -> tuple[float, ...]:
-        return (self.run_fitness, *self.retrains)
-
-    @property
-    def mean(self) -> float:
-        return float(np.mean(self.all))
-
-    @property
-    def sd(self) -> float:
-        """Sample standard deviation (NaN with one training)."""
-        return float(np.std(self.all, ddof=1)) if len(self.all) > 1 else math.nan
 
 
 def choose(records: Sequence[AgentRecord], spec: str) -> list[AgentRecord]:
@@ -84,40 +47,13 @@ def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
     return [derive_seed(run_seed, "noise", agent_id, k) for k in range(1, count + 1)]
 
 
-def spreads(records: Sequence[AgentRecord], rows: Sequence[retrains.Retrain]) -> list[Spread]:
-    """The spread of every retrained agent, fittest (in the run) first."""
-    by_id = {r.id: r for r in records}
-    done: dict[str, list[float]] = {}
-    for row in rows:
-        if row.status == "done" and row.fitness is not None and row.agent_id in by_id:
-            done.setdefault(row.agent_id, []).append(float(row.fitness))
-    out = [Spread(a, float(by_id[a].fitness), tuple(f))  # type: ignore[arg-type]
-           for a, f in done.items() if by_id[a].fitness is not None]
-    return sorted(out, key=lambda s: -s.run_fitness)
-
-
-def flip_rate(agents: Sequence[Spread], participants: int = 4, trials: int = FLIP_TRIALS,
-              seed: int = 0) -> float:
-    """How often a tournament's winner changes when each participant's training is redrawn."""
-    if len(agents) < 2:
-        return math.nan
-    gen = rng(seed, "flip-rate")
-    run = np.array([a.run_fitness for a in agents])
-    picks = gen.integers(0, len(agents), size=(trials, participants))
-    first = np.argmax(run[picks], axis=1)
-    # one training per agent and trial (an agent drawn twice is one body with one training)
-    redrawn = np.stack([gen.choice(np.array(a.all), size=trials) for a in agents], axis=1)
-    rows = np.arange(trials)
-    second = np.argmax(redrawn[rows[:, None], picks], axis=1)
-    return float(np.mean(picks[rows, first] != picks[rows, second]))
-
-
 def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
             make_executor: Callable[[int], Executor] | None = None,
-            on_event: Callable[[str], None] | None = None) -> list[Spread]:
-    """Retrain the agents of `spec` with `seeds` seeds each (resuming), then their spreads.
+            on_event: Callable[[str], None] | None = None) -> list[str]:
+    """Retrain the agents of `spec` with `seeds` seeds each (resuming); their ids.
 
-    Holds the run's engine lock: the evolution and the measurement never write at once.
+    Holds the run's engine lock: the evolution and the measurement never write at once. The
+    spreads and the flip rate are computed from the store by `darlei.analysis.noise`.
     """
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
@@ -162,7 +98,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
                     else:
                         retrains.record(store, agent, seed, None, o.error)
                         say(f"{agent} seed {seed} failed: {o.error}")
-        result = spreads(store.agents(), retrains.read(store))
-    if not result:
+        finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
+    if not finished & set(genomes):
         raise RunError("no retraining finished, so there is no spread to show")
-    return [s for s in result if s.agent_id in genomes]
+    return list(genomes)
