@@ -12,6 +12,8 @@ stores built by hand); `build_comparison` writes the figures and OUT/index.html.
   recorded (failed agents record none); wall time: from the first agent's `created_at` to the
   last `finished_at` among the agents of this and earlier generations (time a resumed run spent
   stopped counts: it is the wall clock a user waited);
+- species (runs whose `evolution.selection` is `speciation`): the distinct species among a
+  generation's done agents, as the strategy assigns them (`species_counter`);
 - budget curve: done agents in completion order (`order`), env steps summed over them, and the
   best fitness among the agents done so far: the fair axis when runs spend different budgets.
 """
@@ -26,11 +28,13 @@ from typing import Any
 from darlei.analysis import frames
 from darlei.analysis.rundata import RunData
 from darlei.config.compare import leaves
+from darlei.errors import GenomeError
 from darlei.io import write_text
+from darlei.morphology.genome import Genome
 from darlei.store.records import AgentRecord
 
-SpeciesCounter = Callable[[Sequence[AgentRecord]], int]
-"""The number of species among the agents of one generation."""
+SpeciesCounter = Callable[[Sequence[AgentRecord]], int | None]
+"""The number of species among the agents of one generation (None: none of them has one)."""
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,33 @@ def selection_of(run: RunData) -> str:
     return str(getattr(run.config.evolution, "selection", "aging_tournament"))
 
 
+def species_counter(run: RunData) -> SpeciesCounter | None:
+    """For a `speciation` run, the species count of a generation's done agents as the strategy
+    assigns them (`darlei.evolution.strategies.assign_species`: every done agent with a readable
+    genome, in completion order, joins the oldest species whose founder is closer than
+    `evolution.species_threshold`); None for a run without species."""
+    if selection_of(run) != "speciation":
+        return None
+    from darlei.evolution.strategies import assign_species  # pure: genomes and distances
+
+    done = sorted((r for r in run.records if r.status == "done" and r.order is not None),
+                  key=lambda r: r.order)
+    genomes: list[tuple[str, Genome]] = []
+    for r in done:
+        try:
+            genomes.append((r.id, Genome.from_json(r.genome_json)))
+        except GenomeError:
+            continue  # an unreadable genome was never selectable: it founds no species
+    labels = assign_species([g for _, g in genomes], run.config.evolution.species_threshold)
+    species = dict(zip((i for i, _ in genomes), labels, strict=True))
+
+    def count(members: Sequence[AgentRecord]) -> int | None:
+        found = {species[r.id] for r in members if r.id in species}
+        return len(found) if found else None
+
+    return count
+
+
 def _spent(records: Sequence[AgentRecord]) -> int:
     return sum(r.env_steps or 0 for r in records)
 
@@ -153,7 +184,7 @@ def budget_curve(records: Sequence[AgentRecord]) -> list[BudgetPoint]:
 
 
 def compare_runs(runs: Sequence[RunData],
-                 species: Callable[[RunData], SpeciesCounter | None] = lambda run: None,
+                 species: Callable[[RunData], SpeciesCounter | None] = species_counter,
                  ) -> list[ComparedRun]:
     """Every run's tables; `species(run)` gives the species counter of a run that has species."""
     return [ComparedRun(label, run, tuple(generation_rows(run.records, species(run))),

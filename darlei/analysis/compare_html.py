@@ -70,16 +70,6 @@ def _generations(c: ComparedRun) -> str:
     return f"<table>{head}{''.join(rows)}</table>"
 
 
-def _species_note(runs: Sequence[ComparedRun]) -> str:
-    uncounted = [c.label for c in runs if selection_of(c.run) == "speciation"
-                 and all(row.species is None for row in c.rows)]
-    if not uncounted:
-        return ""
-    return (f'<p class="note" id="species-note">Species are not counted for '
-            f"{_e(', '.join(uncounted))} (selection <code>speciation</code>): this darlei has no "
-            "function that recomputes a run's species from its store.</p>")
-
-
 def page(runs: Sequence[ComparedRun], diffs: Sequence[tuple[str, tuple[Any, ...]]],
          figures: Sequence[Figure]) -> str:
     """The complete index.html of a comparison."""
@@ -91,7 +81,6 @@ def page(runs: Sequence[ComparedRun], diffs: Sequence[tuple[str, tuple[Any, ...]
 <html lang="en"><head><meta charset="utf-8"><title>darlei comparison: {_e(names)}</title>
 <style>{CSS}</style></head><body>
 <h1>darlei comparison of {len(runs)} runs</h1>
-{_species_note(runs)}
 <h2>Runs</h2>{_runs(runs)}
 <h2>Config differences</h2>{_differences(runs, diffs)}
 <h2>Figures</h2>{_figures(tuple(figures))}

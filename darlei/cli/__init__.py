@@ -68,6 +68,7 @@ COMMAND_MODULES = [
     "darlei.cli.evolve",
     "darlei.cli.noise",
     "darlei.cli.analysis",
+    "darlei.cli.compare",
     "darlei.cli.sweep",
     "darlei.cli.recover",
 ]
