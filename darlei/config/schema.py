@@ -25,6 +25,10 @@ ACTIVATIONS = ("elu", "relu", "tanh")
 LR_SCHEDULES = ("adaptive", "fixed")
 """Learning-rate schedules of `ppo.lr_schedule`."""
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
+SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty")
+"""Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py)."""
+INHERIT_MODES = ("none", "parent")
+"""What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
 FITNESS_KEYS = ("mean_reward", "mean_return", "forward_speed", "eval_return", "eval_speed")
 """What `train.fitness` may name (docs/training.md); the eval_ ones need train.eval_episodes."""
 """The torch device names `train.device` accepts."""
@@ -280,11 +284,14 @@ class TrainConfig:
     eval_episodes: int = 0
     """Episodes of the deterministic policy (mean action) from fresh resets after training,
     stored per agent (0: no evaluation)."""
+    inherited_steps: int = 0
+    """Env steps of training for a creature that starts from its parent's policy
+    (evolution.inherit = parent; a warm start needs fewer); 0: the same as total_steps."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "train")
         c.at_least(1, "total_steps", "fitness_window")
-        c.at_least(0, "torch_threads", "eval_episodes")
+        c.at_least(0, "torch_threads", "eval_episodes", "inherited_steps")
         c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
         c.one_of("fitness", FITNESS_KEYS)
         if self.fitness.startswith("eval_") and self.eval_episodes < 1:
@@ -314,6 +321,24 @@ class EvolutionConfig:
     """Retries of a training whose worker died or raised, before the agent is marked failed."""
     job_timeout_s: float = 0.0
     """A training running longer than this (s) is killed and retried (0: no limit)."""
+    selection: str = "aging_tournament"
+    """How a child's parent is chosen (SELECTIONS; docs/evolution.md): the paper's tournament,
+    or one that keeps diversity."""
+    sharing_radius: float = 3.0
+    """fitness_sharing: genomes closer than this (genome distance) share a niche."""
+    species_threshold: float = 3.0
+    """speciation: an agent joins the oldest species whose founder is closer than this."""
+    min_species_size: int = 2
+    """speciation: species with fewer members in the window are not chosen (unless none has
+    that many)."""
+    novelty_weight: float = 0.5
+    """novelty: w in score = (1 - w) rank(fitness) + w rank(novelty)."""
+    novelty_k: int = 5
+    """novelty: nearest neighbours (window plus archive) averaged for an agent's novelty."""
+    inherit: str = "none"
+    """What a child starts from (INHERIT_MODES; docs/evolution.md): 'none', a fresh policy (the
+    paper's), or 'parent', its parent's trained policy mapped onto its body (and then trains
+    for train.inherited_steps)."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "evolution")
@@ -322,6 +347,11 @@ class EvolutionConfig:
         c.at_least(0, "generations", "max_retries", "job_timeout_s")
         c.each_at_least(0, "gpus")
         c.distinct("gpus")
+        c.one_of("selection", SELECTIONS)
+        c.positive("sharing_radius", "species_threshold")
+        c.at_least(1, "min_species_size", "novelty_k")
+        c.within(0.0, 1.0, "novelty_weight")
+        c.one_of("inherit", INHERIT_MODES)
 
 
 @dataclass(frozen=True)

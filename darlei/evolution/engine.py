@@ -34,7 +34,7 @@ from pathlib import Path
 
 from darlei import config as cfg
 from darlei.errors import GenomeError, RunError
-from darlei.evolution import selection
+from darlei.evolution import selection, strategies
 from darlei.evolution.executors import Executor, Handle, Job, LocalExecutor, Outcome
 from darlei.evolution.worker import JobProgress
 from darlei.formatting import duration
@@ -75,8 +75,10 @@ class Snapshot:
     """Seconds since this engine started."""
     event: str = ""
     """The last thing that happened, one line."""
-    steps_per_agent: int = 0
-    """Env steps each agent trains for."""
+    steps_total: int = 0
+    """Env steps of the whole run (children that inherit train train.inherited_steps)."""
+    steps_settled: int = 0
+    """Env steps of the agents finished (failed ones count as settled: nothing left to do)."""
     in_flight: tuple[tuple[str, int], ...] = ()
     """(agent id, env steps done) of every running training that reported progress."""
     steps_per_s: float | None = None
@@ -87,14 +89,9 @@ class Snapshot:
         return self.done + self.failed
 
     @property
-    def steps_total(self) -> int:
-        """Env steps of the whole run."""
-        return self.total * self.steps_per_agent
-
-    @property
     def steps_done(self) -> int:
-        """Env steps behind us: finished agents (failed ones count as settled) and in flight."""
-        return self.finished * self.steps_per_agent + sum(s for _, s in self.in_flight)
+        """Env steps behind us: finished agents and the trainings in flight."""
+        return self.steps_settled + sum(s for _, s in self.in_flight)
 
     @property
     def eta_s(self) -> float | None:
@@ -193,12 +190,32 @@ class Engine:
         gfile = self.layout.genome_file(rec.id)
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
+        parent, note = self._parent_policy(rec)
         job = Job(rec.id, TrainJob(config=self._job_config, seed=derive_seed(seed, "train", rec.id),
-                                   genome_json=rec.genome_json, name=rec.id, out_dir=str(adir)))
+                                   genome_json=rec.genome_json, name=rec.id, out_dir=str(adir),
+                                   parent_checkpoint=parent,
+                                   parent_id=(rec.parent_id or "") if parent else ""))
         handle = self.executor.submit(job)
         self.store.mark_running(rec.id, handle.worker, handle.started_at)
         self.in_flight[rec.id] = handle
-        self.event = f"{rec.id} started on {handle.worker}"
+        self.event = f"{rec.id} started on {handle.worker}{note}"
+
+    def _parent_policy(self, rec: AgentRecord) -> tuple[bytes, str]:
+        """(the bytes of the parent's checkpoint, a note for the event line) for a child that
+        inherits (evolution.inherit = parent), read here because a remote worker shares no
+        filesystem with the run. No bytes: a fresh policy (inherit = none, an initial agent, or
+        a parent that left no readable checkpoint; that child's inherited_from stays empty)."""
+        if self.config.evolution.inherit != "parent" or rec.parent_id is None:
+            return b"", ""
+        from darlei.errors import CheckpointError
+        from darlei.rl.checkpoint import read_checkpoint
+
+        path = self.layout.agent_dir(rec.parent_id) / "checkpoint.pt"
+        try:
+            read_checkpoint(path)
+            return path.read_bytes(), f", inheriting {rec.parent_id}'s policy"
+        except (CheckpointError, OSError) as e:
+            return b"", f", from scratch ({rec.parent_id} left no usable checkpoint: {e})"
 
     def _record(self, o: Outcome) -> None:
         self.in_flight.pop(o.agent_id, None)
@@ -267,7 +284,14 @@ class Engine:
                     return None  # wait: a finished training may fill the window
                 raise RunError("no agent finished training successfully, so there is nothing "
                                "to select from (see `darlei status` for the failures)")
-            parent = selection.tournament(win, sel_rng, ev.participants)
+            older = selection.older(records, ev.population, ev.tournaments_per_generation)
+            try:  # evolution.selection; every draw from sel_rng (docs/evolution.md)
+                parent = strategies.choose_parent(strategies.Pool(tuple(win), tuple(older)),
+                                                  sel_rng, ev)
+            except strategies.UnreadableGenome as e:  # a window genome the strategy compares
+                self.store.mark_failed(e.agent_id, str(e))
+                records = self.store.agents()
+                continue
             try:
                 genome = Genome.from_json(parent.genome_json)
             except GenomeError as e:
@@ -319,19 +343,30 @@ def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "
         records, counts = store.agents(), store.counts()
     progress = progress or {}
     rates = [p.steps_per_s for p in progress.values() if p.steps_per_s > 0]
+    total = selection.total_agents(config.evolution)
+    planned = [_budget(config, r.generation) for r in records]
     ev = config.evolution
     g, _ = selection.window(records, ev.population, ev.tournaments_per_generation)
     done = [r for r in records if r.status == "done" and r.fitness is not None]
     best = max(done, key=lambda r: r.fitness, default=None)  # type: ignore[arg-type, return-value]
-    return Snapshot(total=selection.total_agents(ev), created=len(records), done=counts["done"],
+    return Snapshot(total=total, created=len(records), done=counts["done"],
                     failed=counts["failed"], running=counts["running"],
                     pending=counts["pending"], generation=g,
                     best_id=best.id if best else None,
                     best_fitness=best.fitness if best else None,
                     elapsed_s=time.time() - started, event=event,
-                    steps_per_agent=config.train.total_steps,
+                    steps_total=sum(planned) + (total - len(records)) * _budget(config, 1),
+                    steps_settled=sum(p for p, r in zip(planned, records, strict=True)
+                                      if r.status in ("done", "failed")),
                     in_flight=tuple((a, p.env_steps) for a, p in sorted(progress.items())),
                     steps_per_s=sum(rates) if rates else None)
+
+
+def _budget(config: cfg.RunConfig, generation: int) -> int:
+    """Env steps an agent of `generation` trains for (a child that inherits: its own budget)."""
+    t = config.train
+    inherits = generation > 0 and config.evolution.inherit == "parent" and t.inherited_steps > 0
+    return t.inherited_steps if inherits else t.total_steps
 
 
 def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool = False,

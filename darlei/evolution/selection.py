@@ -53,6 +53,15 @@ def window(records: Sequence[AgentRecord], population: int,
     return g, [r for r in done[start:] if r.status == "done"]
 
 
+def older(records: Sequence[AgentRecord], population: int,
+          per_generation: int) -> list[AgentRecord]:
+    """The agents that have aged out of generation G's window: completion orders [0, T*G),
+    status 'done', oldest first (novelty's archive; the history speciation replays)."""
+    done = completed(records)
+    g = generation(len(done), population, per_generation)
+    return [r for r in done[:per_generation * g] if r.status == "done"]
+
+
 def draw(window_records: Sequence[AgentRecord], rng: np.random.Generator,
          participants: int) -> list[AgentRecord]:
     """`participants` agents drawn uniformly with replacement from the window, in draw order."""

@@ -47,12 +47,18 @@ class TrainResult:
     """Mean unscaled reward per env step over the last `train.fitness_window` env steps."""
     fitness_key: str = "mean_reward"
     """Which measure `fitness` is (train.fitness)."""
+    inherited_from: str | None = None
+    """The parent whose trained policy this training started from (darlei/rl/inherit.py);
+    None: a fresh policy."""
     eval_return: float = math.nan
     """Mean return of the deterministic evaluation after training (NaN: none was run)."""
     eval_episode_length: float = math.nan
     """Mean episode length (control steps) of that evaluation."""
     eval_speed: float = math.nan
     """Mean speed towards the target (m/s) over the evaluation's steps."""
+    behaviour: str | None = None
+    """The behaviour descriptor as JSON text (darlei/rl/behaviour.py): foot contact frequencies
+    over the fitness window, then the torso displacement per episode; None if not measured."""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-safe mapping (NaN as None), curve included; `from_dict` reads it back."""

@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable, Mapping
 
 import torch
 
 from darlei.config import PPOConfig, TrainConfig
+from darlei.rl.behaviour import BehaviourMeter
 from darlei.rl.networks import ActorCritic, neg_log_prob
 from darlei.rl.ppo import PPO
 from darlei.rl.storage import RolloutBuffer
@@ -23,6 +25,9 @@ from darlei.tasks.base import Task
 
 GAMES_TO_TRACK = 100
 """Completed episodes averaged for the mean return and length (rl_games' games_to_track)."""
+
+InitialState = Callable[[ActorCritic], Mapping[str, torch.Tensor]]
+"""A warm start: the fresh network in, the state dict to load into it out (darlei/rl/inherit.py)."""
 
 
 class Callback:
@@ -76,7 +81,10 @@ class Runner:
     """Trains one ActorCritic on one task; see the module docstring."""
 
     def __init__(self, task: Task, ppo_cfg: PPOConfig, train_cfg: TrainConfig, seed: int,
-                 callbacks: tuple[Callback, ...] = ()) -> None:
+                 callbacks: tuple[Callback, ...] = (),
+                 initial_state: InitialState | None = None) -> None:
+        """`initial_state`, for a warm start, is called with the freshly initialised network
+        and returns the state dict (weights and normaliser statistics) to start from instead."""
         self.task, self.cfg, self.train_cfg = task, ppo_cfg, train_cfg
         self.device = torch.device(task.device)
         self.seed = seed
@@ -84,6 +92,8 @@ class Runner:
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNGs
             torch.manual_seed(derive_seed(seed, "ppo", "init"))
             self.net = ActorCritic(task.obs_dim, task.act_dim, ppo_cfg).to(self.device)
+        if initial_state is not None:  # before the optimizer is made from the parameters
+            self.net.load_state_dict(initial_state(self.net))
         self.act_gen = torch.Generator(device=self.device)
         self.act_gen.manual_seed(derive_seed(seed, "ppo", "actions"))
         self.ppo = PPO(self.net, ppo_cfg, self.device)
@@ -93,6 +103,8 @@ class Runner:
         window = max(1, math.ceil(train_cfg.fitness_window / n))
         self.window_reward: deque[float] = deque(maxlen=window)
         self.window_progress: deque[float] = deque(maxlen=window)
+        self.behaviour = BehaviourMeter(task, window, self.device)
+        """Foot contacts over the fitness window and torso displacement per episode."""
         self.curve: list[dict[str, float]] = []
         self.env_steps = 0
         self.updates = 0
@@ -151,6 +163,7 @@ class Runner:
                 buf.rewards[t] = scaled
                 buf.raw_rewards[t] = reward
                 buf.progress[t] = info["progress"]
+                self.behaviour.step(info["final_obs"], info["progress"], done)
                 buf.dones[t] = done
                 self.episodes.step(reward, done)
                 if "unstable" in info:

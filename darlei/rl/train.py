@@ -2,8 +2,9 @@
 
 The CLI, the evolution's workers, the sweeps and the benchmarks all call `train`; `train_on_task`
 does the work on any task with the contract of darlei/tasks/base.py (tests use a tiny fake one).
-With an output folder, a training writes `model.xml`, `checkpoint.pt`, `curve.json`,
-`result.json` and TensorBoard logs in `tb/`.
+A job that carries its parent's checkpoint starts from that policy mapped onto its body
+(darlei/rl/inherit.py) and trains for `train.inherited_steps`. With an output folder, a training
+writes `model.xml`, `checkpoint.pt`, `curve.json`, `result.json` and TensorBoard logs in `tb/`.
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ from darlei.errors import ConfigError
 from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
+from darlei.rl.descriptor import descriptor_json
 from darlei.rl.device import resolve_device
 from darlei.rl.job import TrainJob
 from darlei.rl.result import TrainResult
-from darlei.rl.runner import Callback, Runner
+from darlei.rl.runner import Callback, InitialState, Runner
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
 from darlei.threads import torch_threads
@@ -71,20 +73,25 @@ def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
         mean_reward=measures["mean_reward"], fitness_key=fitness_key,
         eval_return=measures["eval_return"],
         eval_episode_length=ev.get("mean_episode_length", math.nan),
-        eval_speed=measures["eval_speed"])
+        eval_speed=measures["eval_speed"],
+        behaviour=descriptor_json(runner.behaviour.descriptor()))
 
 
 def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None, *,
                   xml: str = "", progress: bool = False, callbacks: Sequence[Callback] = (),
                   on_progress: ProgressFn | None = None,
-                  eval_task: Callable[[int], Task] | None = None) -> TrainResult:
-    """Train a fresh policy on `task` for `config.train.total_steps` env steps (see module).
+                  eval_task: Callable[[int], Task] | None = None,
+                  initial_state: InitialState | None = None, total_steps: int | None = None,
+                  inherited_from: str | None = None) -> TrainResult:
+    """Train a policy on `task` for `config.train.total_steps` env steps (see module).
 
+    The policy is fresh, or, with `initial_state`, a warm start (darlei/rl/inherit.py) whose
+    parent `inherited_from` names in the result; `total_steps` replaces the config's budget.
     With `train.eval_episodes` = K > 0, `eval_task(K)` makes a task of K envs on which the
     trained policy's mean action runs one episode each from fresh resets. Raises
     TrainingInterrupted (a KeyboardInterrupt) after saving the checkpoint on Ctrl-C.
     """
-    steps = config.train.total_steps
+    steps = config.train.total_steps if total_steps is None else total_steps
     cbs = list(callbacks)
     if out_dir is not None:
         out_dir = Path(out_dir)
@@ -95,7 +102,7 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
     if on_progress is not None:
         cbs.append(_Report(on_progress, steps))
     with torch_threads(config.train.torch_threads):
-        runner = Runner(task, config.ppo, config.train, seed, tuple(cbs))
+        runner = Runner(task, config.ppo, config.train, seed, tuple(cbs), initial_state)
         interrupted = False
         try:
             runner.train(steps)
@@ -115,6 +122,8 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
         if key.startswith("eval_") and evaluation is None:  # interrupted before evaluating
             key = "mean_reward"
         result = make_result(runner, task, checkpoint, interrupted, evaluation, key)
+        if inherited_from is not None:
+            result = dataclasses.replace(result, inherited_from=inherited_from)
         if out_dir is not None:
             write_json(out_dir / "curve.json", list(result.curve))
             write_json(out_dir / "result.json", result.summary())
@@ -155,7 +164,18 @@ def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback
         return LocomotionTask(xml, cfg, derive_seed(job.seed, "evaluation"), device=dev)
 
     try:
+        initial_state = None
+        if job.inherits:
+            from darlei.rl.inherit import warm_start
+
+            # the copied normaliser count is capped at one rollout, so the child's own first
+            # batch weighs as much as the parent's history (its new inputs start at 0 and 1)
+            initial_state = warm_start(job.parent_checkpoint, xml, config.task.full_foot_wrench,
+                                       count_cap=config.ppo.horizon * config.task.num_envs)
         return train_on_task(task, config, job.seed, out_dir, xml=xml, progress=progress,
-                             callbacks=callbacks, on_progress=on_progress, eval_task=eval_task)
+                             callbacks=callbacks, on_progress=on_progress, eval_task=eval_task,
+                             initial_state=initial_state, total_steps=job.total_steps(),
+                             inherited_from=(job.parent_id or "parent") if job.inherits
+                             else None)
     finally:
         task.close()

@@ -50,6 +50,10 @@ class AgentRecord:
     """Wall time of the training (s)."""
     failure: str | None = None
     """Why the agent failed (status 'failed'), one line."""
+    inherited_from: str | None = None
+    """The agent whose trained policy its training started from (evolution.inherit = parent);
+    None: trained from scratch (always with inherit = none; with parent, an agent of the initial
+    population or a child whose parent left no readable checkpoint). Set when it is done."""
     attempts: int = 0
     """Trainings started for this agent (retries and re-queued ones included)."""
     failed_attempts: int = 0
@@ -80,6 +84,9 @@ class AgentRecord:
     """Mean episode length of that evaluation."""
     eval_speed: float | None = None
     """Mean speed towards the target (m/s) in that evaluation."""
+    behaviour: str | None = None
+    """Behaviour descriptor, JSON text of 11 numbers (darlei/rl/behaviour.py): the foot contact
+    frequencies, most used first, padded to 10, then the torso displacement per episode (m)."""
 
 
 RESULT_FIELDS = {
@@ -88,8 +95,9 @@ RESULT_FIELDS = {
     "env_steps": "env_steps", "wall_s": "train_wall_s", "env_steps_per_s": "env_steps_per_s",
     "sim_fraction": "sim_fraction", "learn_fraction": "learn_fraction",
     "unstable_resets": "unstable_resets", "mean_reward": "mean_reward",
+    "inherited_from": "inherited_from",
     "eval_return": "eval_return", "eval_episode_length": "eval_episode_length",
-    "eval_speed": "eval_speed",
+    "eval_speed": "eval_speed", "behaviour": "behaviour",
 }
 """TrainResult field -> AgentRecord field: what a finished training adds to its agent."""
 

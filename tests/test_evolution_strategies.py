@@ -1,0 +1,256 @@
+"""Selection strategies: hand-made populations with hand-computed niches, species and novelty;
+the default is the paper's tournament bit for bit; every strategy in a real smoke evolution."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from darlei import config as cfg
+from darlei.config.schema import SELECTIONS
+from darlei.errors import ConfigError
+from darlei.evolution import selection, strategies
+from darlei.evolution.engine import Engine, _insert_initial, evolve
+from darlei.evolution.executors import LocalExecutor
+from darlei.evolution.strategies import (
+    Pool,
+    assign_species,
+    choose_parent,
+    niche_counts,
+    novelty_scores,
+    ranks,
+    species_of_window,
+)
+from darlei.morphology.genome import Genome, Hinge, Limb
+from darlei.seeding import rng
+from darlei.store.db import Store
+from darlei.store.records import AgentRecord
+from tests.results import train_result
+from tests.test_evolution_engine import check_run, done_count, lineage_key, tiny
+
+
+def _limb(limb_id: int, parent: int | None = None, length: float = 0.2) -> Limb:
+    return Limb(limb_id, parent, "torso" if parent is None else "end", 0, 180, length,
+                (Hinge("x", (-30, 30), 150.0),))
+
+
+def _genome(name: str, limbs: list[Limb]) -> Genome:
+    return Genome(name, None, None, 0.1, 500.0, 0.05, 500.0, tuple(limbs),
+                  max(limb.id for limb in limbs) + 1)
+
+
+# g0 -- g1: 0.125 (longer limb 0), g0 -- g2: 1 (one more limb), g1 -- g2: 1.125,
+# g3 has four more limbs than g0 (the first one as g2's): g0 -- g3: 4, g1 -- g3: 4.125, g2 -- g3: 3
+G = [
+    _genome("g0", [_limb(0)]),
+    _genome("g1", [_limb(0, length=0.3)]),
+    _genome("g2", [_limb(0), _limb(1, 0)]),
+    _genome("g3", [_limb(0)] + [_limb(i, 0) for i in range(1, 5)]),
+]
+
+
+def _records(fitness: list[float], genomes: list[Genome] = G,
+             behaviour: list[str | None] | None = None) -> tuple[AgentRecord, ...]:
+    return tuple(AgentRecord(id=g.id, created=i, generation=0, parent_id=None, mutation=None,
+                             genome_json=g.to_json(), status="done", order=i, fitness=f,
+                             behaviour=None if behaviour is None else behaviour[i])
+                 for i, (g, f) in enumerate(zip(genomes, fitness, strict=True)))
+
+
+def _ev(**fields: object) -> cfg.EvolutionConfig:
+    return dataclasses.replace(cfg.EvolutionConfig(), **fields)  # type: ignore[arg-type]
+
+
+def test_hand_made_niche_counts() -> None:
+    # radius 2: sh(d) = 1 - d / 2 below 2, so g3 shares with nobody
+    m = niche_counts(G, 2.0)
+    assert m == pytest.approx([1 + (1 - 0.125 / 2) + 0.5, (1 - 0.125 / 2) + 1 + (1 - 1.125 / 2),
+                               0.5 + (1 - 1.125 / 2) + 1, 1.0])
+    assert niche_counts(G, 2.0, among=[3, 0]) == pytest.approx([m[3], m[0]])
+    assert niche_counts(G, 0.1) == [1.0, 1.0, 1.0, 1.0]  # everyone alone
+
+
+def test_hand_made_species() -> None:
+    assert assign_species(G, 1.5) == [0, 0, 0, 1]
+    assert assign_species(G, 0.5) == [0, 0, 1, 2]
+    assert assign_species(G, 10.0) == [0, 0, 0, 0]
+    recs = _records([1.0, 2.0, 3.0, 4.0])
+    # founders persist: g0 aged out of the window still holds g1 and g2 together at 1.05
+    assert species_of_window(Pool(recs[1:], recs[:1]), 1.05) == [[0, 1], [2]]
+    assert species_of_window(Pool(recs[1:]), 1.05) == [[0], [1], [2]]
+
+
+def test_fitness_sharing_picks_by_shared_fitness_with_negative_fitness() -> None:
+    recs = _records([-5.0, -4.0, -3.0, -2.9])
+    ev = _ev(selection="fitness_sharing", sharing_radius=2.0, participants=3)
+    m = niche_counts(G, 2.0)
+    shifted = [0.0, 1.0, 2.0, 2.1]  # f - min(f): crowding can only lower a score
+    score = [s / n for s, n in zip(shifted, m, strict=True)]
+    assert score[1] < score[2] < score[3]
+    for k in range(50):
+        drawn = [int(i) for i in rng(7, "tournament", k).integers(0, 4, size=3)]
+        want = max(drawn, key=lambda i: (score[i], -drawn.index(i)))
+        got = choose_parent(Pool(recs), rng(7, "tournament", k), ev)
+        assert got.id == recs[want].id
+
+
+def test_speciation_draws_species_by_mean_shifted_fitness() -> None:
+    recs = _records([1.0, 2.0, 3.0, 10.0])  # species {g0, g1, g2} and {g3} at 1.5
+    ev = _ev(selection="speciation", species_threshold=1.5, min_species_size=2)
+    picks = [choose_parent(Pool(recs), rng(1, "tournament", k), ev).id for k in range(300)]
+    assert "g3" not in picks  # its species is below the minimum size
+    ev1 = dataclasses.replace(ev, min_species_size=1)
+    picks = [choose_parent(Pool(recs), rng(1, "tournament", k), ev1).id for k in range(2000)]
+    # shifted fitness [0, 1, 2, 9]: species means 1 and 9, so g3's species 9 times in 10
+    assert picks.count("g3") / len(picks) == pytest.approx(0.9, abs=0.03)
+    # no eligible species: all of them are
+    ev9 = dataclasses.replace(ev, min_species_size=9)
+    assert {choose_parent(Pool(recs), rng(1, "tournament", k), ev9).id
+            for k in range(100)} >= {"g3"}
+
+
+def _desc(displacement: float) -> str:
+    return json.dumps([0.5] * 10 + [displacement])
+
+
+def test_novelty_hand_computed() -> None:
+    assert ranks([3.0, 1.0, 2.0, 2.0]) == [1.0, 0.0, 0.5, 0.5]
+    assert ranks([5.0]) == [0.0]
+    d = [(0.5,) * 10 + (x,) for x in (0.0, 1.0, 2.0, 10.0)]
+    std = float(np.std([0.0, 1.0, 2.0, 10.0]))
+    assert novelty_scores(d, [], 1) == pytest.approx([1 / std, 1 / std, 1 / std, 8 / std])
+    assert novelty_scores(d, [], 2) == pytest.approx([1.5 / std, 1 / std, 1.5 / std,
+                                                      8.5 / std])
+    # the archive counts as neighbours; a missing descriptor is the least novel
+    arch = [(0.5,) * 10 + (10.0,)]
+    nov = novelty_scores([d[0], None, d[3]], arch, 1)
+    assert nov[1] == float("-inf") and nov[2] == 0.0 and nov[0] > 0
+
+
+def test_novelty_weight_moves_the_choice_from_fitness_to_novelty() -> None:
+    recs = _records([4.0, 3.0, 2.0, 1.0],
+                    behaviour=[_desc(0.0), _desc(0.1), _desc(0.2), _desc(9.0)])
+    pure = _ev(selection="novelty", novelty_weight=1.0, participants=4, novelty_k=1)
+    none = dataclasses.replace(pure, novelty_weight=0.0)
+    tourn = _ev(participants=4)
+    for k in range(40):
+        r = choose_parent(Pool(recs), rng(3, "tournament", k), pure)
+        drawn = selection.draw(recs, rng(3, "tournament", k), 4)
+        assert r.id == ("g3" if any(x.id == "g3" for x in drawn) else r.id)
+        # w = 0 ranks by fitness alone: the paper's tournament winner
+        assert choose_parent(Pool(recs), rng(3, "tournament", k), none).id == \
+            selection.tournament(recs, rng(3, "tournament", k), 4).id
+        assert choose_parent(Pool(recs), rng(3, "tournament", k), tourn).id == \
+            selection.tournament(recs, rng(3, "tournament", k), 4).id
+
+
+def test_aging_tournament_is_the_papers_bit_for_bit() -> None:
+    recs = _records([0.5, 2.0, -1.0, 2.0])
+    ev = _ev()
+    assert ev.selection == "aging_tournament"
+    for k in range(200):
+        a = rng(5, "tournament", k)
+        b = rng(5, "tournament", k)
+        assert choose_parent(Pool(recs), a, ev) is selection.tournament(recs, b, ev.participants)
+        assert a.random() == b.random()  # the same draws consumed
+
+
+def test_strategies_cover_the_config_and_config_checks() -> None:
+    assert tuple(strategies.STRATEGIES) == SELECTIONS
+    with pytest.raises(ConfigError, match="evolution.selection"):
+        _ev(selection="nsga")
+    with pytest.raises(ConfigError, match="evolution.novelty_weight"):
+        _ev(novelty_weight=1.5)
+    with pytest.raises(ConfigError, match="evolution.sharing_radius"):
+        _ev(sharing_radius=0.0)
+
+
+@pytest.mark.parametrize("name", SELECTIONS)
+def test_engine_children_are_pure_functions_of_the_records(tmp_path: Path, name: str) -> None:
+    """Two stores with the same records make the same children (what resume relies on); an
+    unreadable window genome fails that agent and selection goes on."""
+    config = tiny(4, f"evolution.selection={name}", "evolution.sharing_radius=2.0",
+                  population=4, per_gen=2, gens=2)
+    made = []
+    for run in ("a", "b"):
+        with Store.create(tmp_path / run, config) as store:
+            _insert_initial(store, config)
+            engine = Engine(tmp_path / run, config, store, LocalExecutor(1))
+            for i, r in enumerate(store.agents()):
+                store.mark_running(r.id, "cpu:0")
+                store.mark_done(r.id, train_result(fitness=float(i) - 2.0,
+                                                   behaviour=_desc(float(i))))
+            kids = [engine._make_child(), engine._make_child()]
+            made.append([(c.parent_id, c.genome_json) for c in kids if c is not None])
+    assert made[0] == made[1] and len(made[0]) == 2
+
+
+def test_unreadable_window_genome_is_failed(tmp_path: Path) -> None:
+    import sqlite3
+
+    config = tiny(4, "evolution.selection=fitness_sharing", population=3, per_gen=2, gens=1)
+    with Store.create(tmp_path, config) as store:
+        _insert_initial(store, config)
+        engine = Engine(tmp_path, config, store, LocalExecutor(1))
+        ids = [r.id for r in store.agents()]
+        for r in ids:
+            store.mark_running(r, "cpu:0")
+            store.mark_done(r, train_result(fitness=1.0))
+        conn = sqlite3.connect(tmp_path / "population.sqlite")
+        with conn:
+            conn.execute("UPDATE agents SET genome_json = '[' WHERE id = ?", (ids[0],))
+        conn.close()
+        child = engine._make_child()
+        assert child is not None and child.parent_id in ids[1:]
+        assert store.agent(ids[0]).status == "failed"
+
+
+# -- real evolutions (slow) -------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [s for s in SELECTIONS if s != "aging_tournament"])
+def test_smoke_evolution_with_each_strategy(tmp_path: Path, name: str) -> None:
+    run = tmp_path / "run"
+    snap = evolve(run, tiny(2, f"evolution.selection={name}", population=3, per_gen=2, gens=1))
+    assert (snap.done, snap.failed) == (5, 0)
+    records = check_run(run)
+    for r in records:  # every trained agent stored its behaviour descriptor
+        values = json.loads(r.behaviour)
+        assert len(values) == 11 and all(0.0 <= v <= 1.0 for v in values[:10])
+
+
+@pytest.mark.slow
+def test_novelty_evolution_resumes_after_sigkill_with_the_same_decisions(tmp_path: Path) -> None:
+    extra = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
+             "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
+             "ppo.minibatch_size=512", "--set", "evolution.population=3", "--set",
+             "evolution.tournaments_per_generation=2", "--set", "evolution.generations=2",
+             "--set", "evolution.selection=novelty"]
+    new = [sys.executable, "-m", "darlei", "evolve", "--preset", "smoke", "--seed", "5",
+           "--workers", "1", "--json"]
+    ref = tmp_path / "ref"
+    subprocess.run([*new, "--run-dir", str(ref), *extra], check=True, capture_output=True,
+                   timeout=600)
+    expected = lineage_key(check_run(ref))
+    run = tmp_path / "run"
+    proc = subprocess.Popen([*new, "--run-dir", str(run), *extra], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    end = time.time() + 300
+    while proc.poll() is None and time.time() < end and done_count(run) < 4:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
+    assert 0 < done_count(run) < len(expected)
+    time.sleep(0.6)  # orphaned workers notice their engine is gone and exit
+    subprocess.run([sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
+                    "--json"], check=True, capture_output=True, timeout=600)
+    assert lineage_key(check_run(run)) == expected
