@@ -30,9 +30,13 @@ from darlei.config.schema import (
     ACTIVATIONS,
     BACKENDS,
     DEVICE_PATTERN,
+    FALL_REFERENCES,
+    FILTER_PARENT_MODES,
     FITNESS_KEYS,
     FRICTION_CONES,
+    INHERIT_MODES,
     LR_SCHEDULES,
+    SELECTIONS,
     EvolutionConfig,
     MorphologyConfig,
     PPOConfig,
@@ -42,8 +46,9 @@ from darlei.config.schema import (
 )
 
 __all__ = [
-    "ACTIVATIONS", "BACKENDS", "DEFAULT_PRESET", "DEVICE_PATTERN", "FITNESS_KEYS", "FRICTION_CONES",
-    "LR_SCHEDULES", "PRESETS", "EvolutionConfig", "MorphologyConfig", "PPOConfig", "RunConfig",
+    "ACTIVATIONS", "BACKENDS", "DEFAULT_PRESET", "DEVICE_PATTERN", "FALL_REFERENCES",
+    "FILTER_PARENT_MODES", "FITNESS_KEYS", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
+    "PRESETS", "SELECTIONS", "EvolutionConfig", "MorphologyConfig", "PPOConfig", "RunConfig",
     "TaskConfig", "TrainConfig", "dump_yaml", "first_difference", "from_dict", "leaves",
     "load_yaml", "load_yaml_dict", "merge", "override", "parse_assignment", "plain", "preset",
     "set_path", "show", "to_dict",
