@@ -9,7 +9,6 @@ Slow: every test trains small creatures for real in `darlei evolve` subprocesses
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -22,6 +21,7 @@ import pytest
 from darlei.evolution.engine import Engine, _insert_initial
 from darlei.evolution.executors import LocalExecutor, Outcome
 from darlei.store.db import Store
+from tests import disk_support
 from tests.test_evolution_engine import check_run, done_count, lineage_key, tiny
 
 EXTRA = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
@@ -163,20 +163,10 @@ def test_ctrl_c_before_training_starts(tmp_path: Path) -> None:
 
 
 @pytest.fixture
-def small_disk(tmp_path: Path):
+def small_disk(tmp_path):
     """A 1 MB tmpfs; skipped where this process may not mount one."""
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    if shutil.which("mount") is None:
-        pytest.skip("no mount command here")
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        pytest.skip(f"mounting a small tmpfs is not allowed here: {proc.stderr.strip()}")
-    try:
+    with disk_support.small_disk(tmp_path, "1m") as mount:
         yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
 @pytest.mark.slow

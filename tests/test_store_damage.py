@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
 import sqlite3
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -24,6 +22,7 @@ from darlei.store import health
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from darlei.store.recover import LOST_REASON
+from tests import disk_support
 
 N = 300
 GENOME = '{{"id": "g{:04d}", "padding": "' + "x" * 1500 + '"}}'
@@ -200,18 +199,8 @@ def test_boundary_tells_machine_errors_from_bugs(tmp_path):
 @pytest.fixture
 def small_disk(tmp_path):
     """A 256 kB tmpfs; skipped where this process may not mount one."""
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    if shutil.which("mount") is None:
-        pytest.skip("no mount command here")
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        pytest.skip(f"mounting a small tmpfs is not allowed here: {proc.stderr.strip()}")
-    try:
+    with disk_support.small_disk(tmp_path, "256k") as mount:
         yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
 def fill(disk: Path) -> Path:
