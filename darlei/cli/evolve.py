@@ -103,10 +103,11 @@ def pick_executor(executor: str, ray_address: str | None,
     if gpus is not None:
         raise ConfigError("--gpus picks GPUs of this machine; with --executor ray, Ray places "
                           "trainings on the cluster's GPUs (give --workers-per-gpu only)")
-    if importlib.util.find_spec("ray") is None:
-        raise ConfigError("--executor ray needs Ray: pip install 'darlei[ray]'")
-    from darlei.evolution.ray_executor import ray_executor
+    from darlei.evolution.ray_executor import INSTALL, check_address, ray_executor
 
+    check_address(ray_address)
+    if importlib.util.find_spec("ray") is None:
+        raise ConfigError(f"--executor ray needs Ray: {INSTALL}")
     return functools.partial(ray_executor, address=ray_address)
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import socket
 import time
 import uuid
 from dataclasses import dataclass
@@ -61,6 +62,22 @@ def require_ray() -> Any:
     return ray
 
 
+def check_address(address: str | None, timeout_s: float = 5.0) -> None:
+    """RunError now if nothing listens at a 'HOST:PORT' address: Ray itself retries such an
+    address for minutes. 'auto', 'local' and 'ray://' client addresses are left to Ray."""
+    if address is None or address in ("auto", "local") or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise RunError(f"--ray-address {address!r} must be HOST:PORT (the head's GCS port, "
+                       "6379 by default), auto, or ray://HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise RunError(f"no Ray cluster answers at {address} ({e.strerror or e}): start its "
+                       "head with `ray start --head` or check the address") from None
+
+
 def connect(address: str | None) -> bool:
     """Join the cluster at `address`, or start a local Ray instance (None); True if this call
     connected (so shutdown disconnects), False if this process already was."""
@@ -73,6 +90,7 @@ def connect(address: str | None) -> bool:
         kwargs.update(address="local", num_cpus=os.cpu_count() or 1, include_dashboard=False)
     else:
         kwargs["address"] = address
+    check_address(address)
     try:
         ray.init(**kwargs)
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
@@ -142,17 +160,17 @@ class Timing:
 class RayExecutor(Executor):
     """Runs jobs as Ray tasks on the checked nodes of a cluster (see the module docstring).
 
-    `workers` caps the slots (None: whatever the cluster holds); `torch_threads` > 0 fixes the
-    CPUs of one training, else `ray_nodes.plan` derives them from the cluster at the start.
+    `workers` caps the slots (the cluster may hold fewer); `torch_threads` > 0 fixes the CPUs
+    of one training, else `ray_nodes.plan` shares the cluster's CPUs at the start by `workers`.
     `use_gpus` puts trainings on GPU nodes (1 / workers_per_gpu of a GPU each) when the
     cluster has any. `target` is the job function ('module:function'), as for LocalExecutor.
     """
 
-    def __init__(self, *, address: str | None = None, workers: int | None = None,
+    def __init__(self, *, address: str | None = None, workers: int = 1,
                  torch_threads: int = 0, use_gpus: bool = True, workers_per_gpu: int = 1,
                  job_timeout_s: float = 0.0, target: str = TRAIN_JOB,
                  start_wait_s: float = START_WAIT_S) -> None:
-        if workers is not None and workers < 1:
+        if workers < 1:
             raise RunError(f"workers must be >= 1, got {workers}")
         self._ray = require_ray()
         self._cap = workers
@@ -165,6 +183,7 @@ class RayExecutor(Executor):
         self._board_ref: Any = None
         self._seen = 0.0
         self._started = False
+        self._closed = False
         self.timings: list[Timing] = []
         """One entry per training that returned, in the order seen."""
         self._owned = connect(address)
@@ -263,6 +282,8 @@ class RayExecutor(Executor):
 
     @property
     def slots(self) -> int:
+        if self._closed:
+            return 0
         self._refresh()
         return total_slots((n.view for n in self._ready()), self.demand, self._cap)
 
@@ -271,8 +292,9 @@ class RayExecutor(Executor):
         return self.demand.cpus
 
     def nodes(self) -> dict[str, int]:
-        """Slots of each node that takes trainings, by worker name."""
-        return {n.view.name: capacity(n.view, self.demand) for n in self._ready()}
+        """Slots of each checked node that can hold a training, by worker name."""
+        held = {n.view.name: capacity(n.view, self.demand) for n in self._ready()}
+        return {name: k for name, k in held.items() if k > 0}
 
     def _free_by_node(self) -> list[tuple[int, _Node]]:
         return [(capacity(n.view, self.demand) - n.running, n) for n in self._ready()]
@@ -288,9 +310,7 @@ class RayExecutor(Executor):
 
     def _free(self) -> int:
         free = sum(max(0, f) for f, _ in self._free_by_node())
-        if self._cap is not None:
-            free = min(free, self._cap - len(self._running))
-        return max(0, free)
+        return max(0, min(free, self._cap - len(self._running)))
 
     def _idle(self, seconds: float) -> None:
         if self._probing():
@@ -419,6 +439,7 @@ class RayExecutor(Executor):
 
     def shutdown(self) -> None:
         ray = self._ray
+        self._closed = True
         for run in list(self._running.values()):
             self._kill(run)
         if self._board is not None:
@@ -439,14 +460,15 @@ def _cause(e: Exception) -> str:
 
 
 def ray_executor(config: cfg.RunConfig, *, address: str | None = None,
-                 workers: int | None = None, target: str = TRAIN_JOB) -> RayExecutor:
+                 target: str = TRAIN_JOB) -> RayExecutor:
     """The Ray executor for a run's config (the `make_executor` of `evolve`).
 
-    `workers`: the cap the command line named (None: the cluster decides); GPUs are used
-    unless train.device is 'cpu'; evolution.gpus (local GPU indices) does not apply.
+    evolution.workers caps the slots, as it sets the processes of the local executor; GPUs are
+    used unless train.device is 'cpu'; evolution.gpus (this machine's GPU indices) does not
+    apply: Ray assigns the GPUs of its nodes.
     """
     ev = config.evolution
-    return RayExecutor(address=address, workers=workers,
+    return RayExecutor(address=address, workers=ev.workers,
                        torch_threads=config.train.torch_threads,
                        use_gpus=config.train.device != "cpu",
                        workers_per_gpu=ev.workers_per_gpu, job_timeout_s=ev.job_timeout_s,

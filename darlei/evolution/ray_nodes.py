@@ -57,18 +57,16 @@ def alive_nodes(raw: Iterable[Mapping[str, Any]]) -> list[NodeView]:
     return sorted(out, key=lambda v: v.node_id)
 
 
-def plan(nodes: Iterable[NodeView], *, workers: int | None, torch_threads: int,
-         use_gpus: bool, workers_per_gpu: int) -> Demand:
+def plan(nodes: Iterable[NodeView], *, workers: int, torch_threads: int, use_gpus: bool,
+         workers_per_gpu: int) -> Demand:
     """The demand of one training, fixed for the run from the cluster at its start.
 
-    CPU: `torch_threads` if set; else, with a cap of `workers`, the cluster's CPUs shared by
-    that many trainings (the local executor's rule, so one machine gives the same threads),
-    and without a cap one thread each; never more than the largest node has. GPU (when asked
-    and a node has a GPU): 1 / workers_per_gpu of a GPU and the CPUs of a GPU node shared by
-    its trainings.
+    CPU: `torch_threads` if set, else the cluster's CPUs shared by the `workers` trainings (the
+    local executor's rule, so one machine gives the same threads and the same results), never
+    more than the largest node has. GPU (when asked and a node has a GPU): 1 / workers_per_gpu
+    of a GPU, and the CPUs of a GPU node shared by the trainings its GPUs hold.
     """
     nodes = list(nodes)
-    biggest = max((int(n.cpus) for n in nodes), default=1)
     gpu_nodes = [n for n in nodes if n.gpus > 0]
     if use_gpus and gpu_nodes:
         share = 1.0 / max(1, workers_per_gpu)
@@ -79,10 +77,9 @@ def plan(nodes: Iterable[NodeView], *, workers: int | None, torch_threads: int,
         return Demand(max(1, per), share)
     if torch_threads > 0:
         return Demand(torch_threads)
-    if workers:
-        total = int(sum(n.cpus for n in nodes))
-        return Demand(max(1, min(biggest, total // workers)))
-    return Demand(1)
+    biggest = max((int(n.cpus) for n in nodes), default=1)
+    total = int(sum(n.cpus for n in nodes))
+    return Demand(max(1, min(biggest, total // max(1, workers))))
 
 
 def capacity(node: NodeView, demand: Demand) -> int:
@@ -93,10 +90,9 @@ def capacity(node: NodeView, demand: Demand) -> int:
     return min(by_cpu, math.floor(node.gpus / demand.gpus + EPS))
 
 
-def total_slots(nodes: Iterable[NodeView], demand: Demand, workers: int | None) -> int:
-    """Slots of the whole cluster, capped by `workers` (None: no cap)."""
-    held = sum(capacity(n, demand) for n in nodes)
-    return held if workers is None else min(workers, held)
+def total_slots(nodes: Iterable[NodeView], demand: Demand, workers: int) -> int:
+    """Slots of the whole cluster, capped by `workers`."""
+    return min(workers, sum(capacity(n, demand) for n in nodes))
 
 
 def describe(nodes: Iterable[NodeView]) -> str:

@@ -1,0 +1,64 @@
+"""`darlei evolve --executor/--ray-address`: the refusals, each one line before any run exists.
+
+No Ray instance is started here (the evolutions through Ray are in tests/test_ray_evolution.py).
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from darlei.cli import main
+from darlei.errors import RunError
+from darlei.evolution.ray_executor import check_address
+
+
+def refused(args: list[str], capsys: pytest.CaptureFixture) -> str:
+    assert main(["evolve", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("darlei: error: ") and "\n" not in err, err
+    return err
+
+
+def test_bad_executor_options_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run = tmp_path / "run"
+    assert "one of local, ray" in refused(["--run-dir", str(run), "--executor", "slurm"], capsys)
+    assert "needs --executor ray" in refused(
+        ["--run-dir", str(run), "--ray-address", "auto"], capsys)
+    assert "--workers-per-gpu" in refused(
+        ["--run-dir", str(run), "--executor", "ray", "--gpus", "0"], capsys)
+    assert "HOST:PORT" in refused(
+        ["--run-dir", str(run), "--executor", "ray", "--ray-address", "headnode"], capsys)
+    assert not run.exists()
+
+
+def test_an_address_where_nothing_listens(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    pytest.importorskip("ray", reason="the Ray executor needs the ray extra")
+    with socket.socket() as s:  # a free port on the loopback, closed again: nothing listens
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    run = tmp_path / "run"
+    err = refused(["--run-dir", str(run), "--executor", "ray", "--ray-address",
+                   f"127.0.0.1:{port}"], capsys)
+    assert f"no Ray cluster answers at 127.0.0.1:{port}" in err
+    assert not run.exists()  # refused before the run directory is made
+    with socket.socket() as s:  # something listening passes the check (Ray says the rest)
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        check_address(f"127.0.0.1:{s.getsockname()[1]}")
+    for fine in (None, "auto", "local", "ray://head:10001"):
+        check_address(fine)
+    with pytest.raises(RunError, match="HOST:PORT"):
+        check_address("head:port")
+
+
+def test_the_default_path_never_imports_ray() -> None:
+    code = ("import sys, darlei.cli.evolve, darlei.evolution.engine, "
+            "darlei.evolution.ray_executor, darlei.evolution.ray_remote; "
+            "from darlei.cli.evolve import pick_executor; pick_executor('local', None, None); "
+            "sys.exit('ray' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
