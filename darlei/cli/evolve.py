@@ -288,6 +288,17 @@ def _print_summary(s: dict[str, Any]) -> None:
                          number(b["mean_return"], 1), str(b["generation"]),
                          " <- ".join(b["lineage"]))
         console.print(best)
+    if len(s["nodes"]) > 1 or any(n["node"].startswith("ray:") for n in s["nodes"]):
+        nodes = Table(title="nodes" + (f" ({s['slots_now']} slots now)"
+                                       if s["slots_now"] is not None else ""))
+        for col in ("node", "done", "failed", "mean training s"):
+            nodes.add_column(col)
+        for n in s["nodes"]:
+            nodes.add_row(n["node"], str(n["done"]), str(n["failed"]),
+                          number(n["mean_train_s"], 1))
+        console.print(nodes)
+    elif s["slots_now"] is not None:
+        console.print(f"{s['slots_now']} training slots now")
     for f in s["failures"][:10]:
         console.print(f"[red]failed[/] {f['id']}: {f['failure']}")
     if len(s["failures"]) > 10:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,7 +43,7 @@ from darlei.io import write_atomic
 from darlei.rl.job import TrainJob
 from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed, rng
-from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.artifacts import TRAINING_ARTIFACTS, EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 
@@ -148,6 +149,7 @@ class Engine:
         self.event = ""
         self.warned_slow = False
         self._slots_seen = -1
+        self._slots_max = 0
         ev = config.evolution
         self.total = selection.total_agents(ev)
         threads = executor.threads_per_worker
@@ -172,8 +174,10 @@ class Engine:
                     break
                 self._submit(rec)
             if not self.in_flight:
-                if self._next_pending() is None:
-                    break  # nothing running, nothing left to run or to make
+                if self.executor.free_slots() > 0:
+                    break  # a free slot found nothing to run or to make: the run is done
+                self.executor.wait(1.0)  # no room now (a cluster between nodes): wait for it
+                self._emit()
                 continue
             for outcome in self.executor.wait(1.0):
                 self._record(outcome)
@@ -250,6 +254,9 @@ class Engine:
         """Write a remote training's files into the agent's folder (the engine is the only
         writer of the run directory); the result then names the local checkpoint."""
         adir = self.layout.agent_dir(agent_id)
+        for name in TRAINING_ARTIFACTS:  # what a lost attempt may have left
+            (adir / name).unlink(missing_ok=True)
+        shutil.rmtree(adir / "tb", ignore_errors=True)
         for rel, data in files.items():
             path = (adir / rel).resolve()
             if adir.resolve() not in path.parents:
@@ -317,7 +324,8 @@ class Engine:
             self.event = event
         if self.executor.slots != self._slots_seen:  # a cluster grows and shrinks
             self._slots_seen = self.executor.slots
-            self.store.set_live(slots=self._slots_seen)
+            self._slots_max = max(self._slots_max, self._slots_seen)
+            self.store.set_live(slots=self._slots_seen, max_slots=self._slots_max)
         snap = snapshot(self.store, self.config, self.started, self.event,
                         self.executor.progress())
         if self.on_progress is not None:

@@ -31,16 +31,46 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
         records = store.agents()
         counts = store.counts()
         created_at = store.created_at()
-    return summarize_records(records, counts, config.evolution, created_at, top=top) | {
-        "run_dir": str(run_dir), "seed": config.seed,
-        "engine_running": EngineLock(RunLayout(run_dir)).held(),
+        live = store.live()
+    running = EngineLock(RunLayout(run_dir)).held()
+    slots = int(live["max_slots"]) if "max_slots" in live else None
+    return summarize_records(records, counts, config.evolution, created_at, top=top,
+                             slots=slots) | {
+        "run_dir": str(run_dir), "seed": config.seed, "engine_running": running,
+        "slots_now": int(live["slots"]) if running and "slots" in live else None,
+        "nodes": nodes(records),
     }
 
 
+def node_of(worker: str | None) -> str:
+    """Where a worker ran: the Ray node of 'ray:<ip>/<id>', else 'this machine'."""
+    if worker and worker.startswith("ray:"):
+        return worker
+    return "this machine" if worker else "-"
+
+
+def nodes(records: Sequence[AgentRecord]) -> list[dict[str, Any]]:
+    """Per node that trained agents: agents done and failed, mean training time."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in records:
+        if r.status not in ("done", "failed"):
+            continue
+        e = out.setdefault(node_of(r.worker), {"node": node_of(r.worker), "done": 0,
+                                                "failed": 0, "train_s": []})
+        e[r.status] += 1
+        if r.status == "done" and r.train_wall_s is not None:
+            e["train_s"].append(r.train_wall_s)
+    return [{"node": e["node"], "done": e["done"], "failed": e["failed"],
+             "mean_train_s": sum(e["train_s"]) / len(e["train_s"]) if e["train_s"] else None}
+            for e in sorted(out.values(), key=lambda e: e["node"])]
+
+
 def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int], ev: Any,
-                      created_at: float, top: int = 5) -> dict[str, Any]:
+                      created_at: float, top: int = 5, slots: int | None = None
+                      ) -> dict[str, Any]:
     """The summary of a list of records (and their `Store.counts()`) under evolution config
-    `ev`."""
+    `ev`; `slots`: the most trainings the executor held at once (a cluster's, when known)."""
+    workers = slots or _workers(ev)
     by_id = {r.id: r for r in records}
     g, win = selection.window(records, ev.population, ev.tournaments_per_generation)
     done = [r for r in records if r.status == "done" and r.fitness is not None
@@ -66,10 +96,10 @@ def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int],
         "generation": g,
         "generations": ev.generations,
         "window": [r.id for r in win],
-        "workers": _workers(ev),
+        "workers": workers,
         "mean_train_s": sum(walls) / len(walls) if walls else None,
         "wall_s": span,
-        "wall_per_agent_per_worker_s": (span * _workers(ev) / n_fin) if span and n_fin else None,
+        "wall_per_agent_per_worker_s": (span * workers / n_fin) if span and n_fin else None,
         "per_generation": [per_gen[k] for k in sorted(per_gen)],
         "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.forward_speed,
                   "mean_return": r.mean_return, "generation": r.generation,
