@@ -16,8 +16,7 @@ threads need next (measured on 2 busy cores: 4 ms instead of 60-75 ms of CPU per
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, nullcontext
 
 import mujoco
 import numpy as np
@@ -31,24 +30,11 @@ from darlei.tasks.arena import build_arena
 from darlei.tasks.body import foot_sensor_columns, load_task_body
 from darlei.tasks.observation import obs_dim, observe, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
+from darlei.threads import torch_threads
 
 UNSTABLE_WINDOW = 100
 """Control steps over which the unstable fraction is judged (see `max_unstable_fraction`)."""
 _MIN_STEPS_FOR_ERROR = 10
-
-
-@contextmanager
-def _one_torch_thread(enabled: bool) -> Iterator[None]:
-    """Run the block with torch.set_num_threads(1), restoring the caller's count after."""
-    previous = torch.get_num_threads()
-    if not enabled or previous == 1:
-        yield
-        return
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 class LocomotionTask:
@@ -185,7 +171,7 @@ class LocomotionTask:
 
     def reset(self) -> torch.Tensor:
         """Reset every env; (N, obs_dim) float32 first observations."""
-        with _one_torch_thread(self.device.type == "cpu"):
+        with self._task_threads():
             return self._reset_all()
 
     def _reset_all(self) -> torch.Tensor:
@@ -212,7 +198,7 @@ class LocomotionTask:
         if actions.shape != (self.num_envs, self.act_dim):
             raise ValueError(f"actions must be ({self.num_envs}, {self.act_dim}), got "
                              f"{tuple(actions.shape)}")
-        with _one_torch_thread(self.device.type == "cpu"):
+        with self._task_threads():
             return self._step(actions)
 
     def _step(self, actions: torch.Tensor
@@ -266,6 +252,10 @@ class LocomotionTask:
                 f"simulation unstable: {frac:.1%} of the last {len(hist)} steps' env steps blew "
                 f"up (limit {self.cfg.max_unstable_fraction:.1%}); {self.unstable_resets} "
                 "unstable resets so far")
+
+    def _task_threads(self) -> AbstractContextManager[None]:
+        """One torch thread for the task's own small tensor math on the CPU (module docstring)."""
+        return torch_threads(1) if self.device.type == "cpu" else nullcontext()
 
     def close(self) -> None:
         """Release the physics backend."""
