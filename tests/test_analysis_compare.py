@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from darlei import config as cfg
-from darlei.analysis import compare
+from darlei.analysis import compare, compare_report
 from darlei.analysis.rundata import RunData, read_run
 from darlei.cli import main
 from darlei.store.db import Store
@@ -59,7 +59,7 @@ def runs(tmp_path_factory) -> list[Path]:
 
 @pytest.fixture(scope="module")
 def page(runs, tmp_path_factory) -> Path:
-    return compare.build_comparison([read_run(r) for r in runs],
+    return compare_report.build_comparison([read_run(r) for r in runs],
                                     tmp_path_factory.mktemp("out") / "cmp")
 
 
@@ -95,7 +95,7 @@ def test_species_of_a_speciation_run(runs, tmp_path):
     assert [wide(r) for r in _generations(run)] == [1, 1, 1]
     (c,) = compare.compare_runs([_speciation(run, 1e-6)])
     assert [row.species for row in c.rows] == [3, 2, 3]
-    text = compare.build_comparison([run, _speciation(run, 1e-6)], tmp_path / "c").read_text()
+    text = compare_report.build_comparison([run, _speciation(run, 1e-6)], tmp_path / "c").read_text()
     assert text.count("<th>species</th>") == 1  # in the speciation run's table only
     assert "<td>speciation</td>" in text and "<code>evolution.selection</code>" in text
 

@@ -22,14 +22,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from darlei.analysis import frames
 from darlei.analysis.rundata import RunData
 from darlei.config.compare import leaves
 from darlei.errors import GenomeError
-from darlei.io import write_text
 from darlei.morphology.genome import Genome
 from darlei.store.records import AgentRecord
 
@@ -195,15 +193,3 @@ def compare_runs(runs: Sequence[RunData],
 def wall_time(run: ComparedRun) -> float | None:
     """The run's wall time: that of its last generation."""
     return run.rows[-1].wall_s if run.rows else None
-
-
-def build_comparison(runs: Sequence[RunData], out_dir: Path) -> Path:
-    """Write out_dir/figures/* and out_dir/index.html comparing `runs`; the page's path."""
-    from darlei.analysis import compare_html, compare_plots
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    compared = compare_runs(runs)
-    figures = compare_plots.write_figures(compared, out)
-    page = compare_html.page(compared, config_differences(runs), figures)
-    return write_text(out / "index.html", page)

@@ -19,7 +19,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--out", help="Folder to write index.html and figures/ into.")],
     ) -> None:
         """Write OUT/index.html: per run and generation, fitness, diversity and compute spent."""
-        from darlei.analysis.compare import build_comparison
+        from darlei.analysis.compare_report import build_comparison
         from darlei.analysis.rundata import read_run
 
         for path in run_dirs:
