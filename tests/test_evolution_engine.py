@@ -30,6 +30,7 @@ from darlei.evolution.status import summarize
 from darlei.morphology.genome import Genome
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
+from tests.kill_support import kill_after, resume_command
 from tests.results import train_result
 
 
@@ -161,16 +162,6 @@ def test_same_seed_same_population_and_fitness(tmp_path: Path) -> None:
     assert [r.genome_json for r in c] != [r.genome_json for r in a]
 
 
-def done_count(run: Path) -> int:
-    if not (run / "population.sqlite").exists():
-        return 0
-    try:
-        with Store.open(run, readonly=True) as store:
-            return store.counts()["done"]
-    except (RunError, sqlite3.Error):
-        return 0  # created but not yet initialized
-
-
 def evolve_dir(run: Path, config: cfg.RunConfig) -> Path:
     evolve(run, config)
     return run
@@ -229,23 +220,11 @@ def test_engine_killed_at_random_points_and_resumed(tmp_path: Path) -> None:
     # kills land mid-training, between trainings and right after a result), then resume
     targets = sorted(int(t) for t in rng.choice(np.arange(1, len(expected)), 3, replace=False))
     seen = []
-    for target in [*targets, None]:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        if target is not None:
-            end = time.time() + 300
-            while proc.poll() is None and time.time() < end and done_count(run) < target:
-                time.sleep(0.1)
-            time.sleep(float(rng.uniform(0.0, 1.5)))
-            proc.send_signal(signal.SIGKILL)
-        _, err = proc.communicate(timeout=600)
-        if target is not None:
-            assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
-            with Store.open(run, readonly=True) as store:
-                seen.append(store.counts())
-        cmd = [sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
-               "--json"]
-        time.sleep(0.6)  # orphaned workers notice their engine is gone and exit
-    assert proc.returncode == 0, err.decode()[-2000:]
+    for target in targets:
+        seen.append(kill_after(cmd, run, target, delay=float(rng.uniform(0.0, 1.5))))
+        cmd = resume_command(run)
+    proc = subprocess.run(cmd, capture_output=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
     assert sum(0 < c["done"] < len(expected) for c in seen) >= 2, seen  # killed mid-run
     records = check_run(run)
     assert lineage_key(records) == expected  # no agent lost, duplicated or decided differently

@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +31,9 @@ from darlei.morphology.genome import Genome, Hinge, Limb
 from darlei.seeding import rng
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
+from tests.kill_support import kill_after, resume_command
 from tests.results import train_result
-from tests.test_evolution_engine import check_run, done_count, lineage_key, tiny
+from tests.test_evolution_engine import check_run, lineage_key, tiny
 
 
 def _limb(limb_id: int, parent: int | None = None, length: float = 0.2) -> Limb:
@@ -241,16 +240,7 @@ def test_novelty_evolution_resumes_after_sigkill_with_the_same_decisions(tmp_pat
                    timeout=600)
     expected = lineage_key(check_run(ref))
     run = tmp_path / "run"
-    proc = subprocess.Popen([*new, "--run-dir", str(run), *extra], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
-    end = time.time() + 300
-    while proc.poll() is None and time.time() < end and done_count(run) < 4:
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGKILL)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
-    assert 0 < done_count(run) < len(expected)
-    time.sleep(0.6)  # orphaned workers notice their engine is gone and exit
-    subprocess.run([sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
-                    "--json"], check=True, capture_output=True, timeout=600)
+    counts = kill_after([*new, "--run-dir", str(run), *extra], run, 4)
+    assert 0 < counts["done"] < len(expected)
+    subprocess.run(resume_command(run), check=True, capture_output=True, timeout=600)
     assert lineage_key(check_run(run)) == expected

@@ -32,8 +32,9 @@ from darlei.evolution.engine import evolve  # noqa: E402
 from darlei.evolution.ray_executor import connect, ray_executor  # noqa: E402
 from darlei.evolution.worker import train_job  # noqa: E402
 from darlei.store.db import Store  # noqa: E402
+from tests.kill_support import kill_after, resume_command  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
-from tests.test_evolution_engine import check_run, done_count, lineage_key, tiny  # noqa: E402
+from tests.test_evolution_engine import check_run, lineage_key, tiny  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -198,22 +199,11 @@ def test_engine_killed_and_resumed_through_ray(spy_dir: Path, tmp_path: Path) ->
     cmd = [*base, "--ray-address", address, "--run-dir", str(run), *extra]
     rng = np.random.default_rng(3)
     seen = []
-    for target in [2, 5, None]:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-        if target is not None:
-            end = time.time() + 300
-            while proc.poll() is None and time.time() < end and done_count(run) < target:
-                time.sleep(0.1)
-            time.sleep(float(rng.uniform(0.0, 1.0)))
-            proc.send_signal(signal.SIGKILL)
-        _, err = proc.communicate(timeout=600)
-        if target is not None:
-            assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
-            with Store.open(run, readonly=True) as store:
-                seen.append(store.counts())
-        cmd = [sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
-               "--json", "--executor", "ray", "--ray-address", address]
-    assert proc.returncode == 0, err.decode()[-2000:]
+    for target in [2, 5]:
+        seen.append(kill_after(cmd, run, target, delay=float(rng.uniform(0.0, 1.0)), env=env))
+        cmd = resume_command(run, "--executor", "ray", "--ray-address", address)
+    proc = subprocess.run(cmd, capture_output=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
     assert sum(0 < c["done"] < len(expected) for c in seen) >= 1, seen
     assert lineage_key(check_run(run)) == expected  # nothing lost, duplicated or decided anew
 

@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import json
 import pickle
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -282,7 +280,8 @@ def test_engine_sends_the_parents_checkpoint_or_trains_from_scratch(tmp_path: Pa
 
 @pytest.mark.slow
 def test_inheriting_evolution_completes_and_resumes_after_sigkill(tmp_path: Path) -> None:
-    from tests.test_evolution_engine import done_count, lineage_key
+    from tests.kill_support import kill_after, resume_command
+    from tests.test_evolution_engine import lineage_key
 
     extra = [f"--set={s}" for s in (
         "task.num_envs=32", "task.episode_length=100", "train.total_steps=2048",
@@ -305,18 +304,9 @@ def test_inheriting_evolution_completes_and_resumes_after_sigkill(tmp_path: Path
         assert r.inherited_from == r.parent_id  # None for the initial population
         assert r.env_steps == (2048 if r.parent_id is None else 1024)
     run = tmp_path / "run"
-    proc = subprocess.Popen([*new, "--run-dir", str(run), *extra], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
-    end = time.time() + 300
-    while proc.poll() is None and time.time() < end and done_count(run) < 3:
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGKILL)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
-    assert 0 < done_count(run) < 7  # killed mid-run
-    time.sleep(0.6)  # orphaned workers notice their engine is gone and exit
-    subprocess.run([sys.executable, "-m", "darlei", "evolve", "--resume", "--run-dir", str(run),
-                    "--json"], check=True, capture_output=True, timeout=600)
+    counts = kill_after([*new, "--run-dir", str(run), *extra], run, 3)
+    assert 0 < counts["done"] < 7  # killed mid-run
+    subprocess.run(resume_command(run), check=True, capture_output=True, timeout=600)
     got = records(run)
     assert lineage_key(got) == lineage_key(expected)
     assert [r.inherited_from for r in got] == [r.inherited_from for r in expected]
