@@ -22,7 +22,8 @@ from darlei.evolution.engine import Engine, _insert_initial
 from darlei.evolution.executors import LocalExecutor, Outcome
 from darlei.store.db import Store
 from tests import disk_support
-from tests.test_evolution_engine import check_run, done_count, lineage_key, tiny
+from tests.kill_support import done_count
+from tests.test_evolution_engine import check_run, lineage_key, tiny
 
 EXTRA = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
          "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
