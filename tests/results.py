@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from darlei.rl.result import TrainResult
 
 
@@ -16,5 +14,3 @@ def train_result(**fields: object) -> TrainResult:
     base.update(fields)
     return TrainResult(**base)  # type: ignore[arg-type]
 
-
-NAN = math.nan
