@@ -163,6 +163,14 @@ def test_more_envs_than_memory(tmp_path, capsys, genome_text):
     assert not (tmp_path / "t" / "checkpoint.pt").exists()
 
 
+def test_an_evolution_past_memory_is_refused_before_anything_is_written(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    code, _, err = run(capsys, "evolve", "--preset", "smoke", "--run-dir", str(run_dir),
+                       "--json", "--set", "task.num_envs=30000000")
+    one_line_error(code, err, "task.num_envs", "2 workers x 30,000,000", "available")
+    assert not run_dir.exists()
+
+
 def test_memory_estimate_is_near_the_measured_size():
     """A persistent batch of 2,000 worlds: the estimate is within 4x of the resident memory."""
     import mujoco

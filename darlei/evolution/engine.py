@@ -397,6 +397,7 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
         config = execution_config(config, **(execution or {}))
         _check(config)
         pool = _initial_records(config)
+        _check_memory(config, pool)
     with EngineLock(layout):
         if resume:
             store = Store.open(run_dir)
@@ -424,6 +425,28 @@ def _check(config: cfg.RunConfig) -> None:
 
     check_config(config.morphology)
     resolve_backend(config.task.backend)
+
+
+def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:
+    """ConfigError before anything is written when the CPU simulators of all workers together
+    would not fit in the machine's free memory (checked on the initial creature with the most
+    limbs; children grow by at most a limb or two)."""
+    from darlei.sim import resolve_backend
+
+    if not pool or resolve_backend(config.task.backend) != "cpu":
+        return
+    from darlei.morphology.genome import Genome
+    from darlei.morphology.mjcf import to_xml
+    from darlei.sim.mujoco_cpu import check_memory
+    from darlei.tasks.arena import build_arena
+    from darlei.tasks.body import load_task_body
+
+    largest = max((Genome.from_json(r.genome_json) for r in pool), key=lambda g: g.num_limbs)
+    body = load_task_body(to_xml(largest, config.morphology), config.task)
+    arena = build_arena(body, config.task.num_envs, config.task.env_radius,
+                        config.task.collisions)
+    check_memory(arena.model, arena.num_worlds, persistent=False,
+                 batches=config.evolution.workers)
 
 
 def _initial_records(config: cfg.RunConfig) -> list[AgentRecord]:

@@ -69,19 +69,22 @@ def _gb(n: float) -> str:
     return f"{n / 1e9:,.1f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
 
 
-def check_memory(model: mujoco.MjModel, num_worlds: int, persistent: bool) -> None:
-    """ConfigError naming task.num_envs when the batch would not fit in the free memory: MuJoCo
-    would otherwise fail with std::bad_alloc, or the kernel kill the process, part way."""
+def check_memory(model: mujoco.MjModel, num_worlds: int, persistent: bool,
+                 batches: int = 1) -> None:
+    """ConfigError naming task.num_envs when `batches` batches of `num_worlds` worlds (one per
+    worker) would not fit in the free memory: MuJoCo would otherwise fail with std::bad_alloc,
+    or the kernel kill the process, part way."""
     have = available_memory()
     if have is None:
         return
     per = world_bytes(model, persistent)
-    need = per * num_worlds
+    need = per * num_worlds * batches
     if need > have:
+        what = f"{batches} workers x {num_worlds:,}" if batches > 1 else f"{num_worlds:,}"
         raise ConfigError(
-            f"task.num_envs: {num_worlds:,} simulated worlds need about {_gb(need)} of memory "
+            f"task.num_envs: {what} simulated worlds need about {_gb(need)} of memory "
             f"({per:,} bytes each) for the simulator alone, and this machine has {_gb(have)} "
-            "available: lower task.num_envs")
+            "available: lower task.num_envs" + (" or the workers" if batches > 1 else ""))
 
 
 def _tensor(array: np.ndarray) -> torch.Tensor:
