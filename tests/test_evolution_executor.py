@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from darlei.errors import RunError, SimulationError
-from darlei.evolution.executors import Job, LocalExecutor, Outcome, placements
+from darlei.evolution.executors import Executor, Job, LocalExecutor, Outcome, placements
 
 TARGET = f"{__name__}:job"
 
@@ -47,7 +47,8 @@ def job(payload: dict[str, Any], device: str | None, report: Any) -> dict[str, A
     raise AssertionError(kind)
 
 
-def collect(ex: LocalExecutor, n: int, limit: float = 30.0) -> list[Outcome]:
+def collect(ex: Executor, n: int, limit: float = 60.0) -> list[Outcome]:
+    """The outcomes of n submitted jobs (any executor), waiting at most `limit` seconds."""
     out: list[Outcome] = []
     end = time.time() + limit
     while len(out) < n and time.time() < end:

@@ -21,11 +21,12 @@ ray = pytest.importorskip("ray", reason="the Ray executor needs the ray extra")
 from ray.cluster_utils import Cluster  # noqa: E402
 
 from darlei.errors import RunError  # noqa: E402
-from darlei.evolution.executors import Job, Outcome  # noqa: E402
+from darlei.evolution.executors import Job  # noqa: E402
 from darlei.evolution.ray_executor import RayExecutor, connect, ray_executor  # noqa: E402
 from darlei.store.db import Store  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
 from tests.test_evolution_engine import check_run, tiny  # noqa: E402
+from tests.test_evolution_executor import collect  # noqa: E402
 
 TARGET = f"{__name__}:job"
 
@@ -47,15 +48,6 @@ def cluster() -> Iterator[Cluster]:
         yield c
         ray.shutdown()
         c.shutdown()
-
-
-def collect(ex: RayExecutor, n: int, limit: float = 60.0) -> list[Outcome]:
-    out: list[Outcome] = []
-    end = time.time() + limit
-    while len(out) < n and time.time() < end:
-        out += ex.wait(0.5)
-    assert len(out) == n, out
-    return out
 
 
 def until(check: Any, limit: float = 30.0) -> None:

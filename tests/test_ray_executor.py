@@ -24,6 +24,7 @@ from darlei.errors import RunError, SimulationError  # noqa: E402
 from darlei.evolution.executors import Job, Outcome  # noqa: E402
 from darlei.evolution.ray_executor import RayExecutor, connect  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
+from tests.test_evolution_executor import collect  # noqa: E402
 
 TARGET = f"{__name__}:job"
 
@@ -71,15 +72,6 @@ def local_ray() -> Iterator[None]:
         yield
         if owned:
             ray.shutdown()
-
-
-def collect(ex: RayExecutor, n: int, limit: float = 60.0) -> list[Outcome]:
-    out: list[Outcome] = []
-    end = time.time() + limit
-    while len(out) < n and time.time() < end:
-        out += ex.wait(0.5)
-    assert len(out) == n, out
-    return out
 
 
 def wait_for_file(path: Path, limit: float = 30.0) -> int:
