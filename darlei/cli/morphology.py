@@ -70,7 +70,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         config: Path | None = ConfigOption,
         set_: list[str] | None = SetOption,
     ) -> None:
-        """Sample COUNT unique valid UNIMAL creatures (the initial pool of spec §9.2)."""
+        """Sample COUNT unique valid UNIMAL creatures (as the initial population is drawn)."""
         from darlei.morphology.mjcf import to_xml
         from darlei.morphology.sample import candidate_id, initial_pool
         from darlei.morphology.validate import check_config

@@ -23,8 +23,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--workers", "-w", help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
     ) -> None:
-        """Retrain agents with other seeds (resumable); per-agent spread and tournament flip
-        rate. Results go into the run's store, and `darlei report` shows them."""
+        """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
         from darlei.analysis.noise import flip_rate, spreads
         from darlei.evolution.noise import measure
         from darlei.store import retrains

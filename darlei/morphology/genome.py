@@ -1,4 +1,4 @@
-"""The UNIMAL genome as plain data: a sphere torso and a tree of capsule limbs (spec/unimal.md §2).
+"""The UNIMAL genome as plain data: a sphere torso and a tree of capsule limbs (docs/morphology.md).
 
 The genome is the single source of truth; the MJCF is derived from it (mjcf.py) and never parsed
 back. Limb ids are stable: a limb keeps its id through every mutation and ids are never reused

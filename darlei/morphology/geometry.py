@@ -1,4 +1,4 @@
-"""Exact geometry of a genome in its zero pose, without a physics engine (spec §3, §4, §8; Q10).
+"""Exact geometry of a genome in its zero pose, without a physics engine (Q10, docs/morphology.md).
 
 All body frames are parallel to the torso frame, so a body's world position is the sum of the
 offsets down its chain. Unit vectors are built so that a mirrored direction is *exactly* the
@@ -117,7 +117,7 @@ def _rotation_to(v: np.ndarray) -> np.ndarray:
 
 
 def hinge_axis(genome: Genome, limb: Limb, axis: str) -> Vec:
-    """World axis of a limb's 'x' or 'y' hinge (spec §4), mirror-consistent for twins (Q11).
+    """World axis of a limb's 'x' or 'y' hinge, mirror-consistent for twins (Q11).
 
     The capsule frame's z axis points along -u; x and y are the images of the world x and y
     under the minimal rotation z -> -u. For a twin (the higher id of a pair) the x axis is

@@ -1,8 +1,8 @@
-"""Genome -> MjSpec -> MJCF text / MjModel (spec §10), following the cross-team conventions.
+"""Genome -> MjSpec -> MJCF text / MjModel, following the cross-team conventions.
 
 The model holds one creature standing above a floor plane "floor" (z = 0) under a light, so the
 file opens in MuJoCo's viewer as it is. Root body "torso/0" with free joint "root"; limb bodies
-"limb/<id>" with hinges "limbx/<id>" / "limby/<id>" (class normal_joint, spec §10.1); one motor
+"limb/<id>" with hinges "limbx/<id>" / "limby/<id>" (class normal_joint, as DERL); one motor
 per hinge named like it, gear from the genome, ctrlrange [-1, 1]; on every foot (leaf limb) B a
 site "B/foot" with force and torque sensors "B/force", "B/torque". Parent-child contacts are
 filtered (filterparent, as DERL trains), and twins that overlap at their shared pivot get an
@@ -20,7 +20,7 @@ from darlei.morphology import geometry
 from darlei.morphology.genome import Genome
 
 TIMESTEP = 0.005
-"""The template's timestep (spec §10.1); the task overrides it with TaskConfig.timestep."""
+"""DERL's template timestep; the task overrides it with TaskConfig.timestep."""
 
 
 def body_name(limb_id: int | None) -> str:

@@ -1,7 +1,7 @@
-"""The seven UNIMAL mutation operators (spec §5, §6) as pure functions of (genome, cfg, rng).
+"""The seven UNIMAL mutation operators (DERL's, docs/morphology.md) as pure functions of (genome, cfg, rng).
 
 Each operator returns a new genome or None when it cannot apply (e.g. no limb fits). `mutate`
-picks an eligible operator uniformly (spec §6), retries it until its result changes the body and
+picks an eligible operator uniformly (as DERL), retries it until its result changes the body and
 passes validation, falls back to the other eligible operators, and raises MutationError when none
 can. Mirror pairs always receive identical parameters, mirrored directions (Q1 fixed) and the
 body stays exactly symmetric. No MuJoCo import at module level (validation's settle check
@@ -31,7 +31,7 @@ THETAS = tuple(range(0, 360, 45))
 PHIS = (90, 135, 180)
 """Polar angles on the sampler's grid: horizontal, 45° down, straight down."""
 AXIS_OPTIONS = (("x",), ("y",), ("x", "y"))
-"""Joint-axis options, drawn uniformly (spec §2.2)."""
+"""Joint-axis options, drawn uniformly (as DERL)."""
 
 Operator = Callable[[Genome, MorphologyConfig, np.random.Generator], "Genome | None"]
 T = TypeVar("T")
@@ -60,7 +60,7 @@ def _group_of(genome: Genome, limb_id: int) -> tuple[int, ...]:
 
 
 def _draw_groups(genome: Genome, rng: np.random.Generator) -> tuple[tuple[int, ...], ...]:
-    """All limb groups with probability 1/2, else one uniformly chosen group (spec §6)."""
+    """All limb groups with probability 1/2, else one uniformly chosen group (as DERL)."""
     groups = genome.groups()
     if rng.random() < 0.5:
         return groups
@@ -81,7 +81,7 @@ def _replace_groups(genome: Genome, groups: tuple[tuple[int, ...], ...],
 # --- operators --------------------------------------------------------------------------------
 
 def grow_limb(genome: Genome, cfg: MorphologyConfig, rng: np.random.Generator) -> Genome | None:
-    """Add one in-plane limb or a mirror pair at a random site (spec §5, Q1 fixed)."""
+    """Add one in-plane limb or a mirror pair at a random site (Q1 fixed, docs/morphology.md)."""
     sites: list[tuple[str, int | None]] = [("torso", None)]
     sites += [(kind, limb.id) for limb in genome.limbs for kind in ("mid", "end")]
     for _ in range(cfg.grow_attempts):
@@ -191,7 +191,7 @@ OPERATORS: dict[str, Operator] = {
 
 
 def eligible_operators(genome: Genome, cfg: MorphologyConfig) -> list[str]:
-    """Spec §6: no growth at the limb limit, no deletion at <= 2 limbs, only growth at 0."""
+    """DERL's rule: no growth at the limb limit, no deletion at <= 2 limbs, only growth at 0."""
     if genome.num_limbs == 0:
         return ["grow_limb"]
     ops = list(OPERATORS)

@@ -1,4 +1,4 @@
-"""Random UNIMAL creatures (spec §9.1) and the initial pool of unique ones (§9.2, Q8/Q9 fixed).
+"""Random UNIMAL creatures (as DERL grows them) and the initial pool of unique ones (Q8/Q9 fixed, docs/morphology.md).
 
 A random creature grows as upstream does: torso with drawn densities, one growth, then random
 mutation operators until the drawn target limb count is reached. The pool draws
@@ -35,7 +35,7 @@ def _torso(cfg: MorphologyConfig, rng: np.random.Generator, genome_id: str) -> G
 
 
 def grow_random(cfg: MorphologyConfig, rng: np.random.Generator, genome_id: str) -> Genome:
-    """One random growth (spec §9.1), not yet validated by physics."""
+    """One random growth (as DERL's sampler), not yet validated by physics."""
     genome = _torso(cfg, rng, genome_id)
     low, high = cfg.init_limbs
     target = min(int(rng.integers(low, high + 1)), cfg.max_limbs)

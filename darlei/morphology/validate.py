@@ -1,4 +1,4 @@
-"""The rules a UNIMAL genome must satisfy (spec §2.5, §7), and a short physics check.
+"""The rules a UNIMAL genome must satisfy (docs/morphology.md), and a short physics check.
 
 `check_rules` is pure geometry (Q10: analytic sphere/capsule tests instead of a MuJoCo step), so
 growth and mutation can call it thousands of times cheaply. `check_settles` compiles the creature

@@ -4,7 +4,7 @@ Isaac-Gym style: `reset() -> obs`, `step(actions) -> obs, reward, terminated, tr
 everything a (N, ...) torch tensor and nothing looping over envs in Python. Envs that end are
 reset inside `step`; the returned observation of a reset env is computed from the state actually
 applied, `info["final_obs"]` holds the observation that ended the episode, and `truncated` is set
-on the very transition that hit the time limit (spec/darlei.md §2.7, rough edge 4, fixed).
+on the very transition that hit the time limit (upstream set it one step late; docs/task.md).
 
 Simulation and learning must not overlap on a small CPU: `step` returns only after the physics
 threads are idle. For the same reason the task's own tensor math runs with one torch thread
