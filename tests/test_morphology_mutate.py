@@ -1,4 +1,4 @@
-"""Each mutation operator's effect and eligibility (spec §6), growth rules (§5) and the pool."""
+"""Each mutation operator's effect and eligibility, the growth rules and the pool."""
 
 from collections import Counter
 
