@@ -9,9 +9,7 @@ before e (so completion order differs from creation order). A second run of the 
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -24,7 +22,7 @@ from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from tests.analysis_population import population
 from tests.results import train_result
-from tests.test_analysis_report import PROBE, _chromium
+from tests.test_analysis_report import _chromium, probe_in_chromium
 
 DONE_ORDER = "abcdgehj"  # completion order of the done agents (f fails)
 
@@ -144,20 +142,7 @@ def test_the_page_is_self_contained(page):
 @pytest.mark.skipif(_chromium() is None, reason="chromium is not installed "
                     "(apt-get install -y chromium) - the browser check cannot run")
 def test_the_page_opens_in_headless_chromium(page, tmp_path):
-    probe_page = page.parent / "_probe.html"
-    probe_page.write_text(page.read_text().replace("<head>", "<head>" + PROBE, 1))
-    flags = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
-             "--allow-file-access-from-files", "--virtual-time-budget=5000"]
-    try:
-        dom = subprocess.run([*flags, "--dump-dom", probe_page.as_uri()], capture_output=True,
-                             text=True, timeout=120, check=True).stdout
-    finally:
-        probe_page.unlink()
-    found = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.S)
-    assert found, "the probe did not run: " + dom[-500:]
-    probe = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    probe = probe_in_chromium(page, tmp_path / "profile")
     assert probe["errors"] == []
     assert [src for src, _, _ in probe["imgs"]] == ["figures/budget.png",
                                                     "figures/generations.png"]

@@ -119,28 +119,38 @@ window.addEventListener('load', () => {
 </script>"""
 
 
-@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed "
-                    "(apt-get install -y chromium) - the browser check cannot run")
-@needs_gl
-def test_report_opens_in_headless_chromium(report, tmp_path):
-    # A copy of the page with a probe script, next to it so its relative paths still work.
-    probe_page = report.parent / "_probe.html"
-    probe_page.write_text(report.read_text().replace("<head>", "<head>" + PROBE, 1))
-    flags = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
-             "--allow-file-access-from-files", "--virtual-time-budget=5000"]
+def chromium_flags(profile: Path) -> list[str]:
+    """Headless Chromium that loads local files, with its own profile folder."""
+    return [_chromium(), "--headless", "--no-sandbox", "--disable-gpu",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            "--no-first-run", f"--user-data-dir={profile}", "--allow-file-access-from-files",
+            "--virtual-time-budget=5000"]
+
+
+def probe_in_chromium(page: Path, profile: Path) -> dict:
+    """What PROBE reports (script errors, images) for `page` loaded in headless Chromium; the
+    probed copy sits next to the page so its relative paths still work."""
+    probe_page = page.parent / "_probe.html"
+    probe_page.write_text(page.read_text().replace("<head>", "<head>" + PROBE, 1))
     try:
-        dom = subprocess.run([*flags, "--dump-dom", probe_page.as_uri()], capture_output=True,
-                             text=True, timeout=120, check=True).stdout
-        shot = report.parent / "screenshot.png"
-        subprocess.run([*flags, f"--screenshot={shot}", "--window-size=1280,2400",
-                        report.as_uri()], capture_output=True, timeout=120, check=True)
+        dom = subprocess.run([*chromium_flags(profile), "--dump-dom", probe_page.as_uri()],
+                             capture_output=True, text=True, timeout=120, check=True).stdout
     finally:
         probe_page.unlink()
     found = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.S)
     assert found, "the probe did not run: " + dom[-500:]
-    probe = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    return json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+
+
+@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed "
+                    "(apt-get install -y chromium) - the browser check cannot run")
+@needs_gl
+def test_report_opens_in_headless_chromium(report, tmp_path):
+    probe = probe_in_chromium(report, tmp_path / "profile")
+    shot = report.parent / "screenshot.png"
+    subprocess.run([*chromium_flags(tmp_path / "profile"), f"--screenshot={shot}",
+                    "--window-size=1280,2400", report.as_uri()], capture_output=True,
+                   timeout=120, check=True)
     assert probe["errors"] == []
     assert len(probe["imgs"]) >= 4 + 10  # four figures, at least one thumbnail per agent
     broken = [src for src, complete, width in probe["imgs"] if not complete or width == 0]
