@@ -27,6 +27,17 @@ def done_count(run: Path) -> int:
         return 0  # created but not yet initialized
 
 
+def tiny_evolve(seed: int, *sets: str, generations: int = 3) -> list[str]:
+    """`darlei evolve` of a small one-worker run (3 + 2 x generations agents of 2048 env
+    steps); add `--run-dir`. `sets` are further section.field=value overrides."""
+    fields = ("task.num_envs=32", "task.episode_length=100", "train.total_steps=2048",
+              "train.fitness_window=1024", "ppo.minibatch_size=512", "evolution.population=3",
+              "evolution.tournaments_per_generation=2", f"evolution.generations={generations}",
+              *sets)
+    return [*DARLEI, "evolve", "--preset", "smoke", "--seed", str(seed), "--workers", "1",
+            "--json", *(f"--set={f}" for f in fields)]
+
+
 def resume_command(run: Path, *more: str) -> list[str]:
     return [*DARLEI, "evolve", "--resume", "--run-dir", str(run), "--json", *more]
 

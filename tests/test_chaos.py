@@ -22,15 +22,10 @@ from darlei.evolution.engine import Engine, _insert_initial
 from darlei.evolution.executors import LocalExecutor, Outcome
 from darlei.store.db import Store
 from tests import disk_support
-from tests.kill_support import done_count
+from tests.kill_support import done_count, tiny_evolve
 from tests.test_evolution_engine import check_run, lineage_key, tiny
 
-EXTRA = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
-         "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
-         "ppo.minibatch_size=512", "--set", "evolution.population=3", "--set",
-         "evolution.tournaments_per_generation=2", "--set", "evolution.generations=3"]
-NEW = [sys.executable, "-m", "darlei", "evolve", "--preset", "smoke", "--seed", "4",
-       "--workers", "1", "--json"]
+NEW = tiny_evolve(4)
 
 
 def resume_cmd(run: Path) -> list[str]:
@@ -64,7 +59,7 @@ def wait_for(run: Path, proc: subprocess.Popen, done: int, limit: float = 300.0)
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> list:
     ref = tmp_path_factory.mktemp("ref") / "run"
-    subprocess.run([*NEW, "--run-dir", str(ref), *EXTRA], check=True, capture_output=True,
+    subprocess.run([*NEW, "--run-dir", str(ref)], check=True, capture_output=True,
                    timeout=600)
     return lineage_key(check_run(ref))
 
@@ -101,7 +96,7 @@ def test_random_kills_of_engine_and_workers(tmp_path: Path, reference: list) -> 
     # four events at increasing done-counts: two engine kills, two worker kills, shuffled
     targets = sorted(int(t) for t in rng.choice(np.arange(1, len(reference)), 4, replace=False))
     kinds = list(rng.permutation(["engine", "engine", "worker", "worker"]))
-    cmd = [*NEW, "--run-dir", str(run), *EXTRA]
+    cmd = [*NEW, "--run-dir", str(run)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     killed_workers = 0
     for target, kind in zip(targets, kinds, strict=True):
@@ -132,7 +127,7 @@ def test_ctrl_c_at_start_up_and_mid_run(tmp_path: Path, reference: list) -> None
     run = tmp_path / "run"
     for delay, done in ((0.8, 0), (0.3, 2)):  # while workers import; then after 2 agents
         stored = (run / "population.sqlite").exists()
-        cmd = resume_cmd(run) if stored else [*NEW, "--run-dir", str(run), *EXTRA]
+        cmd = resume_cmd(run) if stored else [*NEW, "--run-dir", str(run)]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         wait_for(run, proc, done)
         time.sleep(delay)
@@ -176,7 +171,7 @@ def test_a_run_on_a_disk_that_fills_up_resumes_after_space_is_freed(small_disk: 
     """Checkpoints (~0.25 MB each) fill the 1 MB disk part-way: one line, exit 75, the store
     consistent; after the disk is made larger, --resume finishes the same run."""
     run = small_disk / "run"
-    proc = subprocess.run([*NEW, "--run-dir", str(run), *EXTRA], capture_output=True,
+    proc = subprocess.run([*NEW, "--run-dir", str(run)], capture_output=True,
                           timeout=600)
     err = proc.stderr.decode()
     assert proc.returncode == 75, err[-2000:]

@@ -13,7 +13,6 @@ import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -30,7 +29,7 @@ from darlei.evolution.status import summarize
 from darlei.morphology.genome import Genome
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from tests.kill_support import kill_after, resume_command
+from tests.kill_support import kill_after, resume_command, tiny_evolve
 from tests.results import train_result
 
 
@@ -203,18 +202,12 @@ def test_worker_killed_mid_training_is_retried(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_engine_killed_at_random_points_and_resumed(tmp_path: Path) -> None:
-    extra = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
-             "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
-             "ppo.minibatch_size=512", "--set", "evolution.population=3", "--set",
-             "evolution.tournaments_per_generation=2", "--set", "evolution.generations=3"]
-    new = [sys.executable, "-m", "darlei", "evolve", "--preset", "smoke", "--seed", "9",
-           "--workers", "1", "--json"]
+    new = tiny_evolve(9)
     ref = tmp_path / "ref"
-    subprocess.run([*new, "--run-dir", str(ref), *extra], check=True, capture_output=True,
-                   timeout=600)
+    subprocess.run([*new, "--run-dir", str(ref)], check=True, capture_output=True, timeout=600)
     expected = lineage_key(check_run(ref))
     run = tmp_path / "run"
-    cmd = [*new, "--run-dir", str(run), *extra]
+    cmd = [*new, "--run-dir", str(run)]
     rng = np.random.default_rng(12)
     # kill once the run has reached a random number of done agents, after a random delay (so
     # kills land mid-training, between trainings and right after a result), then resume

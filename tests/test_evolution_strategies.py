@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from darlei.morphology.genome import Genome, Hinge, Limb
 from darlei.seeding import rng
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
-from tests.kill_support import kill_after, resume_command
+from tests.kill_support import kill_after, resume_command, tiny_evolve
 from tests.results import train_result
 from tests.test_evolution_engine import check_run, lineage_key, tiny
 
@@ -228,19 +227,12 @@ def test_smoke_evolution_with_each_strategy(tmp_path: Path, name: str) -> None:
 
 @pytest.mark.slow
 def test_novelty_evolution_resumes_after_sigkill_with_the_same_decisions(tmp_path: Path) -> None:
-    extra = ["--set", "task.num_envs=32", "--set", "task.episode_length=100", "--set",
-             "train.total_steps=2048", "--set", "train.fitness_window=1024", "--set",
-             "ppo.minibatch_size=512", "--set", "evolution.population=3", "--set",
-             "evolution.tournaments_per_generation=2", "--set", "evolution.generations=2",
-             "--set", "evolution.selection=novelty"]
-    new = [sys.executable, "-m", "darlei", "evolve", "--preset", "smoke", "--seed", "5",
-           "--workers", "1", "--json"]
+    new = tiny_evolve(5, "evolution.selection=novelty", generations=2)
     ref = tmp_path / "ref"
-    subprocess.run([*new, "--run-dir", str(ref), *extra], check=True, capture_output=True,
-                   timeout=600)
+    subprocess.run([*new, "--run-dir", str(ref)], check=True, capture_output=True, timeout=600)
     expected = lineage_key(check_run(ref))
     run = tmp_path / "run"
-    counts = kill_after([*new, "--run-dir", str(run), *extra], run, 4)
+    counts = kill_after([*new, "--run-dir", str(run)], run, 4)
     assert 0 < counts["done"] < len(expected)
     subprocess.run(resume_command(run), check=True, capture_output=True, timeout=600)
     assert lineage_key(check_run(run)) == expected
