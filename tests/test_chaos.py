@@ -145,12 +145,15 @@ def test_ctrl_c_at_start_up_and_mid_run(tmp_path: Path, reference: list) -> None
 
 
 @pytest.mark.slow
-def test_ctrl_c_before_training_starts(tmp_path: Path) -> None:
+@pytest.mark.parametrize("delay_s", [0.2 * i for i in range(1, 14)])
+def test_ctrl_c_before_training_starts(tmp_path: Path, delay_s: float) -> None:
+    """Ctrl-C at points across start-up (imports of torch, MuJoCo and the glfw helper process
+    that `import mujoco` runs, then the first rollout): one line and exit 130 each time."""
     xml = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
     proc = subprocess.Popen([sys.executable, "-m", "darlei", "train", str(xml), "--preset",
                              "smoke", "--out", str(tmp_path / "t")], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
-    time.sleep(0.5)  # still importing torch and MuJoCo
+    time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     text = err.decode()

@@ -16,6 +16,7 @@ exception is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import importlib
 import os
@@ -28,11 +29,27 @@ from pathlib import Path
 def _quiet_interrupt(signum: int, frame: object) -> None:
     """Ctrl-C while the command line loads its modules or shuts down: no traceback."""
     print("darlei: interrupted", file=sys.stderr, flush=True)
+    _kill_children()
     os._exit(130)
 
 
+def _kill_children() -> None:
+    """SIGKILL this process's child processes (Linux): a helper that a library's import starts
+    (`import glfw`, which `import mujoco` does, runs one to read GLFW's version) would otherwise
+    print a BrokenPipeError traceback once this process is gone."""
+    try:
+        tasks = os.listdir(f"/proc/{os.getpid()}/task")
+        pids = {int(p) for t in tasks
+                for p in Path(f"/proc/{os.getpid()}/task/{t}/children").read_text().split()}
+    except (OSError, ValueError):
+        return
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+
+
 # Installed before the heavy imports below (torch, MuJoCo, typer, rich take seconds); `main`
-# puts Python's KeyboardInterrupt back while a command runs, and this one after it.
+# puts a KeyboardInterrupt back while a command runs (`_interrupt`), and this one after it.
 signal.signal(signal.SIGINT, _quiet_interrupt)
 
 # Before torch is imported anywhere: idle OpenMP workers that spin stall the simulator threads
@@ -164,10 +181,30 @@ def _usage_line(error: typer.TyperException) -> str:
     return one_line(error.format_message()) + hint
 
 
+def _in_import(frame: object) -> bool:
+    """Whether the interrupted code runs inside an import (a module's top level or a C
+    extension's initialisation), following the frame stack across C calls."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):  # type: ignore[attr-defined]
+            return True
+        frame = frame.f_back  # type: ignore[attr-defined]
+    return False
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """Ctrl-C while a command runs: Python's KeyboardInterrupt, which the commands handle,
+    except inside an import. A KeyboardInterrupt raised in Python code that MuJoCo's pybind11
+    initialisation calls aborts the process (`terminate called after throwing ...`, SIGABRT),
+    and nothing a command could clean up exists while a module loads."""
+    if _in_import(frame):
+        _quiet_interrupt(signum, frame)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `darlei` script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, _interrupt)
     try:
         code = _run(args)
     finally:
