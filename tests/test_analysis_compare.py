@@ -71,9 +71,9 @@ def test_per_generation_numbers(runs):
         (1, 15.0, 12.5, 2, 3, 2 * 16384, 5 * 16384, 15.0, None),  # f failed: no steps, ends 1015
         (2, 30.0, 12.0, 2, 3, 3 * 16384, 8 * 16384, 18.0, None),
     ]
-    # generation 0: a (a mirror pair), b (three limbs), c (one limb down) share only the body
-    # part: Jaccard distances 1 - 1/4, 1 - 1/6, 1 - 1/5 (b's and c's down limbs differ in length)
-    assert rows[0].stats.mean_distance == pytest.approx((3 / 4 + 5 / 6 + 4 / 5) / 3)
+    # generation 0: a (a mirror pair), b (three limbs), c (one limb down), the strategies'
+    # genome distance as computed by hand in tests/test_analysis_frames.py
+    assert rows[0].stats.mean_distance == pytest.approx((1.625 + 2.125 + 2.75) / 3)
 
 
 def _speciation(run: RunData, threshold: float) -> RunData:

@@ -55,11 +55,11 @@ def test_generation_stats():
     assert rows[0].topologies == 3
     # gen 2: g = pair + a chain, h = pair + one limb, j = one limb
     assert rows[2].topologies == 3
-    assert 0.0 < rows[0].mean_distance <= 1.0
-    # gen 0 parts (all share the body part): a = {pair 90, pair 270, body}, b = {3 limbs, body},
-    # c = {down 0.2, body} (b's down limb is 0.3): d(a,b) = 1 - 1/6, d(a,c) = 1 - 1/4,
-    # d(b,c) = 1 - 1/5; mean (5/6 + 3/4 + 4/5) / 3 = 143/180
-    assert rows[0].mean_distance == pytest.approx(143 / 180)
+    # gen 0, the strategies' genome distance (limbs matched by id; body fields all equal):
+    # d(a, c) = 1 (a's limb 1) + 0.5 (limb 0: twin) + 0.5 * 45/180 (its direction) = 1.625;
+    # d(b, c) = 2 (b's limbs 1, 2) + 0.25 * 0.1 / 0.2 (limb 0's length) = 2.125;
+    # d(a, b) = 1 (limb 2) + (0.5 + 0.125 + 0.125) (limb 0) + 1 (limb 1, capped) = 2.75
+    assert rows[0].mean_distance == pytest.approx((1.625 + 2.125 + 2.75) / 3)
 
 
 def test_best_agents_and_missing_parents():
@@ -89,20 +89,17 @@ def test_genome_descriptor_ignores_order_and_identity():
         limb(3, None, 180, 135, 0.4), limb(5, None, 0, 180, 0.2), limb(8, 5, 0, 90, 0.3)]))
     # torso children sorted: "(torso:0,180..." < "(torso:180,135)" ('0' < '1')
     assert one.topology == two.topology == "((torso:0,180(end:0,90))(torso:180,135))"
-    assert one.parts == two.parts and one.num_limbs == 3
-    assert genomes.distance(one, one) == genomes.distance(one, two) == 0.0
+    assert one.num_limbs == 3 and genomes.distance(one, one) == 0.0
+    # the distance matches limbs by their stable ids: the regrown tree shares none of them
+    assert genomes.distance(one, two) == pytest.approx(6.0)
     three = genomes.describe(genome("z", None, [limb(0, None, 0, 180, 0.2),
                                                 limb(1, 0, 0, 90, 0.3)]))
     assert one.topology != three.topology
-    # parts: {A, B, C, body} vs {A, B, body} (same radii and densities): intersection 3, union 4
-    assert genomes.distance(one, three) == pytest.approx(0.25)
-    # a mirror pair with other twin ids is the same body: twins count only as "has a twin"
+    assert genomes.distance(one, three) == pytest.approx(1.0)  # limb 2 deleted
+    # a mirror pair with other twin ids has the same body plan
     four = genomes.describe(genome("p", None, [*pair(0, 0.3), limb(2, None, 0, 180, 0.2)]))
     five = genomes.describe(genome("q", None, [limb(0, None, 0, 180, 0.2), *pair(4, 0.3)]))
-    assert four == five
-    assert four.topology == "((torso:0,180)(torso:270,135)(torso:90,135))"
-    # parts: {pair 90, pair 270, A, body} vs {A, B, C, body}: intersection 2 (A, body), union 6
-    assert genomes.distance(four, one) == pytest.approx(1 - 2 / 6)
+    assert four.topology == five.topology == "((torso:0,180)(torso:270,135)(torso:90,135))"
     # a corrupted genome in the store (not JSON, or JSON that is not a valid genome) is skipped
     assert genomes.describe("not json") is None
     bad = json.loads(genome("w", None, [limb(0, None, 0, 135, 0.2)]))
@@ -133,7 +130,9 @@ def test_topology_follows_the_body_plan_of_unimal_genomes():
     # a copy with another id and a limb pair made longer has the same plan, and differs in parts
     copy = genomes.describe(edited(length=0.123).to_json())
     assert copy.topology == descs[0].topology
-    assert 0.0 < genomes.distance(copy, descs[0]) < 1.0
+    # one limb pair 0.123 m instead of its length l: 2 x 0.25 x |l - 0.123| / 0.2
+    assert genomes.distance(copy, descs[0]) == pytest.approx(2 * 0.25 * abs(lb.length - 0.123)
+                                                             / 0.2)
     # turning a limb pair changes the plan
     assert genomes.describe(edited(theta=(lb.theta + 45) % 360).to_json()).topology \
         != descs[0].topology

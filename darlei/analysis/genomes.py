@@ -2,30 +2,26 @@
 
 Genomes are parsed with `darlei.morphology.genome.Genome.from_json` (the `darlei.unimal/1`
 format); a genome that does not parse (a corrupted store entry) has no descriptor and is left
-out of the measures. A genome is described by:
+out of the measures. A genome is described by its topology (body plan): the canonical form of
+the limb tree, each limb labelled with its attachment site and direction (theta, phi) only,
+children sorted, so two bodies with the same plan have the same string whatever their limb ids,
+growth order, lengths, joints, gears or densities.
 
-- its topology (body plan): the canonical form of the limb tree, each limb labelled with its
-  attachment site and direction (theta, phi) only, children sorted, so two bodies with the same
-  plan have the same string whatever their limb ids, growth order, lengths, joints, gears or
-  densities;
-- its parts: the multiset of limb descriptions (site, direction, length, hinges with axis, range
-  and gear, and whether the limb has a mirror twin; no id, parent or twin id; floats rounded to
-  1e-6), plus one entry for the other body fields (torso and limb radius and density).
-
-The genome distance is the multiset Jaccard distance of the parts: 0 for identical bodies, 1 for
-bodies with no limb in common. It is a coarse measure, but it needs no simulator and it is exactly
-0 between a genome and its copy.
+The genome distance is the selection strategies' (`darlei.morphology.distance.genome_distance`,
+docs/evolution.md): limbs matched by their stable ids, 1 per limb present in one genome only,
+capped parameter differences for the limbs present in both, plus the whole-body fields. It is 0
+between a genome and its copy, in units of limbs, and needs no simulator; so the report's
+diversity figure and `evolution.species_threshold` / `sharing_radius` share one scale.
 """
 
 from __future__ import annotations
 
 import itertools
-import json
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from darlei.errors import GenomeError
+from darlei.morphology.distance import genome_distance
 from darlei.morphology.genome import Genome, Limb
 
 
@@ -35,8 +31,8 @@ class GenomeDescriptor:
 
     topology: str
     """Canonical string of the labelled limb tree (see `body_plan`)."""
-    parts: tuple[tuple[str, int], ...]
-    """Sorted (part description, count) pairs: the genome as a multiset of parts."""
+    genome: Genome
+    """The parsed genome, for the distance."""
     num_limbs: int
     """Limbs in the genome."""
 
@@ -56,43 +52,19 @@ def body_plan(genome: Genome) -> str:
     return "(" + "".join(sorted(sub(child) for child in genome.children(None))) + ")"
 
 
-def _r(value: float) -> float:
-    return round(value, 6)
-
-
-def _limb_part(limb: Limb) -> str:
-    theta, phi = limb.direction
-    return json.dumps({
-        "site": limb.site, "theta": theta, "phi": phi, "length": _r(limb.length),
-        "hinges": [[h.axis, list(h.range), _r(h.gear)] for h in limb.hinges],
-        "twin": limb.twin is not None,
-    }, sort_keys=True)
-
-
-def _body_part(genome: Genome) -> str:
-    return "body:" + json.dumps({
-        "torso_radius": _r(genome.torso_radius), "torso_density": _r(genome.torso_density),
-        "limb_radius": _r(genome.limb_radius), "limb_density": _r(genome.limb_density),
-    }, sort_keys=True)
-
-
 def describe(genome_json: str) -> GenomeDescriptor | None:
     """The descriptor of a genome's JSON text, or None when it is not a valid genome."""
     try:
         genome = Genome.from_json(genome_json)
     except GenomeError:
         return None
-    parts = Counter(_limb_part(limb) for limb in genome.limbs)
-    parts[_body_part(genome)] += 1
-    return GenomeDescriptor(topology=body_plan(genome), parts=tuple(sorted(parts.items())),
+    return GenomeDescriptor(topology=body_plan(genome), genome=genome,
                             num_limbs=genome.num_limbs)
 
 
 def distance(a: GenomeDescriptor, b: GenomeDescriptor) -> float:
-    """Multiset Jaccard distance of the parts, in [0, 1]."""
-    ca, cb = Counter(dict(a.parts)), Counter(dict(b.parts))
-    union = sum((ca | cb).values())
-    return 0.0 if union == 0 else 1.0 - sum((ca & cb).values()) / union
+    """The genome distance of the module docstring (0 for equal bodies, in limbs)."""
+    return genome_distance(a.genome, b.genome)
 
 
 def mean_pairwise_distance(descs: Sequence[GenomeDescriptor]) -> float | None:
