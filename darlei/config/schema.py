@@ -20,6 +20,10 @@ FALL_REFERENCES = ("auto", "initial", "settled")
 """Values of `task.fall_reference`."""
 FILTER_PARENT_MODES = ("model", "on", "off")
 """Values of `task.filter_parent`."""
+WORLDS = ("flat", "variable")
+"""Values of `task.world` (docs/worlds.md)."""
+TERRAIN_TYPES = ("hills", "steps", "rubble")
+"""Obstacle kinds `task.terrain_types` may name (DERL's curve_slope, steps, rugged_square)."""
 ACTIVATIONS = ("elu", "relu", "tanh")
 """Hidden activations of `ppo.activation`."""
 LR_SCHEDULES = ("adaptive", "fixed")
@@ -169,6 +173,30 @@ class TaskConfig:
     the CPU and MuJoCo Warp backends agree step by step, docs/warp.md)."""
     max_unstable_fraction: float = 0.05
     """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
+    world: str = "flat"
+    """'flat' (the paper's ground plane) or 'variable' (DERL's variable-terrain corridors of
+    hills, steps and rubble, with a height map in the observation; docs/worlds.md)."""
+    terrain_instances: int = 64
+    """variable: corridors drawn from the seed and laid side by side in one model; each env
+    that resets lands on one drawn at random."""
+    terrain_length: float = 60.0
+    """variable: full length (m) of a corridor along +x, its start box included (DERL's VT:
+    100 m; a 1000-step episode at 2 m/s covers 33 m, and up to 28 m every obstacle fits, so
+    the part walked is laid out as DERL's; docs/worlds.md)."""
+    terrain_width: float = 12.0
+    """variable: full width (m) of a corridor (DERL's VT: 100 m)."""
+    terrain_start_flat: float = 3.0
+    """variable: half-length (m) of the flat start box centred on the spawn point (DERL: 3)."""
+    terrain_types: tuple[str, ...] = TERRAIN_TYPES
+    """variable: obstacle kinds drawn, uniformly, for each obstacle slot (empty: flat corridor)."""
+    edge_margin: float = 1.0
+    """variable: an episode ends when the torso comes this close (m) to a side or the back edge
+    (terminated) or to the far end (truncated) of its corridor (DERL: 1)."""
+    height_map_extent: tuple[float, float, float, float] = (1.0, 4.0, 4.0, 4.0)
+    """variable: the height map's reach (m) behind, ahead, right and left of the torso (DERL's)."""
+    height_map_resolution: float = 0.25
+    """variable: points per side of the height map as a fraction of DERL's (1.0: DERL's
+    30 x 47 = 1410 points; 0.25: 11 x 19 = 209; 0: no height map), docs/worlds.md."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "task")
@@ -184,6 +212,25 @@ class TaskConfig:
         c.at_least(0, "reset_joint_noise", "reset_velocity_noise", "dof_velocity_scale",
                    "contact_force_scale", "action_cost", "energy_cost", "joint_limit_cost",
                    "floor_friction")
+        c.one_of("world", WORLDS)
+        c.at_least(1, "terrain_instances")
+        c.positive("terrain_length", "terrain_width")
+        c.at_least(0, "terrain_start_flat", "edge_margin")
+        c.each_at_least(0, "height_map_extent")
+        c.within(0, 1, "height_map_resolution")
+        c.distinct("terrain_types")
+        for i, kind in enumerate(self.terrain_types):
+            if kind not in TERRAIN_TYPES:
+                c.fail(f"terrain_types[{i}]", f"one of {', '.join(TERRAIN_TYPES)}", kind)
+        if self.terrain_length <= 2 * self.terrain_start_flat + 2 * self.edge_margin:
+            c.fail("terrain_length", "> 2 x (terrain_start_flat + edge_margin) "
+                   f"({2 * (self.terrain_start_flat + self.edge_margin):g})", self.terrain_length)
+        if self.terrain_width <= 2 * self.edge_margin:
+            c.fail("terrain_width", f"> 2 x edge_margin ({2 * self.edge_margin:g})",
+                   self.terrain_width)
+        if self.world == "variable" and self.collisions:
+            c.fail("world", "'flat' while task.collisions is true (agents sharing a world on "
+                   "variable terrain are not built yet)", self.world)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,9 @@ agents of a 4 x 4 block have all 8 neighbours, edge agents 3 or 5, while there s
 for the thread pool (256 for 4096 envs), the cost of a world stays linear in its agents, and a
 blow-up stays local to 16 agents (an unstable world resets all its agents).
 
+On variable terrain (`task.world=variable`) every env is its own world, and the world's model
+adds the terrain hfield of darlei/worlds/variable.py to the creature's floor plane.
+
 Every copy has the same size, and MuJoCo numbers joints, actuators and sensors in tree order,
 so agent k of a world owns the k-th equal slice of qpos, qvel, ctrl and sensordata: the task
 views (worlds, K x n) arrays as (envs, n) without copying.
@@ -24,6 +27,7 @@ import numpy as np
 
 from darlei.errors import ConfigError, ModelError
 from darlei.tasks.body import Body
+from darlei.worlds.variable import VariableWorld
 
 BLOCK_SIDES = (4, 2, 1)
 """Candidate g (agents per world = g^2) with collisions on, largest first."""
@@ -61,13 +65,23 @@ def _slot_origins(k: int, radius: float) -> np.ndarray:
     return (ij - (g - 1) / 2.0) * (2.0 * radius)
 
 
-def build_arena(body: Body, num_envs: int, radius: float, collisions: bool) -> Arena:
-    """Compile the world(s) for `num_envs` envs of `body` with cells of half-width `radius`."""
+def build_arena(body: Body, num_envs: int, radius: float, collisions: bool,
+                world: VariableWorld | None = None) -> Arena:
+    """Compile the world(s) for `num_envs` envs of `body` with cells of half-width `radius`;
+    with a `world` (variable terrain), one agent per world on its terrain instead of a floor."""
     if num_envs < 1:
         raise ConfigError(f"task.num_envs must be >= 1, got {num_envs}")
     if radius <= 0:
         raise ConfigError(f"task.env_radius must be > 0, got {radius:g}")
     agent_model = body.spec.compile()
+    if world is not None:
+        if collisions:
+            raise ConfigError("task.world=variable needs task.collisions=false")
+        spec = body.spec.copy()
+        world.add_to(spec)
+        model = spec.compile()
+        world.write_data(model)
+        return Arena(model, agent_model, num_envs, 1, np.zeros((1, 2)))
     k = agents_per_world(num_envs, collisions)
     origins = _slot_origins(k, radius)
     if k == 1:

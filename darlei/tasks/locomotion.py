@@ -1,4 +1,9 @@
-"""The batched flat-terrain locomotion task: walk towards a target 1000 m along +x.
+"""The batched locomotion task: walk towards a target 1000 m along +x.
+
+On flat ground (`task.world=flat`) or on DERL's variable terrain (`task.world=variable`,
+darlei/worlds: the env spawns on a random corridor, falls are measured above the ground under
+the torso, the corridor's edges end the episode, and a height map follows the paper's
+observation; docs/worlds.md).
 
 Isaac-Gym style: `reset() -> obs`, `step(actions) -> obs, reward, terminated, truncated, info`,
 everything a (N, ...) torch tensor and nothing looping over envs in Python. Envs that end are
@@ -28,9 +33,10 @@ from darlei.seeding import derive_seed
 from darlei.sim import make_physics
 from darlei.tasks.arena import build_arena
 from darlei.tasks.body import foot_sensor_columns, load_task_body
-from darlei.tasks.observation import obs_dim, observe, scale_to_unit
+from darlei.tasks.observation import obs_dim, observe, quat_axes, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
 from darlei.threads import torch_threads
+from darlei.worlds.variable import VariableWorld, horizontal_reach
 
 UNSTABLE_WINDOW = 100
 """Control steps over which the unstable fraction is judged (see `max_unstable_fraction`)."""
@@ -49,7 +55,8 @@ class LocomotionTask:
         self.num_envs = cfg.num_envs
         body = load_task_body(xml, cfg)
         self.body = body
-        arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions)
+        self.world = VariableWorld(cfg, seed, self.device) if cfg.world == "variable" else None
+        arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions, self.world)
         self.arena = arena
         self.physics = make_physics(arena.model, arena.num_worlds, backend=cfg.backend,
                                     nthread=cfg.nthread, max_velocity=cfg.max_velocity,
@@ -60,6 +67,9 @@ class LocomotionTask:
         self.act_dim = m.nu
         self.num_feet = len(body.feet)
         self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench)
+        if self.world is not None:
+            self.obs_dim += self.world.obs_size  # the height map, after the paper's columns
+            self._reach = horizontal_reach(m)
         self.dt = cfg.substeps * cfg.timestep
         self.termination_height = cfg.termination_fraction * body.reference_height
         self.unstable_resets = 0
@@ -108,6 +118,10 @@ class LocomotionTask:
         self._actions = torch.zeros(n, self._nu, dtype=f64, device=dev)
         self._ep_len = torch.zeros(n, dtype=torch.int64, device=dev)
         self._world_of_env = torch.arange(n, device=dev) // k
+        self.tiles = torch.zeros(n, dtype=torch.int64, device=dev)  # terrain instance of each env
+        self._height = torch.zeros(n, dtype=f64, device=dev)  # torso height above the ground
+        if self.world is not None:
+            self._hmap = torch.zeros(n, self.world.obs_size, dtype=f64, device=dev)
 
     # --- state transfer -----------------------------------------------------------------------
 
@@ -136,6 +150,8 @@ class LocomotionTask:
                                         self._j_low, self._j_high)
         qvel = torch.zeros(ids.numel(), self._nv, dtype=f64, device=self.device)
         qvel[:, self._jv] = noise_v.to(self.device) * cfg.reset_velocity_noise
+        if self.world is not None:
+            self._place_on_terrain(ids, qpos)
         # worlds shared with agents that keep going are written whole, their agents unchanged
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
@@ -148,10 +164,24 @@ class LocomotionTask:
         self._actions[ids] = 0.0
         self._ep_len[ids] = 0
 
+    def _place_on_terrain(self, ids: torch.Tensor, qpos: torch.Tensor) -> None:
+        """Move resetting envs to a random terrain instance, lifted by the ground under them."""
+        assert self.world is not None
+        tiles, origin = self.world.draw_origins(ids.numel())
+        self.tiles[ids] = tiles
+        self.origins[ids] = origin
+        self.targets[ids] = origin + torch.tensor([self.cfg.target_distance, 0.0],
+                                                  dtype=origin.dtype, device=origin.device)
+        qpos[:, 0:2] += origin
+        qpos[:, 2] += self.world.spawn_lift(qpos[:, 0:2], self._reach)
+
     # --- observation, reward ------------------------------------------------------------------
 
-    def _observe(self) -> tuple[torch.Tensor, ...]:
-        """(obs float64, up, heading, joint_pos_unit, joint_vel_scaled) from the buffers."""
+    def _observe(self, changed: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+        """(obs float64, up, heading, joint_pos_unit, joint_vel_scaled) from the buffers.
+
+        `changed`: on variable terrain, only these envs moved since the last call (the ones
+        reset in a step), so only their height maps are read again."""
         q, v, cfg = self._qpos, self._qvel, self.cfg
         pos = q[:, 0:3].clone()
         pos[:, 0:2] -= self.origins
@@ -159,9 +189,20 @@ class LocomotionTask:
         jpos = scale_to_unit(q[:, self._act_qadr], self._act_low, self._act_high)
         jvel = v[:, self._act_vadr] * cfg.dof_velocity_scale
         wrench = self._sens[:, self._foot_cols].view(-1, self.num_feet, 2, 3)
+        world = self.world
+        if world is not None:
+            ground = world.ground(q[:, 0:2])
+            pos[:, 2] -= ground
+            self._height = pos[:, 2]
         obs, up, heading = observe(pos, q[:, 3:7], v[:, 0:3], v[:, 3:6], to_target, jpos, jvel,
                                    wrench, self._actions, cfg.contact_force_scale,
                                    cfg.full_foot_wrench)
+        if world is not None:
+            rows = slice(None) if changed is None else changed
+            ax = quat_axes(q[rows, 3:7])[0]
+            yaw = torch.atan2(ax[:, 1], ax[:, 0])
+            self._hmap[rows] = world.observe(q[rows, 0:2], yaw, ground[rows])
+            obs = torch.cat((obs, self._hmap), dim=-1)
         return obs, up, heading, jpos, jvel
 
     def _potential_now(self) -> torch.Tensor:
@@ -214,11 +255,20 @@ class LocomotionTask:
         progress = potential - self._potential
         self._potential = potential
         terms = reward_terms(progress, up, heading, self._actions, jvel, jpos, cfg)
-        fallen = self._qpos[:, 2] < self.termination_height
+        if self.world is None:
+            fallen = self._qpos[:, 2] < self.termination_height
+            edge = far = None
+        else:  # height above the ground under the torso; the corridor's edges and end
+            fallen = self._height < self.termination_height
+            edge, far = self.world.ends(self._qpos[:, 0:2], self.origins)
         reward = total_reward(terms, fallen, cfg)
         self._ep_len += 1
-        terminated = fallen & ~unstable
-        truncated = ((self._ep_len >= cfg.episode_length) & ~terminated) | unstable
+        if edge is None:
+            terminated = fallen & ~unstable
+            truncated = ((self._ep_len >= cfg.episode_length) & ~terminated) | unstable
+        else:
+            terminated = (fallen | edge) & ~unstable
+            truncated = (((self._ep_len >= cfg.episode_length) | far) & ~terminated) | unstable
         # an unstable env's last transition is meaningless: no reward, and it bootstraps from
         # the last observation that was still sound
         final_obs = torch.where(unstable.unsqueeze(-1), self._obs.to(obs.dtype), obs)
@@ -235,7 +285,7 @@ class LocomotionTask:
             self._read_state()
             pot = self._potential_now()
             self._potential = torch.where(done, pot, self._potential)
-            obs = self._observe()[0]
+            obs = self._observe(None if self.world is None else ids)[0]
         self._obs.copy_(obs)
         info = {"final_obs": final_obs.to(torch.float32), "progress": progress.to(torch.float32),
                 "unstable": unstable, "terms": terms}
