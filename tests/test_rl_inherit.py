@@ -117,6 +117,35 @@ def test_layout_matches_the_task() -> None:
                                 for h in limb.hinges)
 
 
+def test_the_height_map_columns_map_one_to_one() -> None:
+    """On variable terrain the layout covers the task's height-map columns, and a mutated
+    child takes the parent's first-layer columns of the height map unchanged."""
+    from darlei.tasks.locomotion import LocomotionTask
+    from darlei.worlds.variable import world_obs_size
+
+    genome = GENOMES[1]
+    xml = to_xml(genome, MORPH)
+    task_cfg = cfg.override(CONFIG, ["task.num_envs=1", "task.world=variable",
+                                     "task.terrain_instances=2"]).task
+    extra = world_obs_size(task_cfg)
+    task = LocomotionTask(xml, task_cfg, 0, device="cpu")
+    try:
+        assert extra > 0 and len(layout(xml, False, extra).obs) == task.obs_dim
+    finally:
+        task.close()
+    child_g = mutated(grow_limb, genome, lambda g, c: True)
+    c_xml = to_xml(child_g, MORPH)
+    lp, lc = layout(xml, False, extra), layout(c_xml, False, extra)
+    parent = parent_net(len(lp.obs), len(lp.actions))
+    torch.manual_seed(1)
+    fresh = ActorCritic(len(lc.obs), len(lc.actions), CONFIG.ppo)
+    child = fresh.state_dict()
+    child = inherit_state(child, parent.state_dict(), lp, lc)
+    w_p, w_c = parent.state_dict()["trunk.0.weight"], child["trunk.0.weight"]
+    assert torch.equal(w_c[:, -extra:], w_p[:, -extra:])
+    assert torch.equal(child["obs_norm.mean"][-extra:], parent.obs_norm.mean[-extra:])
+
+
 def _depth_first(genome: Genome, parent: int | None = None) -> list:
     out = []
     for limb in genome.children(parent):

@@ -3,8 +3,9 @@
 A mutation changes the observation and action sizes, so parent and child entries are matched by
 name, never by position: an action by the joint its motor drives ("limbx/<id>", a stable limb
 id), a joint's position, velocity and previous-action inputs by that joint, a foot's force and
-torque inputs by the foot's body name ("limb/<id>"), the 12 inputs of the fixed block by their
-place. What the child shares with its parent is copied (first-layer input columns, mean-head
+torque inputs by the foot's body name ("limb/<id>"), the 12 inputs of the fixed block and a
+world's inputs after the paper's (the height map of darlei/worlds, the same for every body) by
+their place. What the child shares with its parent is copied (first-layer input columns, mean-head
 rows, log-std entries, the input normaliser's mean and variance per column); the child's new
 inputs get zero weights, so they change nothing at first, and its new actions keep the fresh
 network's head row and log-std; the parent's dropped entries are left behind. The hidden layers,
@@ -24,6 +25,7 @@ import torch
 
 from darlei.errors import CheckpointError, ConfigError, ModelError, one_line
 from darlei.tasks.observation import obs_dim
+from darlei.worlds.variable import world_obs_size
 
 Key = tuple[object, ...]
 """Name of one observation entry, e.g. ("qpos", "limbx/3") or ("force", "limb/5")."""
@@ -46,8 +48,9 @@ def _joint_name(model: mujoco.MjModel, j: int) -> str:
     return model.joint(j).name or f"joint{j}"
 
 
-def layout(xml: str, full_foot_wrench: bool) -> Layout:
-    """The observation layout of darlei/tasks/observation.py for the creature in `xml`.
+def layout(xml: str, full_foot_wrench: bool, world_inputs: int = 0) -> Layout:
+    """The observation layout of darlei/tasks/observation.py for the creature in `xml`, plus
+    `world_inputs` entries of the world (`darlei.worlds.variable.world_obs_size`).
 
     Motors in actuator order, named by the joint they drive; feet are the leaf bodies of the
     free-jointed root's tree in body order (as darlei/tasks/body.py finds them), unnamed bodies
@@ -74,6 +77,7 @@ def layout(xml: str, full_foot_wrench: bool) -> Layout:
         keys += [(kind, f) for kind in ("force", "torque") for f in feet]
     keys += [("action", m) for m in motors]
     assert len(keys) == obs_dim(len(motors), len(feet), full_foot_wrench)
+    keys += [("world", i) for i in range(world_inputs)]
     return Layout(tuple(keys), motors)
 
 
@@ -147,19 +151,21 @@ def read_parent(data: bytes) -> ParentPolicy:
                                                                                  dict):
         raise CheckpointError("the parent's checkpoint is not a darlei checkpoint")
     try:
-        full = cfg.from_dict(ck["config"]).task.full_foot_wrench
-        return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), full))
+        task = cfg.from_dict(ck["config"]).task
+        return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), task.full_foot_wrench,
+                                                      world_obs_size(task)))
     except (KeyError, TypeError, ConfigError, ModelError) as e:
         raise CheckpointError(f"the parent's checkpoint is unusable ({one_line(e)[:120]})") \
             from None
 
 
 def warm_start(data: bytes, child_xml: str, full_foot_wrench: bool,
-               count_cap: float | None = None) -> Callable[[torch.nn.Module], dict]:
+               count_cap: float | None = None, world_inputs: int = 0
+               ) -> Callable[[torch.nn.Module], dict]:
     """What `Runner(initial_state=...)` calls with the child's fresh network: its state with
     the parent's policy (checkpoint bytes `data`) mapped in."""
     parent = read_parent(data)
-    child = layout(child_xml, full_foot_wrench)
+    child = layout(child_xml, full_foot_wrench, world_inputs)
 
     def initial_state(net: torch.nn.Module) -> dict:
         return inherit_state(net.state_dict(), parent.state, parent.layout, child, count_cap)

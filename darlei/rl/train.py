@@ -167,11 +167,13 @@ def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback
         initial_state = None
         if job.inherits:
             from darlei.rl.inherit import warm_start
+            from darlei.worlds.variable import world_obs_size
 
             # the copied normaliser count is capped at one rollout, so the child's own first
             # batch weighs as much as the parent's history (its new inputs start at 0 and 1)
             initial_state = warm_start(job.parent_checkpoint, xml, config.task.full_foot_wrench,
-                                       count_cap=config.ppo.horizon * config.task.num_envs)
+                                       count_cap=config.ppo.horizon * config.task.num_envs,
+                                       world_inputs=world_obs_size(config.task))
         return train_on_task(task, config, job.seed, out_dir, xml=xml, progress=progress,
                              callbacks=callbacks, on_progress=on_progress, eval_task=eval_task,
                              initial_state=initial_state, total_steps=job.total_steps(),

@@ -26,7 +26,7 @@ import torch
 
 from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
-from darlei.worlds.heightmap import HeightGrid, HeightMap
+from darlei.worlds.heightmap import HeightGrid, HeightMap, map_points
 from darlei.worlds.terrain import CELL, Corridor, corridor, grid_shape
 
 HFIELD_NAME = "terrain"
@@ -56,6 +56,15 @@ class Layout:
         """(T,) world y of each tile's centre line."""
         half = (self.rows - 1) * CELL / 2.0
         return self.y0 + half + np.arange(instances) * self.pitch
+
+
+def world_obs_size(cfg: TaskConfig) -> int:
+    """Observation entries a world adds after the paper's (the height map), without building
+    it: 0 on flat ground."""
+    if cfg.world != "variable" or cfg.height_map_resolution <= 0:
+        return 0
+    xs, ys = map_points(cfg.height_map_extent, cfg.height_map_resolution, CELL)
+    return len(xs) * len(ys)
 
 
 def layout(cfg: TaskConfig) -> Layout:
