@@ -140,6 +140,28 @@ def test_corrupted_genome_fails_that_agent_only(tmp_path: Path) -> None:
     assert records[-1].parent_id != bad and records[-1].status == "done"
 
 
+def test_a_crashed_attempt_leaves_its_traceback_in_the_agents_crash_log(tmp_path: Path) -> None:
+    from darlei.evolution.engine import Engine
+    from darlei.evolution.executors import Outcome
+    from darlei.store.artifacts import CRASH_LOG
+
+    run = tmp_path / "run"
+    config = tiny(1, population=2, per_gen=1, gens=1)
+    with Store.create(run, config) as store, local_executor(config) as ex:
+        _insert_initial(store, config)
+        agent = store.agents()[0].id
+        store.mark_running(agent, "cpu:0", time.time())
+        engine = Engine(run, config, store, ex)
+        tb = 'Traceback (most recent call last):\n  File "x.py", line 1\nValueError: boom'
+        engine._record(Outcome(agent, "cpu:0", ok=False, error="ValueError: boom (at x.py:1)",
+                               retry=True, detail=tb))
+        record = store.agents()[0]
+        assert record.status == "pending" and record.failed_attempts == 1
+    log = (RunLayout(run).agent_dir(agent) / CRASH_LOG).read_text()
+    assert "on cpu:0: ValueError: boom (at x.py:1)" in log and log.rstrip().endswith(
+        "ValueError: boom")
+
+
 @pytest.mark.slow
 def test_unstable_creatures_fail_without_crashing_the_run(tmp_path: Path) -> None:
     run = tmp_path / "run"

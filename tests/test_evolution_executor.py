@@ -85,6 +85,8 @@ def test_results_errors_and_worker_reuse() -> None:
         ex.submit(Job("d", {"kind": "echo", "value": 2}))
         outs = {o.agent_id: o for o in collect(ex, 2)}
         assert outs["c"].retry and outs["c"].error.startswith("ValueError: something broke")
+        # the traceback travels to the engine for the agent's crash log, not to stderr
+        assert "Traceback" in outs["c"].detail and "something broke" in outs["c"].detail
         assert outs["d"].result["pid"] in (pid, outs["d"].result["pid"])
         assert ex.free_slots() == 2
 

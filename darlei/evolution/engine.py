@@ -43,7 +43,7 @@ from darlei.io import write_atomic
 from darlei.rl.job import TrainJob
 from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed, rng
-from darlei.store.artifacts import TRAINING_ARTIFACTS, EngineLock, RunLayout
+from darlei.store.artifacts import CRASH_LOG, TRAINING_ARTIFACTS, EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 
@@ -234,6 +234,8 @@ class Engine:
             self.store.mark_done(o.agent_id, result, o.finished_at)
             self.event = f"{o.agent_id} done: fitness {result.fitness:.4g}"
             return
+        if o.detail:
+            self._log_crash(o)
         if o.machine_errno:  # not the creature's fault nor the attempt's: stop, resume later
             self.store.mark_pending(o.agent_id, lost=True)
             raise OSError(o.machine_errno, f"{o.error} (training {o.agent_id} on {o.worker})")
@@ -248,6 +250,14 @@ class Engine:
             self.store.mark_failed(o.agent_id, f"{o.error} after {rec.failed_attempts} failed "
                                    "attempts", o.finished_at)
             self.event = f"{o.agent_id} failed: {o.error}"
+
+    def _log_crash(self, o: Outcome) -> None:
+        """Append a crashed attempt's traceback to the agent's crash log (CRASH_LOG)."""
+        path = self.layout.agent_dir(o.agent_id) / CRASH_LOG
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(o.finished_at))
+        with path.open("a") as f:
+            f.write(f"--- {stamp} on {o.worker}: {o.error}\n{o.detail.rstrip()}\n")
 
     def _write_artifacts(self, agent_id: str, result: TrainResult,
                          files: dict[str, bytes]) -> TrainResult:

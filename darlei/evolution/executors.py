@@ -59,6 +59,8 @@ class Outcome:
     """The failure is of the attempt (crash, dead worker, timeout), not of the creature."""
     machine_errno: int = 0
     """A fault of the machine (a full disk, `worker.MACHINE_ERRNOS`): the run stops."""
+    detail: str = ""
+    """A crash's traceback (`worker.Reply.detail`), kept in the agent's crash log."""
     started_at: float = 0.0
     """Unix time the job was sent to its worker."""
     finished_at: float = field(default_factory=time.time)
@@ -245,7 +247,7 @@ class LocalExecutor(Executor):
             if reply.ok:
                 return Outcome(ok=True, result=reply.result, **base)
             return Outcome(ok=False, error=reply.error, retry=reply.retry,
-                           machine_errno=reply.machine_errno, **base)
+                           machine_errno=reply.machine_errno, detail=reply.detail, **base)
         if not slot.process.is_alive():
             code = slot.process.exitcode
             slot.handle = None

@@ -391,7 +391,8 @@ class RayExecutor(Executor):
         reply = remote.reply
         if reply.ok:
             return Outcome(ok=True, result=reply.result, artifacts=remote.artifacts, **base)
-        return Outcome(ok=False, error=reply.error, retry=reply.retry, **base)
+        return Outcome(ok=False, error=reply.error, retry=reply.retry, detail=reply.detail,
+                       **base)
 
     def _past_timeout(self) -> list[Outcome]:
         if self._timeout <= 0:

@@ -15,7 +15,6 @@ import importlib
 import os
 import shutil
 import signal
-import sys
 import threading
 import time
 import traceback
@@ -64,6 +63,8 @@ class Reply:
     machine_errno: int = 0
     """The errno of a fault of the machine that retrying cannot mend (a full disk): the run
     stops with it instead of spending the creature's retries."""
+    detail: str = ""
+    """A crash's traceback, for the agent's crash log (the engine writes it)."""
 
 
 MACHINE_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
@@ -133,12 +134,13 @@ def run_guarded(fn: JobFn, work: Any, device: str | None, report: ReportFn) -> R
 
 
 def _crash(e: BaseException) -> Reply:
-    """A crash of this attempt: its traceback to the worker's stderr, one line to the engine."""
+    """A crash of this attempt: one line for the engine's display and the store, and the
+    traceback for the agent's crash log (printed here it would break into the live display)."""
     where = traceback.extract_tb(e.__traceback__)[-1]
-    print(traceback.format_exc(), file=sys.stderr, flush=True)
     return Reply(ok=False, retry=True,
                  error=f"{type(e).__name__}: {_line(str(e))} "
-                       f"(at {Path(where.filename).name}:{where.lineno})")
+                       f"(at {Path(where.filename).name}:{where.lineno})",
+                 detail=traceback.format_exc())
 
 
 def _line(text: str) -> str:

@@ -25,6 +25,8 @@ from darlei.errors import RunError
 
 TRAINING_ARTIFACTS = ("checkpoint.pt", "curve.json", "result.json", "model.xml")
 """Files a training writes; removed before a retry so nothing of a lost attempt survives."""
+CRASH_LOG = "crash.log"
+"""In an agent's folder: the tracebacks of its crashed training attempts, appended by the engine."""
 
 
 class RunLayout:
