@@ -29,8 +29,11 @@ ARMS: dict[str, list[str]] = {
     "speciation": ["evolution.selection=speciation"],
     "novelty": ["evolution.selection=novelty"],
     "inherit": ["evolution.inherit=parent"],
+    "variable": ["task.world=variable"],
 }
-"""Arm name -> config overrides on top of the demo preset and the step budget."""
+"""Arm name -> config overrides on top of the demo preset and the step budget (`variable`, the
+aging tournament on variable terrain, is the worlds experiment's, not one of the default arms)."""
+DEFAULT_ARMS = ("aging", "sharing", "speciation", "novelty", "inherit")
 
 
 def _evolve(run_dir: Path, seed: int, overrides: list[str]) -> float:
@@ -86,7 +89,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=250_000, help="env steps per creature")
     parser.add_argument("--inherit-steps", type=int, default=None,
                         help="env steps of an inheriting child (default: half of --steps)")
-    parser.add_argument("--arms", default=",".join(ARMS))
+    parser.add_argument("--arms", default=",".join(DEFAULT_ARMS))
     parser.add_argument("--out", type=Path, default=Path("runs/exp12"))
     parser.add_argument("--json", type=Path,
                         default=Path("benchmarks/results/exp_diversity.json"))

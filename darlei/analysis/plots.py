@@ -14,7 +14,7 @@ from matplotlib import colormaps
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from darlei.analysis import frames
+from darlei.analysis import evaluation, frames
 from darlei.store.records import AgentRecord
 
 FORMATS = ("png", "svg")
@@ -196,4 +196,30 @@ def sweep_figure(rows: Sequence[Mapping[str, object]], parameter: str, stem: Pat
     ax_fit.legend(fontsize=7)
     ax_fit.set_title("Fitness")
     ax_time.set_title("Training time")
+    return save(fig, stem)
+
+
+def learning_curves_figure(curves: Mapping[tuple[str, int], Sequence[evaluation.Curve]],
+                           stem: Path) -> list[Path]:
+    """`darlei evaluate`: fitness against env steps, one panel per task and budget, one line
+    per agent (the mean over its seeds; the band, their range)."""
+    columns = list(curves)
+    per_row = min(3, max(1, len(columns)))
+    rows = (len(columns) + per_row - 1) // per_row
+    fig = Figure(figsize=(4.6 * per_row, 3.6 * rows), layout="constrained")
+    axes = fig.subplots(rows, per_row, squeeze=False).ravel()
+    agents = list(dict.fromkeys(c.agent_id for lines in curves.values() for c in lines))
+    colour_of = dict(zip(agents, _colours(len(agents)), strict=True))
+    for ax, (task, steps) in zip(axes, columns, strict=False):
+        for c in curves[(task, steps)]:
+            label = c.agent_id + (f" ({c.seeds} seeds)" if c.seeds > 1 else "")
+            ax.plot(c.env_steps, c.mean, "-", color=colour_of[c.agent_id], lw=1.4, label=label)
+            if c.seeds > 1:
+                ax.fill_between(c.env_steps, c.low, c.high, color=colour_of[c.agent_id],
+                                alpha=0.15, lw=0)
+        ax.set(xlabel="env steps", ylabel="fitness", title=f"{task} ({steps:,} env steps)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in axes[len(columns):]:
+        ax.set_visible(False)
     return save(fig, stem)

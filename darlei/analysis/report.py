@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from darlei.analysis import frames, plots
+from darlei.analysis import evaluation, frames, plots
 from darlei.analysis.report_html import Figure, PageData, page
 from darlei.analysis.rundata import RunData
 from darlei.io import write_text
@@ -77,6 +77,19 @@ def write_figures(run: RunData, out_dir: Path, compare: Sequence[RunData] = ()) 
             for (png, svg), caption in made]
 
 
+def write_evaluation_figures(run: RunData, rows: Sequence[evaluation.Evaluation],
+                             out_dir: Path) -> list[Figure]:
+    """The learning curves of `darlei evaluate` (none without evaluations)."""
+    table = evaluation.transfer(run.records, rows)
+    lines = {c: v for c, v in evaluation.curves(table, rows).items() if v}
+    if not lines:
+        return []
+    png, svg = plots.learning_curves_figure(lines, Path(out_dir) / "figures" / "evaluation")
+    return [Figure(_rel(png, out_dir), _rel(svg, out_dir),
+                   "Learning curves on the evaluation tasks: fitness against env steps of each "
+                   "agent trained from scratch (the mean over its seeds; the band, their range).")]
+
+
 def found_thumbs(run: RunData, out_dir: Path) -> dict[str, str]:
     """Agent id -> relative path of the thumbnails present in the report folder."""
     return {r.id: _rel(thumb_path(out_dir, r.id), out_dir) for r in run.records
@@ -113,6 +126,7 @@ def build_report(run: RunData, *, out_dir: Path | None = None, best_k: int = 10,
     out = Path(out_dir) if out_dir is not None else default_out(run)
     out.mkdir(parents=True, exist_ok=True)
     pictures = pictures or Pictures()
+    evals = run.evaluations
     data = PageData(
         run=run,
         figures=tuple(write_figures(run, out, compare)),
@@ -122,5 +136,7 @@ def build_report(run: RunData, *, out_dir: Path | None = None, best_k: int = 10,
         thumb_errors=dict(pictures.thumb_errors),
         video_errors=dict(pictures.video_errors),
         pictures_note=pictures.unavailable,
+        evaluations=tuple(evals),
+        evaluation_figures=tuple(write_evaluation_figures(run, evals, out)),
     )
     return write_text(out / "index.html", page(data))

@@ -8,12 +8,13 @@ were made.
 from __future__ import annotations
 
 import html
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from darlei import config as cfg
-from darlei.analysis import frames
+from darlei.analysis import evaluation, frames
 from darlei.analysis.noise import flip_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
@@ -52,6 +53,10 @@ class PageData:
     """Agent id -> why its film failed."""
     pictures_note: str | None = None
     """Why pictures and videos were left out, and how to get them (None: they were not)."""
+    evaluations: tuple[evaluation.Evaluation, ...] = ()
+    """Trainings of chosen agents on evaluation tasks (`darlei evaluate`), if any."""
+    evaluation_figures: tuple[Figure, ...] = ()
+    """Their learning curves."""
 
 
 CSS = """
@@ -207,6 +212,46 @@ def _noise(d: PageData) -> str:
             f"{1 - 1 / d.run.config.evolution.participants:.2f}: a lottery).</p>")
 
 
+def _mean_sd(mean: float, sd: float, lead: bool) -> str:
+    text = _fmt(mean, 3) + ("" if math.isnan(sd) else f" ± {_fmt(sd, 3)}")
+    return f"<b>{text}</b>" if lead else text
+
+
+def _evaluation_cell(table: evaluation.Transfer, agent_id: str,
+                     column: evaluation.Column) -> str:
+    c = table.cell(agent_id, column)
+    if c is None:
+        return "<td class=num>–</td><td class=num>–</td>"
+    left = [f"{c.failed} failed"] * bool(c.failed) + [f"{c.pending} to train"] * bool(c.pending)
+    note = f' <span class="status-failed">({", ".join(left)})</span>' if left else ""
+    n = f" <small>({len(c.fitness)})</small>" if len(c.fitness) != 1 else ""
+    fit = _mean_sd(c.fitness_mean, c.fitness_sd, table.leader(column, "fitness") == agent_id)
+    auc = _mean_sd(c.auc_mean, c.auc_sd, table.leader(column, "auc") == agent_id)
+    return f"<td class=num>{fit}{n}{note}</td><td class=num>{auc}</td>"
+
+
+def _evaluation(d: PageData) -> str:
+    if not d.evaluations:
+        return ("<p>Not measured. <code>darlei evaluate RUN_DIR --tasks flat,variable --agents "
+                "best:3 --steps 1e6 --seeds 2</code> trains chosen agents from scratch on other "
+                "tasks; how well and how fast they learn shows here.</p>")
+    table = evaluation.transfer(d.run.records, d.evaluations)
+    top = "".join(f"<th colspan=2>{_e(t)} ({s:,} env steps)</th>" for t, s in table.columns)
+    sub = "<th>fitness reached</th><th>learning speed (AUC)</th>" * len(table.columns)
+    rows = "".join(
+        f"<tr><td>{_link(a)}</td><td class=num>{_fmt(table.run_fitness.get(a), 3)}</td>"
+        + "".join(_evaluation_cell(table, a, col) for col in table.columns) + "</tr>"
+        for a in table.agents)
+    return ("<p>Each agent's body trained from scratch on each task (the run's config with "
+            "<code>task.world</code> set to the task), mean ± sd over its seeds (their number in "
+            "brackets when not one). <i>Fitness reached</i>: the run's fitness measure at the end "
+            "of the training; <i>learning speed</i>: the area under the learning curve, the mean "
+            "fitness over the training's updates (higher: it learned sooner). The best of each "
+            "column is in bold.</p>"
+            f"<table><tr><th rowspan=2>agent</th><th rowspan=2>fitness in the run</th>{top}</tr>"
+            f"<tr>{sub}</tr>{rows}</table>{_figures(d.evaluation_figures)}")
+
+
 def _unfinished(recs: list[AgentRecord]) -> str:
     bad = [r for r in recs if r.status != "done"]
     if not bad:
@@ -261,6 +306,7 @@ def page(d: PageData) -> str:
 <h2>Best agents</h2>{_best(d)}
 <h2>Fitness measures</h2>{_measures(recs)}
 <h2>Fitness noise</h2>{_noise(d)}
+<h2>Evaluation tasks</h2>{_evaluation(d)}
 <h2>Failed and unfinished agents</h2>{_unfinished(recs)}
 <h2>Family tree</h2><p>Initial agents at the left, each child under its parent
 (fitness, or status when not done; then the mutation that made it).</p>{_tree(d)}

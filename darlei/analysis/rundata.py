@@ -7,8 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from darlei import config as cfg
-from darlei.store import retrains
+from darlei.store import evaluations, retrains
 from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.evaluations import Evaluation
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
 
@@ -29,6 +30,8 @@ class RunData:
     """An engine holds the run's lock now."""
     retrains: list[Retrain] = field(default_factory=list)
     """Retrainings of chosen agents with other seeds (`darlei noise`), if any."""
+    evaluations: list[Evaluation] = field(default_factory=list)
+    """Trainings of chosen agents on evaluation tasks (`darlei evaluate`), if any."""
 
 
 def read_run(run_dir: Path) -> RunData:
@@ -38,7 +41,7 @@ def read_run(run_dir: Path) -> RunData:
     layout = RunLayout(run_dir)
     with Store.open(layout.run_dir, readonly=True) as store:
         return RunData(layout, store.config(), store.agents(), store.created_at(),
-                       EngineLock(layout).held(), retrains.read(store))
+                       EngineLock(layout).held(), retrains.read(store), evaluations.read(store))
 
 
 def status_line(run: RunData) -> str:

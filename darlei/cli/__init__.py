@@ -84,6 +84,7 @@ COMMAND_MODULES = [
     "darlei.cli.train",
     "darlei.cli.evolve",
     "darlei.cli.noise",
+    "darlei.cli.evaluate",
     "darlei.cli.analysis",
     "darlei.cli.compare",
     "darlei.cli.sweep",
@@ -104,13 +105,13 @@ _SQLITE_MACHINE = {  # primary result code -> what it means for the user
 
 def run_dir_of(argv: list[str]) -> Path | None:
     """The run directory a command line names (`--run-dir`/`-o` of evolve, the first argument
-    of status, report, recover and noise), or None."""
+    of status, report, recover, noise and evaluate), or None."""
     for i, arg in enumerate(argv):
         if arg.startswith("--run-dir="):
             return Path(arg.split("=", 1)[1])
         if arg in ("--run-dir", "-o") and argv[:1] == ["evolve"] and i + 1 < len(argv):
             return Path(argv[i + 1])
-    if argv[:1] in (["status"], ["report"], ["recover"], ["noise"]):
+    if argv[:1] in (["status"], ["report"], ["recover"], ["noise"], ["evaluate"]):
         rest = [a for a in argv[1:] if not a.startswith("-")]
         return Path(rest[0]) if rest else None
     return None

@@ -9,37 +9,17 @@ rate.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 
 from darlei.errors import ConfigError, RunError
+from darlei.evolution.choice import choose
 from darlei.evolution.executors import Executor, Job, LocalExecutor
 from darlei.rl.job import TrainJob
 from darlei.seeding import derive_seed
 from darlei.store import retrains
 from darlei.store.artifacts import EngineLock
 from darlei.store.db import Store
-from darlei.store.records import AgentRecord
-
-
-def choose(records: Sequence[AgentRecord], spec: str) -> list[AgentRecord]:
-    """The agents `spec` names: 'best:K' (the K fittest finished ones) or 'id,id,...'."""
-    done = [r for r in records if r.status == "done" and r.fitness is not None]
-    if spec.startswith("best:"):
-        try:
-            k = int(spec[5:])
-        except ValueError:
-            k = 0
-        if k < 1:
-            raise ConfigError(f"--agents {spec!r}: expected best:K with K >= 1")
-        return sorted(done, key=lambda r: -float(r.fitness))[:k]  # type: ignore[arg-type]
-    by_id = {r.id: r for r in done}
-    ids = [p.strip() for p in spec.split(",") if p.strip()]
-    missing = [i for i in ids if i not in by_id]
-    if not ids or missing:
-        raise ConfigError(f"--agents {spec!r}: no finished agent {missing[0]!r} in the run"
-                          if missing else "--agents needs best:K or agent ids")
-    return [by_id[i] for i in ids]
 
 
 def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
