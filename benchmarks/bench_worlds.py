@@ -1,9 +1,11 @@
-"""Env steps/s of the locomotion task on flat ground vs variable terrain, side by side; writes JSON.
+"""Env steps/s of the locomotion task on flat ground vs variable terrain and the manipulation
+world, side by side; writes JSON.
 
 Same creatures (the packaged quadruped and the first UNIMAL of darlei's initial pool for seed 0),
 same env count and random actions in [-1, 1]; worlds: flat, variable with the default height
-map (209 points), variable with DERL's (1410 points), and variable with every env moved onto an
-obstacle (the terrain's costly part). Each (creature, world) task is built
+map (209 points), variable with DERL's (1410 points), variable with every env moved onto an
+obstacle (the terrain's costly part), and manipulation (variable terrain, the default map, and
+a box per env resting on the terrain 15-24 m ahead). Each (creature, world) task is built
 once and timed in alternating rounds, so load from other jobs falls on all of them alike; wall
 and process-CPU rates are both recorded. Usage:
 
@@ -33,6 +35,7 @@ WORLDS = {
     "variable": {"world": "variable"},
     "variable_derl_map": {"world": "variable", "height_map_resolution": 1.0},
     "variable_on_obstacles": {"world": "variable"},
+    "manipulation": {"world": "manipulation"},
 }
 """World rows; `variable_on_obstacles` moves every env onto an obstacle before each round."""
 
@@ -43,7 +46,7 @@ def onto_obstacles(task: LocomotionTask, gen: torch.Generator) -> None:
     creature off the flat start box, where the terrain costs least."""
     world, q = task.world, task._qpos.clone()
     for e in range(task.num_envs):
-        segs = [s for s in world.corridors[int(task.tiles[e])].segments
+        segs = [s for s in world.corridors[int(task.world.tiles[e])].segments
                 if s.kind not in ("start", "flat")]
         s = segs[int(torch.randint(len(segs), (1,), generator=gen))]
         u = float(torch.rand(1, generator=gen))

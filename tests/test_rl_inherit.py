@@ -121,7 +121,7 @@ def test_the_height_map_columns_map_one_to_one() -> None:
     """On variable terrain the layout covers the task's height-map columns, and a mutated
     child takes the parent's first-layer columns of the height map unchanged."""
     from darlei.tasks.locomotion import LocomotionTask
-    from darlei.worlds.variable import world_obs_size
+    from darlei.worlds.registry import world_obs_size
 
     genome = GENOMES[1]
     xml = to_xml(genome, MORPH)

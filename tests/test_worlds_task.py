@@ -68,21 +68,21 @@ def test_height_map_is_appended_after_the_papers_columns():
 def test_resets_land_on_many_instances_and_follow_the_seed():
     task = variable(64, seed=1)
     task.reset()
-    first = task.tiles.clone()
+    first = task.world.tiles.clone()
     assert first.unique().numel() >= 30  # 64 draws from 64 instances
     np.testing.assert_allclose(task.origins[:, 1].numpy(),
                                task.world.tile_origins[first, 1].numpy())
     seen = set(first.tolist())
     for _ in range(5):
         task.reset()
-        seen |= set(task.tiles.tolist())
+        seen |= set(task.world.tiles.tolist())
     assert len(seen) == 64
     again = variable(64, seed=1)
     again.reset()
-    assert torch.equal(again.tiles, first)
+    assert torch.equal(again.world.tiles, first)
     other = variable(64, seed=2)
     other.reset()
-    assert not torch.equal(other.tiles, first)
+    assert not torch.equal(other.world.tiles, first)
     assert not np.array_equal(other.world.heights, task.world.heights)
     for t in (task, again, other):
         t.close()
@@ -94,12 +94,12 @@ def test_spawn_keeps_the_clearance_above_uneven_ground():
     # the usual spawn is on the flat start box: the MJCF's height above the ground
     torch.testing.assert_close(task._height, torch.full((4,), 0.33, dtype=torch.float64))
     # spawn env 0 on the first hill of its corridor instead
-    cor = task.world.corridors[int(task.tiles[0])]
+    cor = task.world.corridors[int(task.world.tiles[0])]
     hill = next(s for s in cor.segments if s.kind == "hills")
     x = 0.5 * (hill.start + hill.end) - task.cfg.terrain_start_flat  # its top, in spawn coords
     qpos = task._init_qpos[[0]].clone()
     qpos[0, 0] = x
-    task._place_on_terrain(torch.tensor([0]), qpos)
+    task.world.place(torch.tensor([0]), qpos, task.origins, task.targets)
     lay = task.world.layout
     reach = task._reach
     c0 = int(round((x - reach - lay.x0) / 0.1))
@@ -128,7 +128,7 @@ def put(task: LocomotionTask, env: int, x: float, y: float, height: float) -> No
 def test_fall_is_measured_above_the_ground_under_the_torso():
     task = variable(3, seed=0, terrain_types=("hills",))
     task.reset()
-    cor = task.world.corridors[int(task.tiles[0])]
+    cor = task.world.corridors[int(task.world.tiles[0])]
     hill = next(s for s in cor.segments if s.kind == "hills")
     top = 0.5 * (hill.start + hill.end) - task.cfg.terrain_start_flat
     put(task, 0, top, 0.0, 0.10)  # far above z = 0.165, but 0.1 m above the hill under it

@@ -20,8 +20,10 @@ FALL_REFERENCES = ("auto", "initial", "settled")
 """Values of `task.fall_reference`."""
 FILTER_PARENT_MODES = ("model", "on", "off")
 """Values of `task.filter_parent`."""
-WORLDS = ("flat", "variable")
-"""Values of `task.world` (docs/worlds.md)."""
+WORLDS = ("flat", "variable", "manipulation", "patrol", "point_nav", "obstacle", "incline",
+          "push_box_incline", "exploration", "escape_bowl", "manipulate_ball")
+"""Values of `task.world` (docs/worlds.md): the evolution worlds, then the evaluation tasks
+(darlei/worlds/registry.py builds each)."""
 TERRAIN_TYPES = ("hills", "steps", "rubble")
 """Obstacle kinds `task.terrain_types` may name (DERL's curve_slope, steps, rugged_square)."""
 ACTIVATIONS = ("elu", "relu", "tanh")
@@ -174,8 +176,10 @@ class TaskConfig:
     max_unstable_fraction: float = 0.05
     """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
     world: str = "flat"
-    """'flat' (the paper's ground plane) or 'variable' (DERL's variable-terrain corridors of
-    hills, steps and rubble, with a height map in the observation; docs/worlds.md)."""
+    """The world or evaluation task (WORLDS; docs/worlds.md): 'flat' (the paper's ground
+    plane), 'variable' (DERL's corridors of hills, steps and rubble, with a height map),
+    'manipulation' (variable terrain and a box to push to a goal), or one of DERL's evaluation
+    tasks."""
     terrain_instances: int = 64
     """variable: corridors drawn from the seed and laid side by side in one model; each env
     that resets lands on one drawn at random."""
@@ -228,9 +232,9 @@ class TaskConfig:
         if self.terrain_width <= 2 * self.edge_margin:
             c.fail("terrain_width", f"> 2 x edge_margin ({2 * self.edge_margin:g})",
                    self.terrain_width)
-        if self.world == "variable" and self.collisions:
-            c.fail("world", "'flat' while task.collisions is true (agents sharing a world on "
-                   "variable terrain are not built yet)", self.world)
+        if self.world != "flat" and self.collisions:
+            c.fail("world", "'flat' while task.collisions is true (agents sharing a world "
+                   "beyond the flat one are not built yet)", self.world)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Films of trained agents: the checkpoint's deterministic policy driving one env of its task.
 
 The checkpoint holds the MJCF and the config it was trained with, so the film needs no other
-file. The task is rebuilt with one env, no inter-agent collisions, the CPU backend and one
+file; a world of darlei/worlds (terrain, a box) is drawn from the task's own world spec. The task is rebuilt with one env, no inter-agent collisions, the CPU backend and one
 thread; episodes that end are reset by the task as in training, so a creature that falls is seen
 starting again. The frames are drawn from the decorated picture model (`pictures.decorate`) at
 the task's qpos, with a camera that keeps its distance and height and follows the root body.
@@ -80,8 +80,11 @@ def film_checkpoint(checkpoint: Path, out: Path, *, seconds: float = 8.0, fps: i
         if task.obs_dim != net.obs_dim or task.act_dim != net.act_dim:
             raise CheckpointError(f"checkpoint {checkpoint} does not fit its own task "
                                   f"(obs {net.obs_dim} vs {task.obs_dim})")
-        # the floor reaches 10 m/s x the film's length beyond the view: no creature here is that fast
-        model, _ = compile_picture(data["xml"], width, height, FILM, floor_reach=10.0 * seconds)
+        # the floor reaches 10 m/s x the film's length beyond the view: no creature here is that
+        # fast; a world (terrain, objects) is drawn from the spec of the task's own model
+        source = task.arena.spec if task.arena.spec is not None else data["xml"]
+        model, _ = compile_picture(source, width, height, FILM, floor_reach=10.0 * seconds)
+        task.world.after_compile(model)  # the terrain's samples
         if model.nq != task.physics.qpos.shape[1]:
             raise RenderError(f"the picture model of {checkpoint} has nq {model.nq}, "
                               f"the task {task.physics.qpos.shape[1]}")

@@ -56,12 +56,17 @@ FILM = Look(shadows=False, reflections=False, shadow_size=256, finite_floor=True
 more than half of the rest (a 640x480 frame: ~35 ms, ~14 ms with these)."""
 
 
-def decorate(xml: str, width: int, height: int, look: Look = STILL) -> mujoco.MjSpec:
-    """The creature's spec with a checker floor (added if missing), a sky and a large buffer."""
-    try:
-        spec = mujoco.MjSpec.from_string(xml)
-    except ValueError as e:
-        raise ModelError(f"MJCF does not parse: {one_line(e)}") from None
+def decorate(xml: str | mujoco.MjSpec, width: int, height: int,
+             look: Look = STILL) -> mujoco.MjSpec:
+    """The creature's spec (an MJCF, or a copy of a spec such as a task's world with its
+    terrain and objects) with a checker floor (added if missing), a sky and a large buffer."""
+    if isinstance(xml, mujoco.MjSpec):
+        spec = xml.copy()
+    else:
+        try:
+            spec = mujoco.MjSpec.from_string(xml)
+        except ValueError as e:
+            raise ModelError(f"MJCF does not parse: {one_line(e)}") from None
     spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
     spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
     spec.visual.quality.shadowsize = look.shadow_size
@@ -97,7 +102,7 @@ def decorate(xml: str, width: int, height: int, look: Look = STILL) -> mujoco.Mj
     return spec
 
 
-def compile_picture(xml: str, width: int, height: int, look: Look = STILL,
+def compile_picture(xml: str | mujoco.MjSpec, width: int, height: int, look: Look = STILL,
                     floor_reach: float = 0.0) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The decorated model and its data at the initial pose (forward kinematics done).
 
@@ -122,8 +127,14 @@ def compile_picture(xml: str, width: int, height: int, look: Look = STILL,
 
 
 def creature_extent(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, float]:
-    """(centre, radius) of the bounding sphere of every non-plane geom (the creature)."""
+    """(centre, radius) of the bounding sphere of the creature's geoms: those of the first
+    free-jointed body's tree when there is one (a world's terrain, walls and objects aside),
+    else every non-plane geom."""
     sel = np.flatnonzero(model.geom_type != _PLANE)
+    free = np.flatnonzero(model.jnt_type == int(mujoco.mjtJoint.mjJNT_FREE))
+    if free.size:
+        root = int(model.jnt_bodyid[free[0]])
+        sel = sel[model.body_rootid[model.geom_bodyid[sel]] == root]
     if sel.size == 0:
         return np.zeros(3), 0.5
     pos = data.geom_xpos[sel]

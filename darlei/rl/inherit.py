@@ -25,7 +25,7 @@ import torch
 
 from darlei.errors import CheckpointError, ConfigError, ModelError, one_line
 from darlei.tasks.observation import obs_dim
-from darlei.worlds.variable import world_obs_size
+from darlei.worlds.registry import world_obs_size
 
 Key = tuple[object, ...]
 """Name of one observation entry, e.g. ("qpos", "limbx/3") or ("force", "limb/5")."""
@@ -50,7 +50,7 @@ def _joint_name(model: mujoco.MjModel, j: int) -> str:
 
 def layout(xml: str, full_foot_wrench: bool, world_inputs: int = 0) -> Layout:
     """The observation layout of darlei/tasks/observation.py for the creature in `xml`, plus
-    `world_inputs` entries of the world (`darlei.worlds.variable.world_obs_size`).
+    `world_inputs` entries of the world (`darlei.worlds.registry.world_obs_size`).
 
     Motors in actuator order, named by the joint they drive; feet are the leaf bodies of the
     free-jointed root's tree in body order (as darlei/tasks/body.py finds them), unnamed bodies

@@ -167,7 +167,7 @@ def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback
         initial_state = None
         if job.inherits:
             from darlei.rl.inherit import warm_start
-            from darlei.worlds.variable import world_obs_size
+            from darlei.worlds.registry import world_obs_size
 
             # the copied normaliser count is capped at one rollout, so the child's own first
             # batch weighs as much as the parent's history (its new inputs start at 0 and 1)

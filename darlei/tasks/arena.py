@@ -10,8 +10,9 @@ agents of a 4 x 4 block have all 8 neighbours, edge agents 3 or 5, while there s
 for the thread pool (256 for 4096 envs), the cost of a world stays linear in its agents, and a
 blow-up stays local to 16 agents (an unstable world resets all its agents).
 
-On variable terrain (`task.world=variable`) every env is its own world, and the world's model
-adds the terrain hfield of darlei/worlds/variable.py to the creature's floor plane.
+In any world but the flat one (`task.world`, darlei/worlds) every env is its own physics world,
+and the world adds to the creature's spec what it needs (an hfield, static boxes, a tilted
+floor, a free box or ball after the creature, sites and sensors), docs/worlds.md.
 
 Every copy has the same size, and MuJoCo numbers joints, actuators and sensors in tree order,
 so agent k of a world owns the k-th equal slice of qpos, qvel, ctrl and sensordata: the task
@@ -27,7 +28,7 @@ import numpy as np
 
 from darlei.errors import ConfigError, ModelError
 from darlei.tasks.body import Body
-from darlei.worlds.variable import VariableWorld
+from darlei.worlds.base import World
 
 BLOCK_SIDES = (4, 2, 1)
 """Candidate g (agents per world = g^2) with collisions on, largest first."""
@@ -47,6 +48,8 @@ class Arena:
     """K: agents (envs) per world."""
     origins: np.ndarray
     """(K, 2) xy origin of each agent slot in its world; env e uses slot e % K."""
+    spec: mujoco.MjSpec | None = None
+    """The spec `model` was compiled from when a world added to it (pictures draw it)."""
 
 
 def agents_per_world(num_envs: int, collisions: bool) -> int:
@@ -66,35 +69,39 @@ def _slot_origins(k: int, radius: float) -> np.ndarray:
 
 
 def build_arena(body: Body, num_envs: int, radius: float, collisions: bool,
-                world: VariableWorld | None = None) -> Arena:
+                world: World | None = None) -> Arena:
     """Compile the world(s) for `num_envs` envs of `body` with cells of half-width `radius`;
-    with a `world` (variable terrain), one agent per world on its terrain instead of a floor."""
+    with a `world` other than the flat one, one agent per world and what the world adds."""
     if num_envs < 1:
         raise ConfigError(f"task.num_envs must be >= 1, got {num_envs}")
     if radius <= 0:
         raise ConfigError(f"task.env_radius must be > 0, got {radius:g}")
     agent_model = body.spec.compile()
-    if world is not None:
+    if world is not None and world.name != "flat":
         if collisions:
-            raise ConfigError("task.world=variable needs task.collisions=false")
+            raise ConfigError(f"task.world={world.name} needs task.collisions=false")
         spec = body.spec.copy()
-        world.add_to(spec)
-        model = spec.compile()
-        world.write_data(model)
-        return Arena(model, agent_model, num_envs, 1, np.zeros((1, 2)))
+        world.add_to(spec, agent_model)
+        try:
+            model = spec.compile()
+        except ValueError as e:
+            raise ModelError(f"the {world.name} world does not compile with this creature: "
+                             f"{str(e).splitlines()[0]}") from None
+        world.after_compile(model)
+        return Arena(model, agent_model, num_envs, 1, np.zeros((1, 2)), spec)
     k = agents_per_world(num_envs, collisions)
     origins = _slot_origins(k, radius)
     if k == 1:
         return Arena(agent_model, agent_model, num_envs, 1, np.zeros((1, 2)))
-    world = body.spec.copy()
-    root = world.body(body.root)
+    world_spec = body.spec.copy()
+    root = world_spec.body(body.root)
     root.pos = [origins[0, 0], origins[0, 1], root.pos[2]]
     for slot in range(1, k):
         child = body.spec.copy()
-        frame = world.worldbody.add_frame(pos=[origins[slot, 0], origins[slot, 1], 0.0])
+        frame = world_spec.worldbody.add_frame(pos=[origins[slot, 0], origins[slot, 1], 0.0])
         # attaching copies the subtree with its motors, sensors and contact excludes
         frame.attach_body(child.body(body.root), prefix=f"agent{slot}/")
-    model = world.compile()
+    model = world_spec.compile()
     sizes = ("nq", "nv", "nu", "nsensordata", "njnt", "nexclude")
     for s in sizes:
         if getattr(model, s) != k * getattr(agent_model, s):

@@ -1,9 +1,11 @@
 """The batched locomotion task: walk towards a target 1000 m along +x.
 
-On flat ground (`task.world=flat`) or on DERL's variable terrain (`task.world=variable`,
-darlei/worlds: the env spawns on a random corridor, falls are measured above the ground under
-the torso, the corridor's edges end the episode, and a height map follows the paper's
-observation; docs/worlds.md).
+On the paper's flat ground (`task.world=flat`) or in a world of darlei/worlds (`task.world`:
+DERL's variable terrain, its manipulation world and its evaluation tasks; docs/worlds.md). A
+world supplies what it adds to the model, the placement at reset, the ground under the torso
+(falls are measured above it), its observation entries after the paper's, its reward terms and
+its terminations (darlei/worlds/base.py); the creature, the paper's observation and reward
+terms and the contract below do not change.
 
 Isaac-Gym style: `reset() -> obs`, `step(actions) -> obs, reward, terminated, truncated, info`,
 everything a (N, ...) torch tensor and nothing looping over envs in Python. Envs that end are
@@ -33,10 +35,12 @@ from darlei.seeding import derive_seed
 from darlei.sim import make_physics
 from darlei.tasks.arena import build_arena
 from darlei.tasks.body import foot_sensor_columns, load_task_body
-from darlei.tasks.observation import obs_dim, observe, quat_axes, scale_to_unit
+from darlei.tasks.observation import obs_dim, observe, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
 from darlei.threads import torch_threads
-from darlei.worlds.variable import VariableWorld, horizontal_reach
+from darlei.worlds.base import Frame
+from darlei.worlds.registry import make_world
+from darlei.worlds.variable import horizontal_reach
 
 UNSTABLE_WINDOW = 100
 """Control steps over which the unstable fraction is judged (see `max_unstable_fraction`)."""
@@ -55,8 +59,8 @@ class LocomotionTask:
         self.num_envs = cfg.num_envs
         body = load_task_body(xml, cfg)
         self.body = body
-        self.world = VariableWorld(cfg, seed, self.device) if cfg.world == "variable" else None
-        arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions, self.world)
+        self.world = world = make_world(cfg, seed, self.device)
+        arena = build_arena(body, cfg.num_envs, cfg.env_radius, cfg.collisions, world)
         self.arena = arena
         self.physics = make_physics(arena.model, arena.num_worlds, backend=cfg.backend,
                                     nthread=cfg.nthread, max_velocity=cfg.max_velocity,
@@ -66,12 +70,13 @@ class LocomotionTask:
         self._nq, self._nv, self._nu = m.nq, m.nv, m.nu
         self.act_dim = m.nu
         self.num_feet = len(body.feet)
-        self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench)
-        if self.world is not None:
-            self.obs_dim += self.world.obs_size  # the height map, after the paper's columns
-            self._reach = horizontal_reach(m)
+        self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench) + world.obs_size
         self.dt = cfg.substeps * cfg.timestep
-        self.termination_height = cfg.termination_fraction * body.reference_height
+        self._flat = world.name == "flat"
+        self._reach = 0.0 if self._flat else horizontal_reach(m)
+        world.bind(cfg.num_envs, self.dt, self._reach, self.device)
+        fraction = cfg.termination_fraction if world.fall_fraction is None else world.fall_fraction
+        self.termination_height = fraction * body.reference_height
         self.unstable_resets = 0
         self._setup_indices(m)
         self._setup_state(arena)
@@ -104,7 +109,7 @@ class LocomotionTask:
 
     def _setup_state(self, arena) -> None:
         n, k, dev, f64 = self.num_envs, self._k, self.device, torch.float64
-        qpos0 = torch.as_tensor(arena.model.qpos0, dtype=f64).view(k, self._nq)
+        qpos0 = torch.as_tensor(arena.model.qpos0[:k * self._nq], dtype=f64).view(k, self._nq)
         self._init_qpos = qpos0.repeat(arena.num_worlds, 1).to(dev)  # (N, nq): root at MJCF pose
         self._init_qpos[:, self._jq] = 0.0
         origins = torch.as_tensor(arena.origins, dtype=f64).repeat(arena.num_worlds, 1).to(dev)
@@ -118,20 +123,41 @@ class LocomotionTask:
         self._actions = torch.zeros(n, self._nu, dtype=f64, device=dev)
         self._ep_len = torch.zeros(n, dtype=torch.int64, device=dev)
         self._world_of_env = torch.arange(n, device=dev) // k
-        self.tiles = torch.zeros(n, dtype=torch.int64, device=dev)  # terrain instance of each env
         self._height = torch.zeros(n, dtype=f64, device=dev)  # torso height above the ground
-        if self.world is not None:
-            self._hmap = torch.zeros(n, self.world.obs_size, dtype=f64, device=dev)
+        w = self.world
+        self._obj_q = torch.zeros(n, w.object_nq, dtype=f64, device=dev)  # free bodies' state
+        self._obj_v = torch.zeros(n, w.object_nv, dtype=f64, device=dev)
+        self._wsens = torch.zeros(n, w.extra_sensors, dtype=f64, device=dev)
+        self._ground: torch.Tensor | None = None
 
     # --- state transfer -----------------------------------------------------------------------
 
     def _read_state(self) -> None:
-        """Copy the physics state into the task's (N, .) float64 buffers (one copy per field)."""
+        """Copy the physics state into the task's (N, .) float64 buffers (one copy per field).
+
+        A world's free bodies and sensors follow the creature's entries in each physics world
+        (one env per world then): the creature's slice goes to the task, the rest to the world."""
         w, k, p = self.arena.num_worlds, self._k, self.physics
-        self._qpos.view(w, k, self._nq).copy_(p.qpos.view(w, k, self._nq))
-        self._qvel.view(w, k, self._nv).copy_(p.qvel.view(w, k, self._nv))
         ns = self._sens.shape[1]
-        self._sens.view(w, k, ns).copy_(p.sensordata.view(w, k, ns))
+        if self._flat or (self._obj_q.shape[1] == 0 and self._wsens.shape[1] == 0):
+            self._qpos.view(w, k, self._nq).copy_(p.qpos.view(w, k, self._nq))
+            self._qvel.view(w, k, self._nv).copy_(p.qvel.view(w, k, self._nv))
+            self._sens.view(w, k, ns).copy_(p.sensordata.view(w, k, ns))
+            return
+        q, v, s = p.qpos, p.qvel, p.sensordata
+        self._qpos.copy_(q[:, :self._nq])
+        self._qvel.copy_(v[:, :self._nv])
+        self._sens.copy_(s[:, :ns])
+        self._obj_q.copy_(q[:, self._nq:])
+        self._obj_v.copy_(v[:, self._nv:])
+        self._wsens.copy_(s[:, ns:])
+
+    def _frame(self, progress: torch.Tensor | None = None) -> Frame:
+        """The state a world reads (views of the task's buffers)."""
+        if progress is None:
+            progress = torch.zeros_like(self._potential)
+        return Frame(self._qpos, self._qvel, self._obj_q, self._obj_v, self._wsens, self.origins,
+                     self.targets, progress, self.dt, self._ground)
 
     def _write_ctrl(self, actions: torch.Tensor) -> None:
         w, k = self.arena.num_worlds, self._k
@@ -150,8 +176,7 @@ class LocomotionTask:
                                         self._j_low, self._j_high)
         qvel = torch.zeros(ids.numel(), self._nv, dtype=f64, device=self.device)
         qvel[:, self._jv] = noise_v.to(self.device) * cfg.reset_velocity_noise
-        if self.world is not None:
-            self._place_on_terrain(ids, qpos)
+        objects = None if self._flat else self.world.place(ids, qpos, self.origins, self.targets)
         # worlds shared with agents that keep going are written whole, their agents unchanged
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
@@ -159,29 +184,22 @@ class LocomotionTask:
         k = self._k
         q_w = self._qpos.view(-1, k * self._nq)[worlds]
         v_w = self._qvel.view(-1, k * self._nv)[worlds]
+        if objects is not None:  # one env per world: the world's free bodies follow
+            self._obj_q[ids], self._obj_v[ids] = objects
+            q_w = torch.cat((q_w, self._obj_q[worlds]), -1)
+            v_w = torch.cat((v_w, self._obj_v[worlds]), -1)
         self.physics.set_state(worlds.to(self.physics.device), q_w.to(self.physics.device),
                                v_w.to(self.physics.device))
         self._actions[ids] = 0.0
         self._ep_len[ids] = 0
-
-    def _place_on_terrain(self, ids: torch.Tensor, qpos: torch.Tensor) -> None:
-        """Move resetting envs to a random terrain instance, lifted by the ground under them."""
-        assert self.world is not None
-        tiles, origin = self.world.draw_origins(ids.numel())
-        self.tiles[ids] = tiles
-        self.origins[ids] = origin
-        self.targets[ids] = origin + torch.tensor([self.cfg.target_distance, 0.0],
-                                                  dtype=origin.dtype, device=origin.device)
-        qpos[:, 0:2] += origin
-        qpos[:, 2] += self.world.spawn_lift(qpos[:, 0:2], self._reach)
 
     # --- observation, reward ------------------------------------------------------------------
 
     def _observe(self, changed: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
         """(obs float64, up, heading, joint_pos_unit, joint_vel_scaled) from the buffers.
 
-        `changed`: on variable terrain, only these envs moved since the last call (the ones
-        reset in a step), so only their height maps are read again."""
+        `changed`: only these envs moved since the last call (the ones reset in a step), so a
+        world reads only their height maps again."""
         q, v, cfg = self._qpos, self._qvel, self.cfg
         pos = q[:, 0:3].clone()
         pos[:, 0:2] -= self.origins
@@ -190,19 +208,18 @@ class LocomotionTask:
         jvel = v[:, self._act_vadr] * cfg.dof_velocity_scale
         wrench = self._sens[:, self._foot_cols].view(-1, self.num_feet, 2, 3)
         world = self.world
-        if world is not None:
+        if not self._flat:
             ground = world.ground(q[:, 0:2])
-            pos[:, 2] -= ground
+            self._ground = ground
+            if ground is not None:
+                pos[:, 2] -= ground
             self._height = pos[:, 2]
         obs, up, heading = observe(pos, q[:, 3:7], v[:, 0:3], v[:, 3:6], to_target, jpos, jvel,
                                    wrench, self._actions, cfg.contact_force_scale,
                                    cfg.full_foot_wrench)
-        if world is not None:
-            rows = slice(None) if changed is None else changed
-            ax = quat_axes(q[rows, 3:7])[0]
-            yaw = torch.atan2(ax[:, 1], ax[:, 0])
-            self._hmap[rows] = world.observe(q[rows, 0:2], yaw, ground[rows])
-            obs = torch.cat((obs, self._hmap), dim=-1)
+        if world.obs_size:
+            extra = world.observe(self._frame(), changed)
+            obs = torch.cat((obs, extra), dim=-1)
         return obs, up, heading, jpos, jvel
 
     def _potential_now(self) -> torch.Tensor:
@@ -216,8 +233,11 @@ class LocomotionTask:
             return self._reset_all()
 
     def _reset_all(self) -> torch.Tensor:
-        self._reset_envs(torch.arange(self.num_envs, device=self.device))
+        ids = torch.arange(self.num_envs, device=self.device)
+        self._reset_envs(ids)
         self._read_state()
+        if not self._flat:
+            self.world.start(self._frame(), ids)
         self._potential = self._potential_now()
         obs = self._observe()[0]
         self._obs.copy_(obs)
@@ -250,17 +270,25 @@ class LocomotionTask:
         bad_worlds = self.physics.step(cfg.substeps)
         unstable = bad_worlds.to(self.device)[self._world_of_env]
         self._read_state()
-        obs, up, heading, jpos, jvel = self._observe()
         potential = self._potential_now()
         progress = potential - self._potential
+        world = self.world
+        if not self._flat:
+            world.advance(self._frame(progress))  # before the observation: a goal reached moves on
+        if world.moves_targets:  # a goal reached moved on: the next progress is towards it
+            potential = self._potential_now()
         self._potential = potential
+        obs, up, heading, jpos, jvel = self._observe()
         terms = reward_terms(progress, up, heading, self._actions, jvel, jpos, cfg)
-        if self.world is None:
+        ends = None
+        if self._flat:
             fallen = self._qpos[:, 2] < self.termination_height
-            edge = far = None
-        else:  # height above the ground under the torso; the corridor's edges and end
+        else:  # height above the ground under the torso; the world's own ends
             fallen = self._height < self.termination_height
-            edge, far = self.world.ends(self._qpos[:, 0:2], self.origins)
+            frame = self._frame(progress)  # with the ground under the torsos just read
+            world.reward(frame, terms)
+            ends = world.ends(frame)
+        edge, far = (None, None) if ends is None else ends
         reward = total_reward(terms, fallen, cfg)
         self._ep_len += 1
         if edge is None:
@@ -283,9 +311,11 @@ class LocomotionTask:
             ids = done.nonzero().squeeze(-1)
             self._reset_envs(ids)
             self._read_state()
+            if not self._flat:
+                self.world.start(self._frame(), ids)
             pot = self._potential_now()
             self._potential = torch.where(done, pot, self._potential)
-            obs = self._observe(None if self.world is None else ids)[0]
+            obs = self._observe(None if self._flat else ids)[0]
         self._obs.copy_(obs)
         info = {"final_obs": final_obs.to(torch.float32), "progress": progress.to(torch.float32),
                 "unstable": unstable, "terms": terms}

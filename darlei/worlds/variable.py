@@ -26,6 +26,7 @@ import torch
 
 from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
+from darlei.worlds.base import Frame, World, heading
 from darlei.worlds.heightmap import HeightGrid, HeightMap, map_points
 from darlei.worlds.terrain import CELL, Corridor, corridor, grid_shape
 
@@ -58,38 +59,60 @@ class Layout:
         return self.y0 + half + np.arange(instances) * self.pitch
 
 
-def world_obs_size(cfg: TaskConfig) -> int:
-    """Observation entries a world adds after the paper's (the height map), without building
-    it: 0 on flat ground."""
-    if cfg.world != "variable" or cfg.height_map_resolution <= 0:
+def height_map_size(cfg: TaskConfig) -> int:
+    """Entries of the height map `cfg` asks for (0: none), without building it."""
+    if cfg.height_map_resolution <= 0:
         return 0
     xs, ys = map_points(cfg.height_map_extent, cfg.height_map_resolution, CELL)
     return len(xs) * len(ys)
 
 
-def layout(cfg: TaskConfig) -> Layout:
-    """The tile layout of `cfg`: tiles along y, centred on y = 0, spawn points at x = 0."""
-    rows, cols = grid_shape(cfg.terrain_length, cfg.terrain_width)
+@dataclass(frozen=True)
+class Dims:
+    """The size of the tiles of a world and how many there are."""
+
+    length: float
+    """Full length (m) of a tile along +x."""
+    width: float
+    """Full width (m) of a tile along y."""
+    start_flat: float
+    """Distance (m) from a tile's back edge to its spawn point."""
+    instances: int
+    """Tiles side by side."""
+
+    @staticmethod
+    def of(cfg: TaskConfig) -> Dims:
+        """The corridors `task.terrain_*` ask for."""
+        return Dims(cfg.terrain_length, cfg.terrain_width, cfg.terrain_start_flat,
+                    cfg.terrain_instances)
+
+
+def layout(cfg: TaskConfig | Dims) -> Layout:
+    """The tile layout: tiles along y, centred on y = 0, spawn points at x = 0."""
+    d = Dims.of(cfg) if isinstance(cfg, TaskConfig) else cfg
+    rows, cols = grid_shape(d.length, d.width)
     pitch = (rows + 1) * CELL  # one cell between neighbouring tiles
-    total = cfg.terrain_instances * (rows + 1) - 1
-    return Layout(rows, cols, pitch, -cfg.terrain_start_flat, -(total - 1) * CELL / 2.0)
+    total = d.instances * (rows + 1) - 1
+    return Layout(rows, cols, pitch, -d.start_flat, -(total - 1) * CELL / 2.0)
 
 
 DISTINCT_TRIES = 100
 """Redraws of an instance that repeats an earlier one before the repeat is kept."""
 
 
-def draw_corridors(cfg: TaskConfig, seed: int) -> list[Corridor]:
+def draw_corridors(cfg: TaskConfig, seed: int, draw=None, stream: str = "terrain"
+                   ) -> list[Corridor]:
     """The T distinct corridors of a task seed: corridor i from its own stream (seed, 'world',
-    'terrain', i, try). Layouts without random heights (flats and steps only) can repeat; such
-    a repeat is redrawn from the instance's next stream, so the T instances differ."""
+    `stream`, i, try). Layouts without random heights (flats and steps only) can repeat; such
+    a repeat is redrawn from the instance's next stream, so the T instances differ. `draw(gen)`
+    replaces DERL's corridor generator (the obstacle task's boxes)."""
     out: list[Corridor] = []
     seen: set[bytes] = set()
     for i in range(cfg.terrain_instances):
         for attempt in range(DISTINCT_TRIES):
-            gen = np.random.default_rng(derive_seed(seed, "world", "terrain", i, attempt))
+            gen = np.random.default_rng(derive_seed(seed, "world", stream, i, attempt))
             c = corridor(gen, cfg.terrain_length, cfg.terrain_width, cfg.terrain_start_flat,
-                         cfg.terrain_types)
+                         cfg.terrain_types) if draw is None else draw(gen)
             if c.heights.tobytes() not in seen:
                 break
         seen.add(c.heights.tobytes())
@@ -119,37 +142,79 @@ def terrain_data(heights: np.ndarray) -> np.ndarray:
     return np.where(heights > 0.0, heights, -SINK).astype(np.float32)
 
 
-class VariableWorld:
+class VariableWorld(World):
     """The terrain of one task: its hfield, spawn origins, ground heights and height map."""
 
-    def __init__(self, cfg: TaskConfig, seed: int, device: torch.device) -> None:
+    name = "variable"
+
+    def __init__(self, cfg: TaskConfig, seed: int, device: torch.device,
+                 corridors: list[Corridor] | None = None, dims: Dims | None = None) -> None:
         self.cfg = cfg
-        self.layout = lay = layout(cfg)
-        self.corridors = draw_corridors(cfg, seed)
+        self.device = device
+        self.dims = Dims.of(cfg) if dims is None else dims
+        self.layout = lay = layout(self.dims)
+        self.corridors = draw_corridors(cfg, seed) if corridors is None else corridors
         self.data = terrain_data(stack_tiles(self.corridors))
         """The hfield's samples (m), tiles stacked along y; the torch grid shares this memory."""
         self.grid = HeightGrid(self.data, lay.x0, lay.y0, CELL, device)
         self.height_map = HeightMap(self.grid, cfg.height_map_extent, cfg.height_map_resolution) \
             if cfg.height_map_resolution > 0 else None
-        centres = lay.centre_y(cfg.terrain_instances)
+        centres = lay.centre_y(self.dims.instances)
         self.tile_origins = torch.as_tensor(
             np.stack((np.zeros_like(centres), centres), -1), dtype=torch.float64, device=device)
         self._gen = torch.Generator(device="cpu")
         self._gen.manual_seed(derive_seed(seed, "world", "instance"))
+        self.map_size = 0 if self.height_map is None else self.height_map.size
+        self.obs_size = self.map_size
+        self.tiles = torch.zeros(0, dtype=torch.int64, device=device)
+        self._reach = 0.0
 
     @property
     def heights(self) -> np.ndarray:
         """The drawn heights of all tiles, stacked as in the hfield (built on each call)."""
         return stack_tiles(self.corridors)
 
-    @property
-    def obs_size(self) -> int:
-        """Observation entries the world adds (the height map)."""
-        return 0 if self.height_map is None else self.height_map.size
+    # --- the world hooks (darlei/worlds/base.py) ----------------------------------------------
+
+    def bind(self, num_envs: int, dt: float, reach: float, device: torch.device) -> None:
+        self.tiles = torch.zeros(num_envs, dtype=torch.int64, device=device)
+        self._hmap = torch.zeros(num_envs, self.map_size, dtype=torch.float64, device=device)
+        self._reach = reach
+
+    def after_compile(self, model: mujoco.MjModel) -> None:
+        self.write_data(model)
+
+    def place(self, ids: torch.Tensor, qpos: torch.Tensor, origins: torch.Tensor,
+              targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Move resetting envs to a random terrain instance, lifted by the ground under them;
+        the target 1000 m along +x of the new origin."""
+        tiles, origin = self.draw_origins(ids.numel())
+        self.tiles[ids] = tiles
+        origins[ids] = origin
+        targets[ids] = origin + torch.tensor([self.cfg.target_distance, 0.0],
+                                             dtype=origin.dtype, device=origin.device)
+        qpos[:, 0:2] += origin
+        qpos[:, 2] += self.spawn_lift(qpos[:, 0:2], self._reach)
+        return None
+
+    def observe_map(self, frame: Frame, rows: torch.Tensor | None) -> torch.Tensor:
+        """(N, map_size) the height maps, read again for `rows` only (None: all)."""
+        if self.height_map is None or frame.ground is None:
+            return self._hmap
+        r = slice(None) if rows is None else rows
+        q = frame.qpos
+        self._hmap[r] = self.read_map(q[r, 0:2], heading(q[r, 3:7]), frame.ground[r])
+        return self._hmap
+
+    def observe(self, frame: Frame, rows: torch.Tensor | None) -> torch.Tensor | None:
+        return self.observe_map(frame, rows) if self.map_size else None
+
+    def ends(self, frame: Frame) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.edges(frame.qpos[:, 0:2], frame.origins)
 
     # --- the model ----------------------------------------------------------------------------
 
-    def add_to(self, spec: mujoco.MjSpec) -> None:
+    def add_to(self, spec: mujoco.MjSpec, agent: mujoco.MjModel | None = None) -> None:
         """Add the terrain hfield to a world spec (its data is written by `write_data`, after
         compiling); the spec's floor plane stays."""
         rows, cols = self.data.shape
@@ -175,7 +240,7 @@ class VariableWorld:
 
     def draw_origins(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         """(tile index (n,), spawn origin (n, 2)) of n envs that reset, from the world's stream."""
-        tiles = torch.randint(0, self.cfg.terrain_instances, (n,), generator=self._gen)
+        tiles = torch.randint(0, self.dims.instances, (n,), generator=self._gen)
         tiles = tiles.to(self.tile_origins.device)
         return tiles, self.tile_origins[tiles]
 
@@ -188,21 +253,21 @@ class VariableWorld:
         on flat ground, so it keeps its clearance above the terrain under it."""
         return self.grid.max_over(xy, reach).to(torch.float64).clamp_min(0.0)
 
-    def observe(self, xy: torch.Tensor, heading: torch.Tensor,
-                ground: torch.Tensor) -> torch.Tensor:
-        """(N, obs_size) height map around torsos at xy (N, 2) facing `heading` (N,)."""
+    def read_map(self, xy: torch.Tensor, yaw: torch.Tensor,
+                 ground: torch.Tensor) -> torch.Tensor:
+        """(N, map_size) height map around torsos at xy (N, 2) facing `yaw` (N,)."""
         if self.height_map is None:
             return xy.new_zeros(xy.shape[0], 0)
-        return self.height_map.read(xy, heading, ground.to(torch.float32)).to(xy.dtype)
+        return self.height_map.read(xy, yaw, ground.to(torch.float32)).to(xy.dtype)
 
-    def ends(self, xy: torch.Tensor, origin: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def edges(self, xy: torch.Tensor, origin: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(terminated, truncated) (N,) bool: the torso at a side or the back edge (within
         `edge_margin`), or at the far end of its corridor."""
-        cfg, margin = self.cfg, self.cfg.edge_margin
+        d, margin = self.dims, self.cfg.edge_margin
         rel = xy - origin
-        side = rel[:, 1].abs() >= cfg.terrain_width / 2.0 - margin
-        back = rel[:, 0] <= -cfg.terrain_start_flat + margin
-        far = rel[:, 0] >= cfg.terrain_length - cfg.terrain_start_flat - margin
+        side = rel[:, 1].abs() >= d.width / 2.0 - margin
+        back = rel[:, 0] <= -d.start_flat + margin
+        far = rel[:, 0] >= d.length - d.start_flat - margin
         return side | back, far & ~(side | back)
 
 
