@@ -1,0 +1,91 @@
+"""The worlds experiment: do bodies evolved on harder ground learn new tasks faster (DERL)?
+
+For each world (`flat`, `variable`) and seed: `darlei evolve` on the `demo` preset with a
+training budget per creature of `--steps` (1M: the demo itself), then `darlei evaluate` of its
+last generation on the evaluation tasks (`--tasks`, default patrol, point_nav, obstacle,
+incline) with `--eval-steps` env steps and `--eval-seeds` seeds per agent and task. Every step
+resumes what exists, so the script can be stopped and started again. It writes, per world and
+task, the evaluated agents' fitness reached and learning speed (area under the learning curve,
+docs/evaluation.md), and `darlei compare` of the evolutions.
+
+    python benchmarks/exp_worlds.py [--seeds 0,1] [--steps 1000000] [--out runs/exp13]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+WORLDS = ("flat", "variable")
+
+
+def _darlei(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "darlei", *args], check=True, stdout=subprocess.DEVNULL)
+
+
+def _evolve(run_dir: Path, world: str, seed: int, steps: int) -> None:
+    if (run_dir / "population.sqlite").is_file():
+        _darlei("evolve", "--resume", "--run-dir", str(run_dir), "--json")
+        return
+    window = min(100_000, steps // 2)
+    _darlei("evolve", "--run-dir", str(run_dir), "--seed", str(seed), "--json",
+            "--set", f"task.world={world}", "--set", f"train.total_steps={steps}",
+            "--set", f"train.fitness_window={window}")
+
+
+def _summary(run_dir: Path, eval_steps: int) -> dict[str, dict]:
+    """Per task: each evaluated agent's mean fitness reached and mean learning speed."""
+    from darlei.analysis.evaluation import load
+
+    out: dict[str, dict] = {}
+    for row in load(run_dir):
+        if row.status != "done" or row.steps != eval_steps:
+            continue
+        agent = out.setdefault(row.task, {}).setdefault(row.agent_id, {"fitness": [], "auc": []})
+        agent["fitness"].append(row.fitness)
+        agent["auc"].append(row.auc)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="0,1")
+    parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per creature")
+    parser.add_argument("--tasks", default="patrol,point_nav,obstacle,incline")
+    parser.add_argument("--eval-steps", type=int, default=1_000_000)
+    parser.add_argument("--eval-seeds", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("runs/exp13"))
+    parser.add_argument("--json", type=Path, default=Path("benchmarks/results/exp_worlds.json"))
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    results: dict[str, dict] = {}
+    for seed in seeds:
+        for world in WORLDS:
+            run_dir = args.out / f"{world}_s{seed}"
+            print(f"{world} seed {seed}: evolve ...", flush=True)
+            _evolve(run_dir, world, seed, args.steps)
+            print(f"{world} seed {seed}: evaluate on {args.tasks} ...", flush=True)
+            _darlei("evaluate", str(run_dir), "--tasks", args.tasks, "--agents",
+                    "last-generation", "--steps", str(args.eval_steps), "--seeds",
+                    str(args.eval_seeds))
+            results.setdefault(world, {})[str(seed)] = _summary(run_dir, args.eval_steps)
+            means = {task: statistics.mean(statistics.mean(a["auc"]) for a in agents.values())
+                     for task, agents in results[world][str(seed)].items()}
+            print("  mean learning speed: " + ", ".join(f"{t} {v:.3f}" for t, v in means.items()),
+                  flush=True)
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps({"experiment": "worlds", "steps": args.steps,
+                                             "eval_steps": args.eval_steps,
+                                             "eval_seeds": args.eval_seeds, "seeds": seeds,
+                                             "tasks": args.tasks.split(","),
+                                             "results": results}, indent=1))
+    _darlei("compare", *[str(args.out / f"{w}_s{s}") for s in seeds for w in WORLDS],
+            "--out", str(args.out / "compare"))
+
+
+if __name__ == "__main__":
+    main()
