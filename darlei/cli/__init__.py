@@ -231,10 +231,6 @@ def _run(args: list[str]) -> int:
         return e.exit_code
     except (KeyboardInterrupt, typer.Abort):
         code = EXIT_INTERRUPTED
-    except ImportError as e:
-        if not _caused_by_interrupt(e):
-            raise
-        code = EXIT_INTERRUPTED  # Ctrl-C inside a C extension's import (MuJoCo's does this)
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
     except (OSError, sqlite3.DatabaseError) as e:
@@ -246,16 +242,6 @@ def _run(args: list[str]) -> int:
     if code == EXIT_INTERRUPTED:  # typer turns a KeyboardInterrupt into this exit status
         print(f"darlei: interrupted{_after_interrupt(args)}", file=sys.stderr)
     return code if isinstance(code, int) else 0
-
-
-def _caused_by_interrupt(error: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is behind `error` (its cause or context chain)."""
-    seen: BaseException | None = error
-    while seen is not None:
-        if isinstance(seen, KeyboardInterrupt):
-            return True
-        seen = seen.__cause__ or seen.__context__
-    return False
 
 
 def _after_interrupt(argv: list[str]) -> str:
