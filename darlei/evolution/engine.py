@@ -36,6 +36,7 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.errors import GenomeError, RunError
 from darlei.evolution import selection, strategies
+from darlei.evolution.batch import worker_config
 from darlei.evolution.executors import Executor, Handle, Job, LocalExecutor, Outcome
 from darlei.evolution.worker import JobProgress
 from darlei.formatting import duration
@@ -152,13 +153,7 @@ class Engine:
         self._slots_max = 0
         ev = config.evolution
         self.total = selection.total_agents(ev)
-        threads = executor.threads_per_worker
-        train_cfg = config
-        if threads and config.train.torch_threads == 0:
-            train_cfg = cfg.set_path(train_cfg, "train.torch_threads", threads)
-        if threads and config.task.nthread == 0:
-            train_cfg = cfg.set_path(train_cfg, "task.nthread", threads)
-        self._job_config = train_cfg
+        self._job_config = worker_config(config, executor.threads_per_worker)
 
     # -- the loop -----------------------------------------------------------------------------
 

@@ -10,15 +10,14 @@ times on each task (the run's stored config with `task.world=<task>` and
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 from darlei import config as cfg
 from darlei.errors import ConfigError, RunError
+from darlei.evolution.batch import Planned, Progress, run_batch, worker_config
 from darlei.evolution.choice import choose
-from darlei.evolution.executors import Executor, Job, LocalExecutor
+from darlei.evolution.executors import Executor, LocalExecutor, Outcome
 from darlei.rl.job import TrainJob
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
@@ -76,43 +75,19 @@ def plan(run_seed: int, agents: Sequence[str], tasks: Sequence[str], steps: int,
 
 def task_config(config: cfg.RunConfig, task: str, steps: int,
                 threads: int = 0) -> cfg.RunConfig:
-    """The run's config on `task` for `steps` env steps (ConfigError if the task does not fit
-    the run's other settings). Each body trains alone, as on DERL's evaluation tasks:
+    """The run's config on `task` for `steps` env steps, with `threads` per worker where the
+    thread counts are automatic (ConfigError if the task does not fit the run's other
+    settings). Each body trains alone, as on DERL's evaluation tasks:
     `task.collisions` is off (a run evolved with agents bumping into each other, the `paper`
     preset, is evaluated without; no world but flat ground allows them)."""
     sets = [f"task.world={task}", f"train.total_steps={steps}", "task.collisions=false"]
-    if threads:
-        sets += [f"train.torch_threads={threads}", f"task.nthread={threads}"]
-    return cfg.override(config, sets)
+    return worker_config(cfg.override(config, sets), threads)
 
 
 def out_dir(run_dir: Path, key: EvalKey) -> Path:
     """Where the training's checkpoint, curve and TensorBoard logs go."""
     return (RunLayout(run_dir).agent_dir(key.agent_id) / "evaluate" / f"{key.task}-{key.steps}"
             / f"seed-{key.seed_index}")
-
-
-@dataclass(frozen=True)
-class Progress:
-    """How far an evaluation is (this invocation's trainings only)."""
-
-    done: int
-    """Trainings finished (done or failed) since it started."""
-    total: int
-    """Trainings it had to do."""
-    running: int
-    steps_done: int
-    """Env steps of the finished trainings (their budget) and of the running ones so far."""
-    steps_total: int
-    elapsed_s: float
-    steps_per_s: float | None
-    """Env steps per second since the start (None before any was measured)."""
-
-    @property
-    def eta_s(self) -> float | None:
-        if not self.steps_per_s:
-            return None
-        return max(0.0, self.steps_total - self.steps_done) / self.steps_per_s
 
 
 class EvaluationInterrupted(KeyboardInterrupt):
@@ -181,35 +156,23 @@ def _mine(store: Store, keys: Sequence[EvalKey], status: str) -> list[evaluation
 def _run(executor: Executor, store: Store, run_dir: Path, todo: list[EvalKey],
          configs: dict[str, cfg.RunConfig], genomes: dict[str, str],
          say: Callable[[str], None], on_progress: Callable[[Progress], None] | None) -> None:
-    """Keep every slot busy until `todo` is trained; each outcome stored as it arrives."""
-    start = time.time()
-    queue, running = list(todo), {}
-    finished, finished_steps = 0, 0
-    while queue or running:
-        while queue and executor.free_slots() > 0:
-            key = queue.pop(0)
-            name = f"{key.agent_id}/{key.task}/{key.steps}/{key.seed_index}"
-            executor.submit(Job(name, TrainJob(
-                config=configs[key.task], seed=key.seed, genome_json=genomes[key.agent_id],
-                name=key.agent_id, out_dir=str(out_dir(run_dir, key)))))
-            running[name] = key
-        for o in executor.wait(1.0):
-            key = running.pop(o.agent_id)
-            finished, finished_steps = finished + 1, finished_steps + key.steps
-            where = f"{key.agent_id} on {key.task} seed {key.seed_index}"
-            if o.ok:
-                evaluations.record(store, key, o.result)
-                say(f"{where}: fitness {o.result.fitness:.4g} ({finished}/{len(todo)})")
-            elif o.machine_errno:  # a full disk: stop; the rerun resumes
-                raise OSError(o.machine_errno, f"{o.error} (training {where})")
-            else:
-                evaluations.record(store, key, None, o.error)
-                say(f"{where} failed: {o.error} ({finished}/{len(todo)})")
-        if on_progress is not None:
-            live = executor.progress()
-            done = finished_steps + sum(min(p.env_steps, key.steps) for name, key in
-                                        running.items() if (p := live.get(name)) is not None)
-            elapsed = time.time() - start
-            on_progress(Progress(finished, len(todo), len(running), done,
-                                 sum(k.steps for k in todo), elapsed,
-                                 done / elapsed if done and elapsed > 0 else None))
+    """Train `todo` (darlei/evolution/batch.py); each outcome stored as it arrives."""
+    planned = [Planned(f"{k.agent_id}/{k.task}/{k.steps}/{k.seed_index}",
+                       TrainJob(config=configs[k.task], seed=k.seed,
+                                genome_json=genomes[k.agent_id], name=k.agent_id,
+                                out_dir=str(out_dir(run_dir, k))),
+                       f"{k.agent_id} on {k.task} seed {k.seed_index}") for k in todo]
+    keys = {p.name: k for p, k in zip(planned, todo, strict=True)}
+    finished = 0
+
+    def store_outcome(item: Planned, o: Outcome) -> None:
+        nonlocal finished
+        finished += 1
+        if o.ok:
+            evaluations.record(store, keys[item.name], o.result)
+            say(f"{item.label}: fitness {o.result.fitness:.4g} ({finished}/{len(todo)})")
+        else:
+            evaluations.record(store, keys[item.name], None, o.error)
+            say(f"{item.label} failed: {o.error} ({finished}/{len(todo)})")
+
+    run_batch(executor, planned, store_outcome, on_progress)

@@ -13,8 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from darlei.errors import ConfigError, RunError
+from darlei.evolution.batch import Planned, run_batch, worker_config
 from darlei.evolution.choice import choose
-from darlei.evolution.executors import Executor, Job, LocalExecutor
+from darlei.evolution.executors import Executor, LocalExecutor, Outcome
 from darlei.rl.job import TrainJob
 from darlei.seeding import derive_seed
 from darlei.store import retrains
@@ -52,32 +53,24 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
             f"{len(todo)} to train")
         genomes = {r.id: r.genome_json for r in chosen}
         executor = (make_executor or (lambda w: LocalExecutor(w)))(workers)
-        job_config = config
-        threads = executor.threads_per_worker
-        if threads:
-            from darlei import config as cfg
+        job_config = worker_config(config, executor.threads_per_worker)
+        planned = [Planned(f"{agent}/{seed}", TrainJob(
+            config=job_config, seed=seed, genome_json=genomes[agent], name=agent,
+            out_dir=str(layout.agent_dir(agent) / "noise" / f"seed-{seed}")),
+            f"{agent} seed {seed}") for agent, seed in todo]
+        pairs_of = dict(zip((p.name for p in planned), todo, strict=True))
 
-            job_config = cfg.override(config, [f"train.torch_threads={threads}",
-                                               f"task.nthread={threads}"])
+        def store_outcome(item: Planned, o: Outcome) -> None:
+            agent, seed = pairs_of[item.name]
+            if o.ok:
+                retrains.record(store, agent, seed, o.result)
+                say(f"{item.label}: fitness {o.result.fitness:.4g}")
+            else:
+                retrains.record(store, agent, seed, None, o.error)
+                say(f"{item.label} failed: {o.error}")
+
         with executor:
-            queue, running = list(todo), {}
-            while queue or running:
-                while queue and executor.free_slots() > 0:
-                    agent, seed = queue.pop(0)
-                    out = layout.agent_dir(agent) / "noise" / f"seed-{seed}"
-                    key = f"{agent}/{seed}"
-                    executor.submit(Job(key, TrainJob(config=job_config, seed=seed,
-                                                      genome_json=genomes[agent], name=agent,
-                                                      out_dir=str(out))))
-                    running[key] = (agent, seed)
-                for o in executor.wait(1.0):
-                    agent, seed = running.pop(o.agent_id)
-                    if o.ok:
-                        retrains.record(store, agent, seed, o.result)
-                        say(f"{agent} seed {seed}: fitness {o.result.fitness:.4g}")
-                    else:
-                        retrains.record(store, agent, seed, None, o.error)
-                        say(f"{agent} seed {seed} failed: {o.error}")
+            run_batch(executor, planned, store_outcome)
         finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
     if not finished & set(genomes):
         raise RunError("no retraining finished, so there is no spread to show")
