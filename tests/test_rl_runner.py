@@ -181,3 +181,24 @@ def test_training_calls_the_task_hook_once_after_the_first_reset():
     assert task.begun == 1
     runner.train(128)  # continues where it stopped: no second reset, no second hook
     assert task.begun == 1 and runner.env_steps == 128
+
+
+@pytest.mark.parametrize(("num_envs", "acting"), [(16, 1), (4096, 2)])
+def test_small_batches_act_on_one_thread_and_the_update_keeps_the_training_threads(
+        num_envs, acting):
+    task = PointMassTask(num_envs=num_envs, seed=1)
+    c = small_config(**{"ppo.minibatch_size": 4096})
+    runner = Runner(task, c.ppo, c.train, seed=0)
+    seen: list[int] = []
+    runner.net.trunk.register_forward_pre_hook(lambda *_: seen.append(torch.get_num_threads()))
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        runner._obs = task.reset()
+        runner.collect()
+        assert set(seen) == {acting} and torch.get_num_threads() == 2  # restored after
+        seen.clear()
+        runner.ppo.update(runner.buf)
+        assert set(seen) == {2}
+    finally:
+        torch.set_num_threads(before)

@@ -4,13 +4,16 @@ Both trainers run in this one process, one after the other, on the same MJCF, ta
 seed, envs, horizon and env-step budget. Reported: env steps/s of each and their ratio (target
 >= 2x), fitness and forward speed over the same final window, our time split (simulation,
 network, other; target other < 10 %), a deterministic evaluation of our final policy, and the
-parts of a training measured alone (`darlei.bench.parts`): our throughput as a fraction of the
-limit they give (target >= 0.85).
+parts of a training measured alone (`darlei.bench.parts`), a rollout of them after each eighth
+of our training so that both see the machine at the same moments: our throughput as a fraction
+of the limit they give (target >= 0.85).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import math
 import platform
 import time
 from pathlib import Path
@@ -19,11 +22,11 @@ from typing import Any
 import torch
 
 from darlei import config as cfg
-from darlei.bench.parts import measure_parts
+from darlei.bench.parts import PartsMeter
 from darlei.errors import ConfigError
 from darlei.io import finite
 from darlei.rl.evaluate import evaluate
-from darlei.rl.runner import Runner
+from darlei.rl.runner import Callback, Runner
 from darlei.threads import torch_threads
 
 QUADRUPED = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
@@ -41,21 +44,56 @@ def bench_config(steps: int, envs: int, horizon: int, seed: int) -> cfg.RunConfi
                                                      max(envs, steps // 4))))
 
 
-def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool) -> dict[str, Any]:
-    """Train with our PPO; the TrainResult summary plus a deterministic evaluation."""
+class _Updates(Callback):
+    """Forwards only the updates to a progress bar that lives across the training's chunks."""
+
+    def __init__(self, bar: Callback) -> None:
+        self.bar = bar
+
+    def on_update(self, runner: Runner, record: dict[str, float]) -> None:
+        self.bar.on_update(runner, record)
+
+
+PARTS_ROLLOUTS = 8
+"""Rollouts of the parts measured, one after each eighth of our end-to-end training."""
+
+
+def chunk_targets(total_steps: int, batch: int, chunks: int) -> list[int]:
+    """Env-step targets that cut a training of `total_steps` into about `chunks` runs of
+    whole updates (`batch` env steps each); the last is where one run would stop."""
+    updates = max(1, math.ceil(total_steps / batch))
+    return sorted({math.ceil(updates * k / chunks) * batch for k in range(1, chunks + 1)})
+
+
+def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Train with our PPO; the TrainResult summary plus a deterministic evaluation, and the
+    parts measured between chunks of the training (darlei/bench/parts.py).
+
+    The training runs in chunks of whole updates (the same updates as one run: `Runner.train`
+    continues where it stopped) and its wall time excludes the parts' rollouts in between.
+    """
     from darlei.rl.callbacks import ProgressBar
     from darlei.rl.train import make_result
     from darlei.tasks.locomotion import LocomotionTask
 
     with torch_threads(config.train.torch_threads):
         task = LocomotionTask(xml, config.task, seed)
-        cbs = (ProgressBar(config.train.total_steps, "darlei PPO"),) if progress else ()
-        runner = Runner(task, config.ppo, config.train, seed, cbs)
+        meter = None
         try:
-            runner.train(config.train.total_steps)
+            meter = PartsMeter(xml, config, seed)
+            bar = ProgressBar(config.train.total_steps, "darlei PPO") if progress else None
+            runner = Runner(task, config.ppo, config.train, seed, (_Updates(bar),) if bar else ())
+            batch = config.task.num_envs * config.ppo.horizon
+            with bar.progress if bar else contextlib.nullcontext():  # one bar over the chunks
+                for target in chunk_targets(config.train.total_steps, batch, PARTS_ROLLOUTS):
+                    runner.train(target)
+                    meter.measure()
             result = make_result(runner, task)
         finally:
             task.close()
+            if meter is not None:
+                meter.close()
         ev_task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=64), seed + 1)
         try:
             ev = evaluate(runner.net, ev_task, max_steps=config.task.episode_length)
@@ -64,7 +102,7 @@ def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool) -> dict
     out = result.summary()
     out["deterministic_eval"] = ev
     out["overhead_fraction"] = result.other_fraction
-    return out
+    return out, meter.result()
 
 
 def run_bench(steps: int, envs: int, horizon: int, seed: int, model: Path | None = None,
@@ -85,10 +123,7 @@ def run_bench(steps: int, envs: int, horizon: int, seed: int, model: Path | None
     path = model or QUADRUPED
     name, xml = load_model_file(path, config.morphology)
     t0 = time.perf_counter()
-    ours = run_ours(xml, config, seed, progress)
-    if progress:
-        print("the parts alone: simulation, inference, PPO update ...", flush=True)
-    parts = measure_parts(xml, config, seed)
+    ours, parts = run_ours(xml, config, seed, progress)
     rates = {}
     if vec_env == "auto":
         rates = probe_vec_env(xml, config, seed)

@@ -8,6 +8,7 @@ while acting plus GAE and the PPO update; everything else (buffers, bookkeeping,
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import deque
@@ -22,9 +23,17 @@ from darlei.rl.ppo import PPO
 from darlei.rl.storage import RolloutBuffer
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
+from darlei.threads import torch_threads
 
 GAMES_TO_TRACK = 100
 """Completed episodes averaged for the mean return and length (rl_games' games_to_track)."""
+
+ONE_THREAD_ACTING_ENVS = 2048
+"""Up to this many envs, the rollout's forward passes run on one torch thread (CPU only): on
+batches this small, waking a second, sleeping OpenMP thread (OMP_WAIT_POLICY=PASSIVE) for every
+op costs more than it saves. Measured on 2 cores for the demo network: 256 envs 2.0-2.5 us per
+env on one thread against 4.7-5.1 on two; 1024 envs 2.3-3.2 against 3.2-3.7; 4096 envs 2.7-3.2
+against 2.5-2.6 (docs/training.md). The PPO update keeps `train.torch_threads`."""
 
 InitialState = Callable[[ActorCritic], Mapping[str, torch.Tensor]]
 """A warm start: the fresh network in, the state dict to load into it out (darlei/rl/inherit.py)."""
@@ -130,8 +139,19 @@ class Runner:
         _, _, v = self.net(self.net.norm_obs(obs))
         return self.net.denorm_value(v)
 
+    def acting_threads(self) -> contextlib.AbstractContextManager:
+        """The torch threads of the rollout: one on a CPU batch of at most
+        ONE_THREAD_ACTING_ENVS envs, else the training's."""
+        if self.device.type == "cpu" and self.task.num_envs <= ONE_THREAD_ACTING_ENVS:
+            return torch_threads(1)
+        return contextlib.nullcontext()
+
     def collect(self) -> None:
         """One rollout of `horizon` steps into the buffer, then GAE."""
+        with self.acting_threads():
+            self._collect()
+
+    def _collect(self) -> None:
         cfg, buf, net, task = self.cfg, self.buf, self.net, self.task
         clock = time.perf_counter
         self.ppo.begin_rollout()
