@@ -6,7 +6,8 @@ last generation on the evaluation tasks (`--tasks`, default patrol, point_nav, o
 incline) with `--eval-steps` env steps and `--eval-seeds` seeds per agent and task. Every step
 resumes what exists, so the script can be stopped and started again. It writes, per world and
 task, the evaluated agents' fitness reached and learning speed (area under the learning curve,
-docs/evaluation.md), and `darlei compare` of the evolutions.
+docs/evaluation.md), the paired comparison of the children whose bodies differ between the two
+worlds' runs of a seed (`pairs`), and `darlei compare` of the evolutions.
 
     python benchmarks/exp_worlds.py [--seeds 0,1] [--steps 1000000] [--out runs/exp13]
 """
@@ -51,6 +52,44 @@ def _summary(run_dir: Path, eval_steps: int) -> dict[str, dict]:
     return out
 
 
+def _genomes(run_dir: Path) -> dict[str, dict]:
+    """Each agent's genome (parsed JSON) by id."""
+    from darlei.store.db import Store
+
+    with Store.open(run_dir, readonly=True) as store:
+        return {r.id: json.loads(r.genome_json) for r in store.agents()}
+
+
+def _pairs(out: Path, seeds: list[int], results: dict[str, dict]) -> dict[str, object]:
+    """The paired comparison: the two worlds' runs of a seed share the initial population and
+    the mutation draws of each child index, so a child id names the same body in both unless
+    selection diverged. Per seed, which evaluated children differ; per task, the differences
+    variable - flat of learning speed and fitness over the children that differ."""
+    per_seed, diffs = {}, {}
+    for seed in seeds:
+        flat, variable = (results.get(w, {}).get(str(seed), {}) for w in WORLDS)
+        g_flat, g_var = (_genomes(out / f"{w}_s{seed}") for w in WORLDS)
+        tasks = sorted(set(flat) & set(variable))
+        ids = sorted({a for t in tasks for a in flat[t]} & {a for t in tasks for a in variable[t]})
+        differ = [a for a in ids if g_flat.get(a) != g_var.get(a)]
+        per_seed[str(seed)] = {"children": ids, "differ": differ}
+        for task in tasks:
+            for a in differ:
+                if a in flat[task] and a in variable[task]:
+                    d = diffs.setdefault(task, {"auc": [], "fitness": []})
+                    for m in ("auc", "fitness"):
+                        d[m].append(statistics.mean(variable[task][a][m])
+                                    - statistics.mean(flat[task][a][m]))
+    summary = {}
+    for task, d in diffs.items():
+        n = len(d["auc"])
+        summary[task] = {"pairs": n, **{
+            f"{m}_diff": {"mean": statistics.mean(d[m]),
+                          "se": statistics.stdev(d[m]) / n ** 0.5 if n > 1 else None,
+                          "variable_higher": sum(x > 0 for x in d[m])} for m in ("auc", "fitness")}}
+    return {"per_seed": per_seed, "by_task": summary}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1")
@@ -77,12 +116,19 @@ def main() -> None:
                      for task, agents in results[world][str(seed)].items()}
             print("  mean learning speed: " + ", ".join(f"{t} {v:.3f}" for t, v in means.items()),
                   flush=True)
+            done = [s for s in seeds if all(str(s) in results.get(w, {}) for w in WORLDS)]
+            pairs = _pairs(args.out, done, results)
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps({"experiment": "worlds", "steps": args.steps,
                                              "eval_steps": args.eval_steps,
                                              "eval_seeds": args.eval_seeds, "seeds": seeds,
                                              "tasks": args.tasks.split(","),
-                                             "results": results}, indent=1))
+                                             "results": results, "pairs": pairs}, indent=1))
+    for task, d in pairs["by_task"].items():
+        a = d["auc_diff"]
+        se = "-" if a["se"] is None else f"{a['se']:.3f}"
+        print(f"{task}: learning speed variable - flat over {d['pairs']} differing bodies "
+              f"{a['mean']:+.3f} ± {se} (variable higher on {a['variable_higher']})", flush=True)
     _darlei("compare", *[str(args.out / f"{w}_s{s}") for s in seeds for w in WORLDS],
             "--out", str(args.out / "compare"))
 
