@@ -50,9 +50,9 @@ def job(payload: Any, device: str | None, report: Any) -> dict[str, Any]:
         return {"pid": os.getpid(), "value": payload["value"], "device": device,
                 "omp": os.environ.get("OMP_WAIT_POLICY")}
     if kind == "progress":
-        for k in range(1, 6):
+        for k in range(1, 6):  # 5 s in all: the board's answers lag when the cores are busy
             report(k * 100, 500, 50.0)
-            time.sleep(0.5)
+            time.sleep(1.0)
         return {"pid": os.getpid()}
     if kind == "sleep":
         Path(payload["pid_file"]).write_text(str(os.getpid()))
