@@ -2,7 +2,8 @@
 
 For each world (`flat`, `variable`) and seed: `darlei evolve` on the `demo` preset with a
 training budget per creature of `--steps` (1M: the demo itself), then `darlei evaluate` of its
-last generation on the evaluation tasks (`--tasks`, default patrol, point_nav, obstacle,
+last generation, and of every child whose body differs between the two worlds' runs, on the
+evaluation tasks (`--tasks`, default patrol, point_nav, obstacle,
 incline) with `--eval-steps` env steps and `--eval-seeds` seeds per agent and task. Every step
 resumes what exists, so the script can be stopped and started again. It writes, per world and
 task, the evaluated agents' fitness reached and learning speed (area under the learning curve,
@@ -50,6 +51,29 @@ def _summary(run_dir: Path, eval_steps: int) -> dict[str, dict]:
         agent["fitness"].append(row.fitness)
         agent["auc"].append(row.auc)
     return out
+
+
+def _last_generation(run_dir: Path) -> list[str]:
+    """The finished agents of the run's last generation (`--agents last-generation`)."""
+    from darlei.evolution.choice import choose
+    from darlei.store.db import Store
+
+    with Store.open(run_dir, readonly=True) as store:
+        return [r.id for r in choose(store.agents(), "last-generation")]
+
+
+def _differing(runs: dict[str, Path]) -> list[str]:
+    """The finished children whose genome differs between the two worlds' runs of a seed."""
+    from darlei.store.db import Store
+
+    genomes, done = {}, {}
+    for world, run_dir in runs.items():
+        with Store.open(run_dir, readonly=True) as store:
+            records = store.agents()
+        genomes[world] = {r.id: json.loads(r.genome_json) for r in records}
+        done[world] = {r.id for r in records if r.status == "done"}
+    a, b = WORLDS
+    return sorted(i for i in done[a] & done[b] if genomes[a][i] != genomes[b][i])
 
 
 def _genomes(run_dir: Path) -> dict[str, dict]:
@@ -102,28 +126,38 @@ def main() -> None:
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     results: dict[str, dict] = {}
+    pairs: dict = {"by_task": {}}
     for seed in seeds:
-        for world in WORLDS:
-            run_dir = args.out / f"{world}_s{seed}"
+        runs = {w: args.out / f"{w}_s{seed}" for w in WORLDS}
+        for world, run_dir in runs.items():
             print(f"{world} seed {seed}: evolve ...", flush=True)
             _evolve(run_dir, world, seed, args.steps)
-            print(f"{world} seed {seed}: evaluate on {args.tasks} ...", flush=True)
+        last = {w: _last_generation(r) for w, r in runs.items()}
+        differ = _differing(runs)
+        for world, run_dir in runs.items():
+            agents = list(dict.fromkeys(last[world] + differ))
+            print(f"{world} seed {seed}: evaluate {len(agents)} agents (the last generation and "
+                  f"the children that differ between the worlds) on {args.tasks} ...", flush=True)
             _darlei("evaluate", str(run_dir), "--tasks", args.tasks, "--agents",
-                    "last-generation", "--steps", str(args.eval_steps), "--seeds",
+                    ",".join(agents), "--steps", str(args.eval_steps), "--seeds",
                     str(args.eval_seeds))
             results.setdefault(world, {})[str(seed)] = _summary(run_dir, args.eval_steps)
-            means = {task: statistics.mean(statistics.mean(a["auc"]) for a in agents.values())
+            means = {task: statistics.mean(statistics.mean(a["auc"]) for i, a in agents.items()
+                                           if i in last[world])
                      for task, agents in results[world][str(seed)].items()}
-            print("  mean learning speed: " + ", ".join(f"{t} {v:.3f}" for t, v in means.items()),
-                  flush=True)
-            done = [s for s in seeds if all(str(s) in results.get(w, {}) for w in WORLDS)]
-            pairs = _pairs(args.out, done, results)
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps({"experiment": "worlds", "steps": args.steps,
-                                             "eval_steps": args.eval_steps,
-                                             "eval_seeds": args.eval_seeds, "seeds": seeds,
-                                             "tasks": args.tasks.split(","),
-                                             "results": results, "pairs": pairs}, indent=1))
+            print("  last generation's mean learning speed: "
+                  + ", ".join(f"{t} {v:.3f}" for t, v in means.items()), flush=True)
+        done = [s for s in seeds if all(str(s) in results.get(w, {}) for w in WORLDS)]
+        pairs = _pairs(args.out, done, results)
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"experiment": "worlds", "steps": args.steps,
+                                         "eval_steps": args.eval_steps,
+                                         "eval_seeds": args.eval_seeds, "seeds": seeds,
+                                         "tasks": args.tasks.split(","),
+                                         "last_generation": {
+                                             w: {str(s): _last_generation(args.out / f"{w}_s{s}")
+                                                 for s in done} for w in WORLDS},
+                                         "results": results, "pairs": pairs}, indent=1))
     for task, d in pairs["by_task"].items():
         a = d["auc_diff"]
         se = "-" if a["se"] is None else f"{a['se']:.3f}"

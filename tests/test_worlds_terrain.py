@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 
 import numpy as np
@@ -101,6 +102,30 @@ def test_corridors_are_determined_by_the_seed_and_differ_between_instances():
     assert not all(np.array_equal(x.heights, y.heights) for x, y in zip(a, other, strict=True))
     distinct = {x.heights.tobytes() for x in a}
     assert len(distinct) == 64
+
+
+@pytest.mark.parametrize("world", ["variable", "obstacle", "escape_bowl"])
+def test_a_run_draws_its_terrain_from_the_run_seed_whatever_the_training_seed(world):
+    import torch
+
+    from darlei.config import RunConfig, TrainConfig
+    from darlei.worlds.registry import make_world
+
+    run = RunConfig(seed=5, task=TaskConfig(world=world, terrain_instances=2),
+                    train=TrainConfig())
+    task = run.training_task()
+    assert task.terrain_seed == 5 and run.task.terrain_seed == -1
+    assert dataclasses.replace(run, task=task).training_task() is task  # set: kept
+    cpu = torch.device("cpu")
+
+    def heights(cfg: TaskConfig, training_seed: int) -> list[bytes]:
+        return [c.heights.tobytes() for c in make_world(cfg, training_seed, cpu).corridors]
+
+    # two trainings of a run (other training seeds) meet the same terrain ...
+    assert heights(task, 11) == heights(task, 12)
+    # ... another run's seed other terrain; a task built alone draws from its own seed
+    assert heights(dataclasses.replace(task, terrain_seed=6), 11) != heights(task, 11)
+    assert heights(run.task, 5) == heights(task, 11) != heights(run.task, 11)
 
 
 def test_tiles_stack_along_y_in_order_with_one_cell_between():

@@ -86,7 +86,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         net, run, raw = load_policy(checkpoint, device=dev)
         from darlei.tasks.locomotion import LocomotionTask  # after the checks: imports MuJoCo
 
-        task_cfg = replace(run.task, num_envs=episodes)
+        task_cfg = replace(run.training_task(), num_envs=episodes)
         task = LocomotionTask(raw["xml"], task_cfg, int(raw["seed"]), device=dev)
         try:
             if (task.obs_dim, task.act_dim) != (net.obs_dim, net.act_dim):

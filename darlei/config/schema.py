@@ -8,6 +8,7 @@ as changes from these defaults; `overrides.py` reads YAML and dotted overrides i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from darlei.config.checks import Checks
@@ -183,6 +184,10 @@ class TaskConfig:
     terrain_instances: int = 64
     """variable: corridors drawn from the seed and laid side by side in one model; each env
     that resets lands on one drawn at random."""
+    terrain_seed: int = -1
+    """variable and the worlds built on it: the seed the terrain instances are drawn from; -1:
+    the run's `seed`, so every creature of a run, its retrainings and its evaluations meet the
+    same corridors (RunConfig.training_task)."""
     terrain_length: float = 60.0
     """variable: full length (m) of a corridor along +x, its start box included (DERL's VT:
     100 m; a 1000-step episode at 2 m/s covers 33 m, and up to 28 m every obstacle fits, so
@@ -218,6 +223,7 @@ class TaskConfig:
                    "floor_friction")
         c.one_of("world", WORLDS)
         c.at_least(1, "terrain_instances")
+        c.at_least(-1, "terrain_seed")
         c.positive("terrain_length", "terrain_width")
         c.at_least(0, "terrain_start_flat", "edge_margin")
         c.each_at_least(0, "height_map_extent")
@@ -422,3 +428,10 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         Checks(self, "").at_least(0, "seed")
+
+    def training_task(self) -> TaskConfig:
+        """The task section as a training builds its task: a `terrain_seed` of -1 is the run's
+        `seed` (the training's own seed only decides resets, noise and goals)."""
+        if self.task.terrain_seed >= 0:
+            return self.task
+        return dataclasses.replace(self.task, terrain_seed=self.seed)

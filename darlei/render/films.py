@@ -72,8 +72,8 @@ def film_checkpoint(checkpoint: Path, out: Path, *, seconds: float = 8.0, fps: i
     from darlei.tasks.locomotion import LocomotionTask
 
     net, config, data = load_policy(Path(checkpoint))
-    task_cfg = dataclasses.replace(config.task, num_envs=1, collisions=False, backend="cpu",
-                                   nthread=1)
+    task_cfg = dataclasses.replace(config.training_task(), num_envs=1, collisions=False,
+                                   backend="cpu", nthread=1)  # the terrain it trained on
     run_seed = config.seed if seed is None else seed
     task = LocomotionTask(data["xml"], task_cfg, seed=derive_seed(run_seed, "video"))
     try:

@@ -158,9 +158,9 @@ def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback
     from darlei.tasks.locomotion import LocomotionTask  # lazy: the task imports MuJoCo
 
     with torch_threads(config.train.torch_threads):
-        task = LocomotionTask(xml, config.task, job.seed, device=dev)
+        task = LocomotionTask(xml, config.training_task(), job.seed, device=dev)
     def eval_task(k: int) -> Task:
-        cfg = dataclasses.replace(config.task, num_envs=k)
+        cfg = dataclasses.replace(config.training_task(), num_envs=k)
         return LocomotionTask(xml, cfg, derive_seed(job.seed, "evaluation"), device=dev)
 
     try:

@@ -5,7 +5,7 @@ tiles side by side, spawn lifted above the ground, falls above the ground, heigh
 profile 1/2 - 1/2 cos(2 pi rho), rho the distance from the centre over 50 m clipped to
 [0.04, 1] (0 at the centre, highest 25 m out, 0 again at 50 m), times bumps drawn uniformly from
 [0.15, 1] on a 2 m grid and interpolated bicubically (kept within that range), times 1.3 m (DERL's). DERL drew a new bowl
-every episode; here `min(task.terrain_instances, MAX_BOWLS)` bowls are drawn once from the task
+every episode; here `min(task.terrain_instances, MAX_BOWLS)` bowls are drawn once from the terrain
 seed and each reset lands on one at random. The creature starts at the centre.
 
 Reward: the speed away from the centre, (r after - r before) / dt (DERL paid the distance itself,
@@ -25,7 +25,7 @@ from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
 from darlei.worlds.base import Frame
 from darlei.worlds.terrain import CELL, Corridor, Segment, grid_shape
-from darlei.worlds.variable import Dims, VariableWorld
+from darlei.worlds.variable import Dims, VariableWorld, terrain_seed
 
 SIZE = 100.0
 """Side (m) of a bowl (DERL's)."""
@@ -70,7 +70,8 @@ class EscapeBowlWorld(VariableWorld):
         n = bowl_count(cfg)
         bowls = []
         for i in range(n):  # bumps are drawn from a continuum: instances never repeat
-            bowls.append(bowl(np.random.default_rng(derive_seed(seed, "world", "bowl", i, 0))))
+            bowls.append(bowl(np.random.default_rng(
+                derive_seed(terrain_seed(cfg, seed), "world", "bowl", i, 0))))
         super().__init__(cfg, seed, device, corridors=bowls,
                          dims=Dims(SIZE, SIZE, SIZE / 2, n))
         self._r = torch.zeros(0, dtype=torch.float64)

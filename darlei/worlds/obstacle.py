@@ -1,7 +1,7 @@
 """DERL's obstacle task: walk along +x through a corridor scattered with 4 m tall blocks.
 
 The blocks are raised cells of the terrain's height grid (`darlei.worlds.variable`: one hfield,
-`task.terrain_instances` corridors drawn once from the task seed, envs spawned on one at random,
+`task.terrain_instances` corridors drawn once from the terrain seed, envs spawned on one at random,
 the same edges, height map and fall test), not static boxes: DERL's boxes floated 0.1 m above
 its floor and its map drew them 2 m tall (rough edge R8); here the surface the creature collides
 with, the height map and the fall test are one grid. Each block has half-extents l, w in
@@ -18,7 +18,7 @@ import torch
 
 from darlei.config import TaskConfig
 from darlei.worlds.terrain import CELL, Corridor, Segment, grid_shape
-from darlei.worlds.variable import VariableWorld, draw_corridors
+from darlei.worlds.variable import VariableWorld, draw_corridors, terrain_seed
 
 BLOCK_HEIGHT = 4.0
 """Height (m) of a block (DERL's half-height 2)."""
@@ -71,6 +71,7 @@ class ObstacleWorld(VariableWorld):
     name = "obstacle"
 
     def __init__(self, cfg: TaskConfig, seed: int, device: torch.device) -> None:
-        corridors = draw_corridors(cfg, seed, draw=lambda g: obstacle_corridor(g, cfg),
+        corridors = draw_corridors(cfg, terrain_seed(cfg, seed),
+                                   draw=lambda g: obstacle_corridor(g, cfg),
                                    stream="obstacle")
         super().__init__(cfg, seed, device, corridors=corridors)

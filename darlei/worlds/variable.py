@@ -3,7 +3,7 @@
 MuJoCo's batched simulators share one compiled model across all worlds, and compiling per
 episode (what DERL did: a new XML, terrain and model at every reset) would cost as much as the
 episode's physics. So `task.terrain_instances` corridors (`darlei.worlds.terrain`) are drawn
-once, from the task's seed, and laid along y in one hfield of one model: tile i is the corridor
+once, from the terrain seed (the run's, `task.terrain_seed`), and laid along y in one hfield of one model: tile i is the corridor
 i, its spawn point at (0, y_i). An env that resets lands on a tile drawn uniformly from its own
 seeded stream by moving its spawn origin there; nothing is recompiled.
 
@@ -100,6 +100,12 @@ DISTINCT_TRIES = 100
 """Redraws of an instance that repeats an earlier one before the repeat is kept."""
 
 
+def terrain_seed(cfg: TaskConfig, seed: int) -> int:
+    """The seed a task's terrain instances are drawn from: `task.terrain_seed`, or the task's
+    own seed where it is -1 (a task built outside a training, RunConfig.training_task)."""
+    return cfg.terrain_seed if cfg.terrain_seed >= 0 else seed
+
+
 def draw_corridors(cfg: TaskConfig, seed: int, draw=None, stream: str = "terrain"
                    ) -> list[Corridor]:
     """The T distinct corridors of a task seed: corridor i from its own stream (seed, 'world',
@@ -153,7 +159,8 @@ class VariableWorld(World):
         self.device = device
         self.dims = Dims.of(cfg) if dims is None else dims
         self.layout = lay = layout(self.dims)
-        self.corridors = draw_corridors(cfg, seed) if corridors is None else corridors
+        self.corridors = draw_corridors(cfg, terrain_seed(cfg, seed)) if corridors is None \
+            else corridors
         self.data = terrain_data(stack_tiles(self.corridors))
         """The hfield's samples (m), tiles stacked along y; the torch grid shares this memory."""
         self.grid = HeightGrid(self.data, lay.x0, lay.y0, CELL, device)
