@@ -356,6 +356,13 @@ def test_evaluate_prints_the_table_as_json(tmp_path, capsys, monkeypatch) -> Non
     captured = capsys.readouterr()
     assert "2 agents x 1 task x 2 seeds, 400 env steps each: 4 done, 0 to train" in captured.err
     assert "flat, 400 env steps per training" in captured.out and "a1  run 3.000" in captured.out
+    # without --tasks: DERL's eight evaluation tasks
+    assert main(["evaluate", str(run), "--steps", "400", "--agents", "a0", "--seeds", "1",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [t["task"] for t in out["tasks"]] == [
+        "patrol", "point_nav", "obstacle", "incline", "push_box_incline", "exploration",
+        "escape_bowl", "manipulate_ball"]
 
 
 def test_evaluation_key_matches_its_row() -> None:

@@ -19,10 +19,11 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("evaluate")
     def evaluate_cmd(
         run_dir: Annotated[Path, typer.Argument(help="Run directory of `darlei evolve`.")],
-        tasks: Annotated[str, typer.Option(
-            "--tasks", help="Comma-separated tasks (task.world names), e.g. flat,variable.")],
         steps: Annotated[str, typer.Option(
             "--steps", help="Env steps of each training (train.total_steps), e.g. 1e6.")],
+        tasks: Annotated[str, typer.Option(
+            "--tasks", help="Comma-separated tasks (task.world names), e.g. patrol,incline; "
+            "default: DERL's eight evaluation tasks.")] = "",
         agents: Annotated[str, typer.Option(
             "--agents", help="best:K (the K fittest), last-generation, or comma-separated "
             "agent ids.")] = "best:3",
@@ -43,7 +44,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         )
         from darlei.store.db import Store
 
-        names, budget = parse_tasks(tasks), parse_steps(steps)
+        if tasks.strip():
+            names = parse_tasks(tasks)
+        else:
+            from darlei.worlds.registry import evaluation_tasks
+
+            names = evaluation_tasks()
+        budget = parse_steps(steps)
         with _display(json_) as (say, on_progress):
             try:
                 keys = evaluate(run_dir, names, agents, budget, seeds, workers=workers,
