@@ -100,3 +100,26 @@ def test_exploration_pays_each_new_cell_once_and_no_progress():
     assert task.world.visited_count()[0].item() == 3
     assert math.isclose(info["terms"]["explore"][1].item(), 0.0)
     task.close()
+
+
+@pytest.mark.parametrize(("world", "faces"), [
+    ("point_nav", (50.0, 50.0, 50.0, 50.0)),
+    ("exploration", (50.0, 50.0, 50.0, 50.0)),
+    ("manipulate_ball", (28.0, 2.0, 15.0, 15.0)),
+])
+def test_derls_arena_walls_stand_where_its_arenas_end(world, faces):
+    import mujoco
+    import numpy as np
+
+    task = make(world, 1)
+    model = task.arena.model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    geom = np.zeros(1, dtype=np.int32)
+    for (dx, dy), face in zip(((1, 0), (-1, 0), (0, 1), (0, -1)), faces, strict=True):
+        # 1.8 m up: above the creature, below the walls' 2 m tops
+        dist = mujoco.mj_ray(model, data, np.array([0.0, 0.0, 1.8]), np.array([dx, dy, 0.0]),
+                             None, 1, -1, geom)
+        assert dist == pytest.approx(face, abs=1e-6)
+        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(geom[0])).startswith("wall/")
+    task.close()

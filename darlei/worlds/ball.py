@@ -19,7 +19,7 @@ import torch
 
 from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
-from darlei.worlds.base import Frame, World, draw_uniform
+from darlei.worlds.base import Frame, World, add_walls, draw_uniform
 from darlei.worlds.objects import (
     OBJECT_NQ,
     OBJECT_NV,
@@ -35,24 +35,11 @@ BALL = ObjectSpec("ball", 0.2, density=600.0, condim=6, friction=(0.7, 0.005, 0.
                   solref=(-10000.0, -30.0), priority=1)
 YARD_X, YARD_Y = (-2.0, 28.0), 15.0
 """The walls' inner faces (m from the start point)."""
-WALL_HALF_THICKNESS, WALL_HEIGHT = 0.5, 2.0
 BALL_X = (15.0, 21.0)
 BALL_Y = (-4.8, 4.7)
 GOAL_X = 21.5
 GOAL_Y = (-4.5, 4.4)
 MARGIN = 0.5
-
-
-def add_walls(spec: mujoco.MjSpec) -> None:
-    """DERL's four walls around the yard, static boxes on the world body."""
-    t, h = WALL_HALF_THICKNESS, WALL_HEIGHT / 2
-    x0, x1 = YARD_X
-    cx, hx = (x0 + x1) / 2, (x1 - x0) / 2 + 2 * t
-    boxes = (((x0 - t, 0.0), (t, YARD_Y + 2 * t)), ((x1 + t, 0.0), (t, YARD_Y + 2 * t)),
-             ((cx, -YARD_Y - t), (hx, t)), ((cx, YARD_Y + t), (hx, t)))
-    for i, ((x, y), (sx, sy)) in enumerate(boxes):
-        spec.worldbody.add_geom(name=f"wall/{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                pos=[x, y, h], size=[sx, sy, h], rgba=[0.6, 0.6, 0.65, 1.0])
 
 
 class ManipulateBallWorld(World):
@@ -69,7 +56,7 @@ class ManipulateBallWorld(World):
         self._gen.manual_seed(derive_seed(seed, "world", "objects"))
 
     def add_to(self, spec: mujoco.MjSpec, agent: mujoco.MjModel) -> None:
-        add_walls(spec)
+        add_walls(spec, YARD_X, YARD_Y)
         add_object(spec, BALL, name="ball")
         self.extra_sensors = add_touch_sensors(spec, agent)
 

@@ -150,6 +150,24 @@ def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
                         aw * bz + ax * by - ay * bx + az * bw), -1)
 
 
+WALL_HALF_THICKNESS, WALL_HEIGHT = 0.5, 2.0
+"""DERL's boundary walls: 1 m thick, standing 2 m above the floor."""
+
+
+def add_walls(spec: mujoco.MjSpec, x: tuple[float, float], half_y: float) -> None:
+    """DERL's four boundary walls around x in `x`, y in +-`half_y` (their inner faces, m from
+    the env's origin: one agent per world, so the origin is the start point), static boxes on
+    the world body named wall/0..3."""
+    t, h = WALL_HALF_THICKNESS, WALL_HEIGHT / 2
+    x0, x1 = x
+    cx, hx = (x0 + x1) / 2, (x1 - x0) / 2 + 2 * t
+    boxes = (((x0 - t, 0.0), (t, half_y + 2 * t)), ((x1 + t, 0.0), (t, half_y + 2 * t)),
+             ((cx, -half_y - t), (hx, t)), ((cx, half_y + t), (hx, t)))
+    for i, ((px, py), (sx, sy)) in enumerate(boxes):
+        spec.worldbody.add_geom(name=f"wall/{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                pos=[px, py, h], size=[sx, sy, h], rgba=[0.6, 0.6, 0.65, 1.0])
+
+
 def draw_uniform(gen: torch.Generator, n: int, low: float, high: float,
                  step: float) -> torch.Tensor:
     """(n,) float64 draws from {low, low + step, ..., high} (DERL's placement grids), uniform."""

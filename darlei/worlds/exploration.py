@@ -1,6 +1,7 @@
 """DERL's exploration task: visit as many 1 m x 1 m cells of a 100 x 100 m arena as possible.
 
-The creature starts at the arena's centre (the env's origin) on flat ground. Each step pays the
+The creature starts at the centre (the env's origin) of the arena, flat ground inside DERL's
+four walls. Each step pays the
 exploration bonus for every cell its torso enters for the first time in the episode (DERL's +1
 per cell, on darlei's scale: 0.01 m of progress paid at 1/dt per metre, docs/worlds.md); the
 arena's cells are cleared at every reset, and beyond its edge (50 m out) nothing is paid.
@@ -10,10 +11,11 @@ weight 0). No observation entries are added (DERL's: proprioception only).
 
 from __future__ import annotations
 
+import mujoco
 import torch
 
 from darlei.config import TaskConfig
-from darlei.worlds.base import Frame, World
+from darlei.worlds.base import Frame, World, add_walls
 
 CELLS = 100
 """Cells per side of the arena (1 m each; DERL's)."""
@@ -30,6 +32,9 @@ class ExplorationWorld(World):
         self.cfg = cfg
         self.visited = torch.zeros(0, CELLS * CELLS, dtype=torch.bool)
         self._bonus = 0.0
+
+    def add_to(self, spec: mujoco.MjSpec, agent: mujoco.MjModel) -> None:
+        add_walls(spec, (-CELLS / 2.0, CELLS / 2.0), CELLS / 2.0)  # DERL's arena walls
 
     def bind(self, num_envs: int, dt: float, reach: float, device: torch.device) -> None:
         self.visited = torch.zeros(num_envs, CELLS * CELLS, dtype=torch.bool, device=device)

@@ -1,5 +1,5 @@
 """DERL's goal tasks on flat ground: patrol (back and forth between two goals) and point
-navigation (one goal drawn anywhere in a 100 x 100 m arena).
+navigation (one goal drawn anywhere in a walled 100 x 100 m arena).
 
 The goal is the task's target: the paper's angle-to-target and heading columns point at it, and
 the progress term is the speed towards it (DERL's 100 x the distance gained, on darlei's scale
@@ -11,11 +11,19 @@ goal vector: goal minus torso position (3-D; the goal on the ground), in the tor
 
 from __future__ import annotations
 
+import mujoco
 import torch
 
 from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
-from darlei.worlds.base import Frame, World, draw_uniform, success_bonus, torso_frame
+from darlei.worlds.base import (
+    Frame,
+    World,
+    add_walls,
+    draw_uniform,
+    success_bonus,
+    torso_frame,
+)
 
 GOAL_SIZE = 3
 """Observation entries of the goal vector."""
@@ -27,6 +35,8 @@ NAV_GOAL_X = (-43.5, 43.4)
 NAV_GOAL_Y = (-39.5, 39.4)
 """Ranges (m, from the start point, 0.1 m grid) of point navigation's goal: DERL's
 x in [6.5, 93.4], y in [-39.5, 39.4] of a 100 x 100 m arena entered at its centre (50, 0)."""
+ARENA_HALF = 50.0
+"""Half the side (m) of point navigation's walled arena (DERL's 100 x 100 m)."""
 
 
 def goal_vector(frame: Frame, goal_xy: torch.Tensor, goal_z: float = 0.0) -> torch.Tensor:
@@ -91,9 +101,13 @@ class PatrolWorld(_GoalWorld):
 
 
 class PointNavWorld(_GoalWorld):
-    """Point navigation: start at the arena's centre, the goal drawn per episode from the seed."""
+    """Point navigation: start at the centre of DERL's walled 100 x 100 m arena, the goal drawn
+    per episode from the seed."""
 
     name = "point_nav"
+
+    def add_to(self, spec: mujoco.MjSpec, agent: mujoco.MjModel) -> None:
+        add_walls(spec, (-ARENA_HALF, ARENA_HALF), ARENA_HALF)
 
     def place(self, ids: torch.Tensor, qpos: torch.Tensor, origins: torch.Tensor,
               targets: torch.Tensor) -> None:
