@@ -265,3 +265,30 @@ def test_kernel_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     assert kernel_cache_dir() == tmp_path / "k"
     monkeypatch.delenv(CACHE_ENV)
     assert kernel_cache_dir() == Path.home() / ".cache" / "darlei" / "warp"
+
+
+@pytest.mark.parametrize("world", ["variable", "manipulation", "patrol", "point_nav", "obstacle",
+                                   "incline", "push_box_incline", "exploration", "escape_bowl",
+                                   "manipulate_ball"])
+def test_every_world_steps_on_warp_as_on_the_cpu(world):
+    """Hfields, walls, free boxes and balls, the pitched floor: each world's model runs on MuJoCo
+    Warp, with the CPU backend's terminations and nearly its states (elliptic cones; the contact
+    forces on hfields differ: docs/worlds.md)."""
+    from darlei.tasks.body import quadruped_xml
+    from darlei.tasks.locomotion import LocomotionTask
+
+    base = TaskConfig(num_envs=4, nthread=1, episode_length=50, world=world, terrain_instances=2,
+                      friction_cone="elliptic")
+    tasks = [LocomotionTask(quadruped_xml(), dataclasses.replace(base, backend=b), seed=7)
+             for b in ("cpu", "warp")]
+    obs = [t.reset() for t in tasks]
+    torch.testing.assert_close(obs[0], obs[1], atol=1e-3, rtol=0)
+    gen = seeding.rng(4, "warp-world")
+    for _ in range(20):
+        act = torch.from_numpy(gen.uniform(-1, 1, (4, tasks[0].act_dim))).float()
+        (_, _, te0, tr0, _), (_, _, te1, tr1, _) = [t.step(act) for t in tasks]
+        assert torch.equal(te0, te1) and torch.equal(tr0, tr1)
+        torch.testing.assert_close(tasks[0]._qpos[:, :3], tasks[1]._qpos[:, :3], atol=1e-2,
+                                   rtol=0)
+    for t in tasks:
+        t.close()
