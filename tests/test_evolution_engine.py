@@ -275,3 +275,35 @@ def test_child_making_rules_without_training(tmp_path: Path) -> None:
         second = engine._make_child()
         assert second is not None and second.created == 4 and second.parent_id == c
         assert engine._make_child() is None  # P + T x generations = 5 agents made
+
+
+def test_close_tournaments_train_their_winner_again_before_it_reproduces(tmp_path: Path) -> None:
+    from darlei.evolution.engine import FINALIST_JOB
+    from darlei.seeding import derive_seed
+    from darlei.store import retrains
+
+    run = tmp_path / "run"
+    # every tournament is close (margin 1000): each winner trains once more, then reproduces
+    config = tiny(3, "evolution.finalist_seeds=2", "evolution.finalist_margin=1000",
+                  population=3, per_gen=2, gens=1)
+    snap = evolve(run, config)
+    assert (snap.done, snap.failed, snap.created) == (5, 0, 5)
+    records = check_run(run)
+    with Store.open(run, readonly=True) as store:
+        rows = retrains.read(store)
+    by_id = {r.id: r for r in records}
+    assert rows and {r.status for r in rows} == {"done"}
+    assert all(r.seed == derive_seed(3, "finalist", r.agent_id, 1) for r in rows)
+    assert all(by_id[r.agent_id].generation == 0 for r in rows)  # the parents, from the window
+    for r in rows:  # a full training of the agent's genome, in its own folder
+        assert r.env_steps >= config.train.total_steps and np.isfinite(r.fitness)
+        out = RunLayout(run).agent_dir(r.agent_id) / "finalist" / f"seed-{r.seed}"
+        assert (out / "checkpoint.pt").is_file()
+    parents = {r.parent_id for r in records if r.parent_id}
+    assert parents <= {r.agent_id for r in rows}  # (seed 3 draws no one-agent tournament)
+    assert FINALIST_JOB.format(agent="g0001", seed=7) == "g0001/finalist/7"
+    # the paper's default trains no one again
+    plain = tmp_path / "plain"
+    evolve(plain, tiny(3, population=3, per_gen=2, gens=1))
+    with Store.open(plain, readonly=True) as store:
+        assert retrains.read(store) == []

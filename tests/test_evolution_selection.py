@@ -111,3 +111,33 @@ def test_tournament_picks_winner_of_its_draw() -> None:
     g1, g2 = rng(5, "tournament", 3), rng(5, "tournament", 3)
     drawn = selection.draw(win, g1, 4)
     assert selection.tournament(win, g2, 4).id == min(drawn, key=lambda r: r.created).id
+
+
+def test_a_close_winner_trains_again_and_the_tournament_is_decided_on_means() -> None:
+    a, b, c = rec(0, 0, 3.0), rec(1, 1, 2.9), rec(2, 2, 1.0)
+    drawn = [c, b, a, b]
+    # a leads b by 0.1 < 0.25: a trains again first
+    assert selection.finalist(drawn, {}, set(), 0.25) == (a, True)
+    # a clear lead (margin 0.05) or a single distinct participant: the paper's winner, at once
+    assert selection.finalist(drawn, {}, set(), 0.05) == (a, False)
+    assert selection.finalist([c, c], {}, set(), 10.0) == (c, False)
+    # a's extra trainings averaged 2.7: b now wins, and is close too, so b trains again ...
+    assert selection.finalist(drawn, {"a0": 2.7}, {"a0"}, 0.25) == (b, True)
+    # ... and once b's are in (2.95), b wins on its mean
+    assert selection.finalist(drawn, {"a0": 2.7, "a1": 2.95}, {"a0", "a1"}, 0.25) == (b, False)
+    # a decided winner reproduces even when close
+    assert selection.finalist(drawn, {"a0": 2.95}, {"a0"}, 0.25) == (a, False)
+    # ties go to the first drawn, as in `winner`
+    tie = [rec(3, 3, 2.0), rec(4, 4, 2.0)]
+    assert selection.finalist(tie, {}, set(), 0.0)[0].id == "a3"
+
+
+def test_finalist_seeds_need_the_aging_tournament() -> None:
+    from darlei.errors import ConfigError
+
+    assert EvolutionConfig(finalist_seeds=3).finalist_seeds == 3
+    with pytest.raises(ConfigError, match="evolution.finalist_seeds must be 1 unless "
+                                          "evolution.selection is aging_tournament"):
+        EvolutionConfig(finalist_seeds=2, selection="novelty")
+    with pytest.raises(ConfigError, match="evolution.finalist_seeds must be >= 1"):
+        EvolutionConfig(finalist_seeds=0)

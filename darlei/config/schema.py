@@ -392,6 +392,14 @@ class EvolutionConfig:
     """novelty: w in score = (1 - w) rank(fitness) + w rank(novelty)."""
     novelty_k: int = 5
     """novelty: nearest neighbours (window plus archive) averaged for an agent's novelty."""
+    finalist_seeds: int = 1
+    """Trainings that decide a close tournament's winner (1: the paper's one training): with
+    N > 1 the winner of an aging tournament whose lead over the runner-up is below
+    `finalist_margin` is trained N - 1 more times, each with a seed of its own, before it
+    reproduces, and the tournament is decided again on its mean fitness (docs/evolution.md)."""
+    finalist_margin: float = 0.25
+    """finalist_seeds > 1: a tournament is close when the winner leads by less than this
+    (fitness units; about one training's seed spread at the demo, docs/evolution.md)."""
     inherit: str = "none"
     """What a child starts from (INHERIT_MODES; docs/evolution.md): 'none', a fresh policy (the
     paper's), or 'parent', its parent's trained policy mapped onto its body (and then trains
@@ -406,6 +414,11 @@ class EvolutionConfig:
         c.distinct("gpus")
         c.one_of("selection", SELECTIONS)
         c.positive("sharing_radius", "species_threshold")
+        c.at_least(1, "finalist_seeds")
+        c.at_least(0, "finalist_margin")
+        if self.finalist_seeds > 1 and self.selection != "aging_tournament":
+            c.fail("finalist_seeds", "1 unless evolution.selection is aging_tournament (only a "
+                   "tournament has a runner-up to be close to)", self.finalist_seeds)
         c.at_least(1, "min_species_size", "novelty_k")
         c.within(0.0, 1.0, "novelty_weight")
         c.one_of("inherit", INHERIT_MODES)

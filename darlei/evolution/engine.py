@@ -44,6 +44,7 @@ from darlei.io import write_atomic
 from darlei.rl.job import TrainJob
 from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed, rng
+from darlei.store import retrains
 from darlei.store.artifacts import CRASH_LOG, TRAINING_ARTIFACTS, EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
@@ -51,6 +52,8 @@ from darlei.store.records import AgentRecord
 SLOW_RUN_S = 86_400.0
 """An estimate longer than this (a day) is worth a warning with the ways to go faster."""
 
+FINALIST_JOB = "{agent}/finalist/{seed}"
+"""The executor name of an extra training of a close tournament's winner (finalist_seeds)."""
 MAX_DRAWS = 100
 """Tournaments drawn for one child before the run gives up (every winner failed to mutate)."""
 
@@ -146,6 +149,9 @@ class Engine:
         self.executor = executor
         self.on_progress = on_progress
         self.in_flight: dict[str, Handle] = {}
+        """Running jobs by name: an agent's id, or a finalist retraining's FINALIST_JOB name."""
+        self.finalist_jobs: dict[str, tuple[str, int]] = {}
+        """Running finalist retrainings: job name -> (agent id, seed)."""
         self.started = time.time()
         self.event = ""
         self.warned_slow = False
@@ -217,6 +223,9 @@ class Engine:
             return b"", f", from scratch ({rec.parent_id} left no usable checkpoint: {e})"
 
     def _record(self, o: Outcome) -> None:
+        if o.agent_id in self.finalist_jobs:
+            self._record_finalist(o)
+            return
         self.in_flight.pop(o.agent_id, None)
         if o.ok:
             result: TrainResult = o.result
@@ -245,6 +254,71 @@ class Engine:
             self.store.mark_failed(o.agent_id, f"{o.error} after {rec.failed_attempts} failed "
                                    "attempts", o.finished_at)
             self.event = f"{o.agent_id} failed: {o.error}"
+
+    # -- close tournaments (evolution.finalist_seeds) -----------------------------------------
+
+    def _finalist_seeds(self, agent_id: str) -> list[int]:
+        """The seeds of an agent's extra trainings (the run's own training used another)."""
+        n = self.config.evolution.finalist_seeds
+        return [derive_seed(self.config.seed, "finalist", agent_id, k) for k in range(1, n)]
+
+    def _finalist_state(self) -> tuple[dict[str, float], set[str]]:
+        """(each retrained agent's mean fitness over its run training and its finished extra
+        trainings, the agents whose extra trainings have all ended)."""
+        rows = {(r.agent_id, r.seed): r for r in retrains.read(self.store)}
+        fitness: dict[str, float] = {}
+        decided: set[str] = set()
+        for rec in self.store.agents("done"):
+            mine = [rows.get((rec.id, s)) for s in self._finalist_seeds(rec.id)]
+            if not any(mine):
+                continue
+            extra = [float(r.fitness) for r in mine if r is not None and r.status == "done"
+                     and r.fitness is not None and math.isfinite(r.fitness)]
+            if extra and rec.fitness is not None:
+                fitness[rec.id] = (float(rec.fitness) + sum(extra)) / (1 + len(extra))
+            if all(r is not None and r.status in ("done", "failed") for r in mine):
+                decided.add(rec.id)
+        return fitness, decided
+
+    def _train_again(self, rec: AgentRecord) -> None:
+        """Queue and submit (as slots allow) the extra trainings of a close tournament's
+        winner that are neither finished nor running."""
+        seeds = self._finalist_seeds(rec.id)
+        retrains.add_pending(self.store, [(rec.id, s) for s in seeds])
+        state = {(r.agent_id, r.seed): r.status for r in retrains.read(self.store)}
+        parent, _ = self._parent_policy(rec)
+        started = 0
+        for s in seeds:
+            name = FINALIST_JOB.format(agent=rec.id, seed=s)
+            if state.get((rec.id, s)) in ("done", "failed") or name in self.in_flight:
+                continue
+            if self.executor.free_slots() <= 0:
+                break
+            out = self.layout.agent_dir(rec.id) / "finalist" / f"seed-{s}"
+            handle = self.executor.submit(Job(name, TrainJob(
+                config=self._job_config, seed=s, genome_json=rec.genome_json, name=rec.id,
+                out_dir=str(out), parent_checkpoint=parent,
+                parent_id=(rec.parent_id or "") if parent else "")))
+            self.in_flight[name] = handle
+            self.finalist_jobs[name] = (rec.id, s)
+            started += 1
+        if started:
+            self.event = (f"close tournament: {rec.id} trains again ({len(seeds)} more "
+                          f"seed{'s' if len(seeds) > 1 else ''}) before it reproduces")
+
+    def _record_finalist(self, o: Outcome) -> None:
+        """Store an extra training's result; a machine fault stops the run (the training stays
+        pending and trains again on resume), any other failure is stored as failed."""
+        self.in_flight.pop(o.agent_id, None)
+        agent, seed = self.finalist_jobs.pop(o.agent_id)
+        if o.machine_errno:
+            raise OSError(o.machine_errno, f"{o.error} (training {agent} again on {o.worker})")
+        if o.ok and math.isfinite(o.result.fitness):
+            retrains.record(self.store, agent, seed, o.result)
+            self.event = f"{agent} trained again: fitness {o.result.fitness:.4g}"
+        else:
+            retrains.record(self.store, agent, seed, None, o.error or "no finite fitness")
+            self.event = f"{agent} failed to train again: {o.error or 'no finite fitness'}"
 
     def _log_crash(self, o: Outcome) -> None:
         """Append a crashed attempt's traceback to the agent's crash log (CRASH_LOG)."""
@@ -297,9 +371,17 @@ class Engine:
                 raise RunError("no agent finished training successfully, so there is nothing "
                                "to select from (see `darlei status` for the failures)")
             older = selection.older(records, ev.population, ev.tournaments_per_generation)
+            if ev.finalist_seeds > 1:  # the aging tournament, decided on means when close
+                drawn = selection.draw(win, sel_rng, ev.participants)
+                parent, again = selection.finalist(drawn, *self._finalist_state(),
+                                                   ev.finalist_margin)
+                if again:  # this child waits; the same index redraws the same tournament
+                    self._train_again(parent)
+                    return None
             try:  # evolution.selection; every draw from sel_rng (docs/evolution.md)
-                parent = strategies.choose_parent(strategies.Pool(tuple(win), tuple(older)),
-                                                  sel_rng, ev)
+                if ev.finalist_seeds <= 1:
+                    parent = strategies.choose_parent(strategies.Pool(tuple(win), tuple(older)),
+                                                      sel_rng, ev)
             except strategies.UnreadableGenome as e:  # a window genome the strategy compares
                 self.store.mark_failed(e.agent_id, str(e))
                 records = self.store.agents()

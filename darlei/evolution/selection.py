@@ -94,3 +94,28 @@ def _fitness(r: AgentRecord) -> float:
     if r.fitness is None or not np.isfinite(r.fitness):
         return float("-inf")
     return float(r.fitness)
+
+
+def finalist(drawn: Sequence[AgentRecord], fitness: dict[str, float], decided: set[str],
+             margin: float) -> tuple[AgentRecord, bool]:
+    """(the tournament's winner, whether it must be trained again first), `evolution.
+    finalist_seeds`: participants ranked by `fitness` (an agent's mean over its trainings;
+    missing: its record's fitness), ties to the first drawn. A winner whose lead over the best
+    other participant is below `margin` and that is not in `decided` (its extra trainings all
+    ended) must be trained again; once it is, the tournament is decided on the means, and a new
+    winner that is close is trained again in turn (each agent at most once, so it ends)."""
+    if not drawn:
+        raise ValueError("a tournament without participants has no winner")
+
+    def score(r: AgentRecord) -> float:
+        return fitness.get(r.id, _fitness(r))
+
+    ranked: list[AgentRecord] = []
+    for r in drawn:  # distinct, in draw order, then by score (stable: ties to the first drawn)
+        if all(o.id != r.id for o in ranked):
+            ranked.append(r)
+    ranked.sort(key=lambda r: -score(r))
+    best = ranked[0]
+    if len(ranked) == 1 or best.id in decided:
+        return best, False
+    return best, score(best) - score(ranked[1]) < margin

@@ -3,7 +3,9 @@
 `darlei noise` trains chosen agents again, each with seeds of its own, and keeps the results in
 the run's store (table `retrains`, one row per agent and seed), so that the report can show
 each agent's spread and how often a tournament among them would pick another winner. The
-evolution itself never reads this table.
+evolution writes the extra trainings of close tournaments' winners here too
+(`evolution.finalist_seeds`, seeds `derive_seed(run seed, "finalist", agent, k)`) and decides
+those tournaments on them; it reads no other row.
 """
 
 from __future__ import annotations
