@@ -307,3 +307,28 @@ def test_close_tournaments_train_their_winner_again_before_it_reproduces(tmp_pat
     evolve(plain, tiny(3, population=3, per_gen=2, gens=1))
     with Store.open(plain, readonly=True) as store:
         assert retrains.read(store) == []
+
+
+@pytest.mark.slow
+def test_a_run_killed_while_a_winner_trains_again_resumes_to_the_same_run(tmp_path: Path) -> None:
+    from darlei.store import retrains
+
+    new = tiny_evolve(4, "evolution.finalist_seeds=2", "evolution.finalist_margin=1000",
+                      generations=1)
+
+    def outcome(run: Path) -> tuple:
+        with Store.open(run, readonly=True) as store:
+            rows = [(r.agent_id, r.seed, r.status, r.fitness) for r in retrains.read(store)]
+        return lineage_key(check_run(run)), rows
+
+    ref = tmp_path / "ref"
+    subprocess.run([*new, "--run-dir", str(ref)], check=True, capture_output=True, timeout=600)
+    expected = outcome(ref)
+    assert expected[1]  # some winner trained again
+    run = tmp_path / "run"
+    # the initial population done: the first tournament's winner is training again
+    seen = kill_after([*new, "--run-dir", str(run)], run, 3, delay=0.3)
+    assert seen["done"] == 3
+    proc = subprocess.run(resume_command(run), capture_output=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert outcome(run) == expected  # nothing lost or decided differently
