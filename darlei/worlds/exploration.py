@@ -1,10 +1,9 @@
 """DERL's exploration task: visit as many 1 m x 1 m cells of a 100 x 100 m arena as possible.
 
 The creature starts at the centre (the env's origin) of the arena, flat ground inside DERL's
-four walls. Each step pays the
-exploration bonus for every cell its torso enters for the first time in the episode (DERL's +1
-per cell, on darlei's scale: 0.01 m of progress paid at 1/dt per metre, docs/worlds.md); the
-arena's cells are cleared at every reset, and beyond its edge (50 m out) nothing is paid.
+four walls. Each step pays the exploration bonus for every cell its torso enters for the first
+time in the episode (DERL's +1 per cell, on darlei's scale: 0.01 m of progress paid at 1/dt per
+metre, docs/worlds.md); the arena's cells are cleared at every reset.
 There is no direction to go: the paper's progress and heading terms are 0 (DERL's forward
 weight 0). No observation entries are added (DERL's: proprioception only).
 """
