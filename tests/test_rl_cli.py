@@ -89,3 +89,35 @@ def test_train_then_play_quadruped_and_genome(capsys, tmp_path):
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert json.loads(captured.out)["env_steps"] == 256
+
+
+def test_train_init_starts_from_a_checkpoints_policy(capsys, tmp_path):
+    import darlei
+
+    quad = Path(darlei.__file__).parent / "assets" / "quadruped.xml"
+    common = ["--preset", "smoke", "--steps", "512", "--num-envs", "32", "--json",
+              "--set", "ppo.horizon=16", "--set", "ppo.minibatch_size=512",
+              "--set", "train.fitness_window=256"]
+
+    def weights(run: str) -> torch.Tensor:
+        ck = torch.load(tmp_path / run / "checkpoint.pt", weights_only=True)
+        return ck["model"]["trunk.0.weight"]
+
+    assert main(["train", str(quad), "--out", str(tmp_path / "a"), *common]) == 0
+    capsys.readouterr()
+    ck = tmp_path / "a" / "checkpoint.pt"
+    assert main(["train", str(quad), "--out", str(tmp_path / "b"), "--init", str(ck),
+                 "--seed", "1", *common]) == 0
+    assert json.loads(capsys.readouterr().out)["inherited_from"] == str(ck)
+    assert main(["train", str(quad), "--out", str(tmp_path / "c"), "--seed", "1", *common]) == 0
+    capsys.readouterr()
+    # one update away from a's policy; a fresh start of the same seed is far from it
+    near, far = (weights("b") - weights("a")).norm(), (weights("c") - weights("a")).norm()
+    assert near < 0.1 * far, (near, far)
+    # a file that is no checkpoint: one line, exit 2
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"\x00" * 64)
+    code, err = _run(capsys, "train", str(quad), "--init", str(junk), *common)
+    assert code == 2 and "--init" in err and len(err.strip().splitlines()) == 1, err
+    code, err = _run(capsys, "train", str(quad), "--init", str(tmp_path / "none.pt"), *common)
+    assert code == 2 and "--init" in err and len(err.strip().splitlines()) == 1, err

@@ -23,6 +23,23 @@ DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cud
                             "(default: train.device of the config).")
 
 
+def _initial_policy(path: Path) -> bytes:
+    """The bytes of an --init checkpoint, checked to be one (CheckpointError, one line)."""
+    from darlei.errors import CheckpointError
+    from darlei.rl.inherit import read_parent
+
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise CheckpointError(f"--init {path}: {e.strerror or e}") from None
+    try:
+        read_parent(data)
+    except CheckpointError as e:
+        why = str(e).replace("the parent's checkpoint", "it")
+        raise CheckpointError(f"--init {path}: {why}") from None
+    return data
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("train")
     def train(
@@ -40,6 +57,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
         backend: str | None = BackendOption,
+        init: Annotated[Path | None, typer.Option(
+            "--init", help="Start from the policy of this checkpoint.pt (a warm start: weights "
+            "and normalizers mapped onto this creature by limb and joint names; not the "
+            "optimizer).")] = None,
     ) -> None:
         """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
         from darlei.morphology.model_file import load_model_file
@@ -51,7 +72,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                            task__backend=backend)
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
-        job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir))
+        parent = _initial_policy(init) if init is not None else b""
+        job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir),
+                       parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
         try:
             result = train(job, progress=True)
         except TrainingInterrupted as e:
