@@ -53,35 +53,31 @@ def _summary(run_dir: Path, eval_steps: int) -> dict[str, dict]:
     return out
 
 
-def _last_generation(run_dir: Path) -> list[str]:
-    """The finished agents of the run's last generation (`--agents last-generation`)."""
-    from darlei.evolution.choice import choose
+def _agents(run_dir: Path) -> list:
+    """The run's agent records."""
     from darlei.store.db import Store
 
     with Store.open(run_dir, readonly=True) as store:
-        return [r.id for r in choose(store.agents(), "last-generation")]
+        return store.agents()
+
+
+def _last_generation(run_dir: Path) -> list[str]:
+    """The finished agents of the run's last generation (`--agents last-generation`)."""
+    from darlei.evolution.choice import choose
+
+    return [r.id for r in choose(_agents(run_dir), "last-generation")]
+
+
+def _genomes(run_dir: Path, done_only: bool = False) -> dict[str, dict]:
+    """Each agent's genome (parsed JSON) by id (only the finished agents' with `done_only`)."""
+    return {r.id: json.loads(r.genome_json) for r in _agents(run_dir)
+            if r.status == "done" or not done_only}
 
 
 def _differing(runs: dict[str, Path]) -> list[str]:
     """The finished children whose genome differs between the two worlds' runs of a seed."""
-    from darlei.store.db import Store
-
-    genomes, done = {}, {}
-    for world, run_dir in runs.items():
-        with Store.open(run_dir, readonly=True) as store:
-            records = store.agents()
-        genomes[world] = {r.id: json.loads(r.genome_json) for r in records}
-        done[world] = {r.id for r in records if r.status == "done"}
-    a, b = WORLDS
-    return sorted(i for i in done[a] & done[b] if genomes[a][i] != genomes[b][i])
-
-
-def _genomes(run_dir: Path) -> dict[str, dict]:
-    """Each agent's genome (parsed JSON) by id."""
-    from darlei.store.db import Store
-
-    with Store.open(run_dir, readonly=True) as store:
-        return {r.id: json.loads(r.genome_json) for r in store.agents()}
+    a, b = (_genomes(runs[w], done_only=True) for w in WORLDS)
+    return sorted(i for i in a.keys() & b.keys() if a[i] != b[i])
 
 
 def _pairs(out: Path, seeds: list[int], results: dict[str, dict]) -> dict[str, object]:

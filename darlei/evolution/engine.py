@@ -262,13 +262,14 @@ class Engine:
         n = self.config.evolution.finalist_seeds
         return [derive_seed(self.config.seed, "finalist", agent_id, k) for k in range(1, n)]
 
-    def _finalist_state(self) -> tuple[dict[str, float], set[str]]:
-        """(each retrained agent's mean fitness over its run training and its finished extra
-        trainings, the agents whose extra trainings have all ended)."""
+    def _finalist_state(self, records: list[AgentRecord]) -> tuple[dict[str, float], set[str]]:
+        """(each retrained agent of `records` (the store's, as read for this child): its mean
+        fitness over its run training and its finished extra trainings; the agents whose extra
+        trainings have all ended)."""
         rows = {(r.agent_id, r.seed): r for r in retrains.read(self.store)}
         fitness: dict[str, float] = {}
         decided: set[str] = set()
-        for rec in self.store.agents("done"):
+        for rec in (r for r in records if r.status == "done"):
             mine = [rows.get((rec.id, s)) for s in self._finalist_seeds(rec.id)]
             if not any(mine):
                 continue
@@ -370,22 +371,22 @@ class Engine:
                     return None  # wait: a finished training may fill the window
                 raise RunError("no agent finished training successfully, so there is nothing "
                                "to select from (see `darlei status` for the failures)")
-            older = selection.older(records, ev.population, ev.tournaments_per_generation)
             if ev.finalist_seeds > 1:  # the aging tournament, decided on means when close
                 drawn = selection.draw(win, sel_rng, ev.participants)
-                parent, again = selection.finalist(drawn, *self._finalist_state(),
+                parent, again = selection.finalist(drawn, *self._finalist_state(records),
                                                    ev.finalist_margin)
                 if again:  # this child waits; the same index redraws the same tournament
                     self._train_again(parent)
                     return None
-            try:  # evolution.selection; every draw from sel_rng (docs/evolution.md)
-                if ev.finalist_seeds <= 1:
+            else:  # evolution.selection; every draw from sel_rng (docs/evolution.md)
+                older = selection.older(records, ev.population, ev.tournaments_per_generation)
+                try:
                     parent = strategies.choose_parent(strategies.Pool(tuple(win), tuple(older)),
                                                       sel_rng, ev)
-            except strategies.UnreadableGenome as e:  # a window genome the strategy compares
-                self.store.mark_failed(e.agent_id, str(e))
-                records = self.store.agents()
-                continue
+                except strategies.UnreadableGenome as e:  # a window genome the strategy compares
+                    self.store.mark_failed(e.agent_id, str(e))
+                    records = self.store.agents()
+                    continue
             try:
                 genome = Genome.from_json(parent.genome_json)
             except GenomeError as e:

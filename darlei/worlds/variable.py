@@ -3,9 +3,10 @@
 MuJoCo's batched simulators share one compiled model across all worlds, and compiling per
 episode (what DERL did: a new XML, terrain and model at every reset) would cost as much as the
 episode's physics. So `task.terrain_instances` corridors (`darlei.worlds.terrain`) are drawn
-once, from the terrain seed (the run's, `task.terrain_seed`), and laid along y in one hfield of one model: tile i is the corridor
-i, its spawn point at (0, y_i). An env that resets lands on a tile drawn uniformly from its own
-seeded stream by moving its spawn origin there; nothing is recompiled.
+once, from the terrain seed (the run's, `task.terrain_seed`), and laid along y in one hfield of
+one model: tile i is the corridor i, its spawn point at (0, y_i). An env that resets lands on a
+tile drawn uniformly from its own seeded stream by moving its spawn origin there; nothing is
+recompiled.
 
 Between two tiles there is one grid cell; the side-edge termination (`edge_margin`, 1 m as
 DERL) ends an episode before the torso reaches it, so a creature never walks on its neighbour's
