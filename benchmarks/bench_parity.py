@@ -11,6 +11,8 @@ steps/s and the mean learning rate are measured by one recorder around the task 
 Needs the parity extra: pip install -e ".[parity]". The full run (1M steps x 3 seeds x 2
 trainers x 2 creatures) takes about 20 minutes of both cores of a 2-core machine; smoke-run it
 small, e.g. python benchmarks/bench_parity.py --steps 60000 --seeds 0 --creatures quadruped.
+darlei's update runs its trunk in bfloat16 where the CPU has AMX (ppo.cpu_bfloat16 auto);
+--cpu-bfloat16 off compares float32 with float32.
 Writes benchmarks/results/bench_parity.json (or --out) after every run.
 """
 
@@ -40,6 +42,7 @@ from darlei.bench.rl_games_peer import (  # noqa: E402
 )
 from darlei.errors import DarleiError  # noqa: E402
 from darlei.io import finite, write_json  # noqa: E402
+from darlei.rl.device import cpu_bfloat16  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 QUADRUPED = ROOT / "darlei" / "assets" / "quadruped.xml"
@@ -48,14 +51,17 @@ MEASURES = ("fitness", "forward_speed", "mean_return", "env_steps_per_s", "sim_f
             "mean_lr", "wall_s")
 
 
-def parity_config(steps: int, envs: int, horizon: int, minibatch: int) -> cfg.RunConfig:
+def parity_config(steps: int, envs: int, horizon: int, minibatch: int,
+                  cpu_bfloat16: str = "auto") -> cfg.RunConfig:
     """The demo preset at the benchmark's size; the fitness window is 100k env steps (at most a
-    quarter of the budget, so a smoke run still measures the end of its training)."""
+    quarter of the budget, so a smoke run still measures the end of its training). rl_games has
+    no CPU mixed precision: `cpu_bfloat16` applies to darlei alone."""
     base = cfg.preset("demo")
     return dataclasses.replace(
         base,
         task=dataclasses.replace(base.task, num_envs=envs),
-        ppo=dataclasses.replace(base.ppo, horizon=horizon, minibatch_size=minibatch),
+        ppo=dataclasses.replace(base.ppo, horizon=horizon, minibatch_size=minibatch,
+                                cpu_bfloat16=cpu_bfloat16),
         train=dataclasses.replace(base.train, total_steps=steps,
                                   fitness_window=min(100_000, max(envs, steps // 4))))
 
@@ -143,6 +149,8 @@ def main() -> int:
     ap.add_argument("--envs", type=int, default=256)
     ap.add_argument("--horizon", type=int, default=32)
     ap.add_argument("--minibatch", type=int, default=8192)
+    ap.add_argument("--cpu-bfloat16", choices=("auto", "on", "off"), default="auto",
+                    help="darlei's ppo.cpu_bfloat16 (rl_games trains in float32 on the CPU)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" /
                     "bench_parity.json")
     args = ap.parse_args()
@@ -153,7 +161,8 @@ def main() -> int:
         if bad or not seeds:
             raise DarleiError(f"--trainers must be a subset of {','.join(TRAINERS)} and --seeds "
                               f"not empty (got {args.trainers!r}, {args.seeds!r})")
-        config = parity_config(args.steps, args.envs, args.horizon, args.minibatch)
+        config = parity_config(args.steps, args.envs, args.horizon, args.minibatch,
+                               args.cpu_bfloat16)
         creatures = {name: creature_xml(name, config) for name in args.creatures.split(",")}
         version = require_rl_games() if "rl_games" in trainers else None
     except (DarleiError, ValueError) as e:
@@ -176,6 +185,7 @@ def main() -> int:
                 report = finite({
                     "benchmark": "parity", "env_steps": args.steps, "num_envs": args.envs,
                     "horizon": args.horizon, "minibatch": args.minibatch, "seeds": seeds,
+                    "darlei_cpu_bfloat16": cpu_bfloat16(args.cpu_bfloat16, torch.device("cpu")),
                     "creatures": list(creatures), "fitness_window": config.train.fitness_window,
                     "runs": runs, "summary": aggregate(runs),
                     "wall_s": time.perf_counter() - t0,

@@ -64,6 +64,19 @@ def test_override_converts_types():
     assert cfg.override(config, ["evolution.gpus="]).evolution.gpus == ()
 
 
+def test_on_and_off_choices_survive_yaml_booleans(tmp_path):
+    """YAML reads on/off as booleans: choice fields spelled on/off take them from --set and
+    from a file, and a dumped config reads back the same."""
+    config = cfg.override(cfg.preset("demo"), ["task.filter_parent=off", "ppo.cpu_bfloat16=on"])
+    assert config.task.filter_parent == "off" and config.ppo.cpu_bfloat16 == "on"
+    path = tmp_path / "c.yaml"
+    path.write_text("task:\n  filter_parent: on\nppo:\n  cpu_bfloat16: off\n")
+    loaded = cfg.merge(cfg.preset("demo"), cfg.load_yaml_dict(path))
+    assert loaded.task.filter_parent == "on" and loaded.ppo.cpu_bfloat16 == "off"
+    cfg.dump_yaml(loaded, tmp_path / "d.yaml")
+    assert cfg.load_yaml(tmp_path / "d.yaml") == loaded
+
+
 @pytest.mark.parametrize("bad, message", [
     ("ppo.horizn=3", "did you mean 'horizon'"),
     ("ppo.horizon=abc", "expected an integer"),

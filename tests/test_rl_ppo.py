@@ -7,6 +7,8 @@ import torch
 
 from darlei import config as cfg
 from darlei.config import PPOConfig
+from darlei.errors import ConfigError
+from darlei.rl.device import cpu_bfloat16, native_bfloat16
 from darlei.rl.networks import VALUE_CLIP, ActorCritic, neg_log_prob
 from darlei.rl.ppo import (
     PPO,
@@ -145,10 +147,50 @@ def _freeze(ppo: PPO) -> None:
 
 
 def test_kl_is_zero_in_every_mini_epoch_when_the_policy_does_not_change():
-    runner = _collected(**{"ppo.lr_schedule": "fixed"})
+    runner = _collected(**{"ppo.lr_schedule": "fixed", "ppo.cpu_bfloat16": "off"})
+    assert runner.ppo.precision == "float32"
     _freeze(runner.ppo)
     stats = runner.ppo.update(runner.buf)
     assert stats.epoch_kl == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_bfloat16_trunk_leaves_only_rounding_in_the_first_kl_and_none_after():
+    """With the trunk in bfloat16 the first visit compares the float32 rollout's means with the
+    bfloat16 trunk's: a KL of rounding only, far below the adaptive rule's threshold; the next
+    visits repeat the same bfloat16 products, so their KL is exactly 0."""
+    runner = _collected(**{"ppo.lr_schedule": "fixed", "ppo.cpu_bfloat16": "on"})
+    assert runner.ppo.precision == "bfloat16"
+    _freeze(runner.ppo)
+    stats = runner.ppo.update(runner.buf)
+    assert 0.0 < stats.epoch_kl[0] < 1e-4 * runner.cfg.kl_threshold
+    assert stats.epoch_kl[1:] == (0.0, 0.0, 0.0)
+
+
+def test_bfloat16_update_follows_the_float32_update_closely():
+    """The same update from the same state in both precisions: the losses agree to bfloat16's
+    resolution and the parameters move alike, but not bit for bit (the bfloat16 path ran)."""
+    moved = {}
+    for mode in ("off", "on"):
+        runner = _collected(**{"ppo.cpu_bfloat16": mode})
+        before = [p.detach().clone() for p in runner.net.parameters()]
+        stats = runner.ppo.update(runner.buf)
+        step = torch.cat([(p.detach() - q).flatten()
+                          for p, q in zip(runner.net.parameters(), before, strict=True)])
+        moved[mode] = (stats, step)
+    (s32, d32), (s16, d16) = moved["off"], moved["on"]
+    assert s16.actor_loss == pytest.approx(s32.actor_loss, rel=0.05, abs=1e-3)
+    assert s16.critic_loss == pytest.approx(s32.critic_loss, rel=0.05)
+    assert torch.nn.functional.cosine_similarity(d16, d32, dim=0) > 0.95
+    assert not torch.equal(d16, d32)
+
+
+def test_cpu_bfloat16_resolves_per_device():
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    assert cpu_bfloat16("on", cpu) and not cpu_bfloat16("off", cpu)
+    assert cpu_bfloat16("auto", cpu) == native_bfloat16()
+    assert not any(cpu_bfloat16(m, cuda) for m in ("auto", "on", "off"))
+    with pytest.raises(ConfigError, match="ppo.cpu_bfloat16 must be one of auto, on, off"):
+        PPOConfig(cpu_bfloat16="yes")
 
 
 def test_kl_measures_one_visit_of_change_not_the_distance_to_the_rollout():

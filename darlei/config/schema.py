@@ -31,6 +31,8 @@ ACTIVATIONS = ("elu", "relu", "tanh")
 """Hidden activations of `ppo.activation`."""
 LR_SCHEDULES = ("adaptive", "fixed")
 """Learning-rate schedules of `ppo.lr_schedule`."""
+CPU_BFLOAT16_MODES = ("auto", "on", "off")
+"""Values of `ppo.cpu_bfloat16`: auto is on where the CPU has bfloat16 matrix units (AMX)."""
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
 SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty")
 """Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py)."""
@@ -299,7 +301,12 @@ class PPOConfig:
     truncate_grads: bool = False
     """Clip gradients to grad_norm (off in the Ant defaults)."""
     mixed_precision: bool = True
-    """Use autocast where the device supports it (CUDA); ignored on the CPU."""
+    """Autocast to float16 (with a gradient scaler) in the update on CUDA; ignored on the CPU
+    (see cpu_bfloat16)."""
+    cpu_bfloat16: str = "auto"
+    """The update's trunk in bfloat16 on the CPU (the heads, losses and optimizer stay float32):
+    'auto' is on where the CPU multiplies bfloat16 in hardware (AMX tiles), where it halves the
+    trunk's cost; 'on' forces it (slow where emulated), 'off' keeps float32 (docs/training.md)."""
     value_bootstrap: bool = True
     """Bootstrap the value of time-limit truncations."""
     normalize_advantage: bool = True
@@ -311,6 +318,7 @@ class PPOConfig:
         c.each_at_least(1, "hidden_sizes")
         c.one_of("activation", ACTIVATIONS)
         c.one_of("lr_schedule", LR_SCHEDULES)
+        c.one_of("cpu_bfloat16", CPU_BFLOAT16_MODES)
         c.positive("obs_clip", "reward_scale", "clip_ratio", "bounds_soft", "learning_rate",
                    "kl_threshold", "lr_min", "grad_norm")
         c.within(0, 1, "gamma", "gae_lambda")

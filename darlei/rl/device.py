@@ -1,4 +1,5 @@
-"""Which torch device a training uses: 'auto' is CUDA when there is one."""
+"""Which torch device a training uses ('auto' is CUDA when there is one), and in what precision
+the update runs there."""
 
 from __future__ import annotations
 
@@ -19,3 +20,22 @@ def resolve_device(device: str | None) -> torch.device:
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device {name!r} requested but CUDA is not available here")
     return dev
+
+
+def native_bfloat16() -> bool:
+    """Whether this CPU multiplies bfloat16 matrices in hardware (AMX tiles): there autocast to
+    bfloat16 halves the cost of the trunk's matrix products; elsewhere they would be emulated.
+    Asked through torch's own CPU probe (private, hence the guard)."""
+    probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
+    try:
+        return bool(probe()) if probe is not None else False
+    except RuntimeError:
+        return False
+
+
+def cpu_bfloat16(mode: str, device: torch.device) -> bool:
+    """Whether the update's trunk runs in bfloat16: `ppo.cpu_bfloat16` resolved for `device`
+    (never on CUDA, which has its own mixed precision)."""
+    if device.type != "cpu" or mode == "off":
+        return False
+    return mode == "on" or native_bfloat16()

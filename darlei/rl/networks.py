@@ -57,7 +57,10 @@ class ActorCritic(nn.Module):
 
     def forward(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(mu, log_std, value) of already normalized observations; value is normalized too."""
-        h = self.trunk(obs_n)
+        return self.heads(self.trunk(obs_n))
+
+    def heads(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(mu, log_std, value) of the trunk's output `h`."""
         return self.mu(h), self.log_std, self.value(h).squeeze(-1)
 
     def denorm_value(self, v: torch.Tensor) -> torch.Tensor:

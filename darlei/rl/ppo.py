@@ -10,6 +10,10 @@ together) and cut into contiguous minibatches, visited in the same order every m
 minibatch's new mean and sigma are written back as the reference of its next visit, so the KL
 measures one step of change and does not pile up over the mini-epochs (it did here when every
 minibatch was compared with the rollout's policy: the learning rate was cut again and again).
+
+Not in rl_games: on a CPU with bfloat16 matrix units (`ppo.cpu_bfloat16`, auto) the trunk's
+forward and backward passes run under bfloat16 autocast, the heads, losses, KL and Adam in
+float32; that makes the update about a third cheaper and learns alike (docs/training.md).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from dataclasses import dataclass
 import torch
 
 from darlei.config import PPOConfig
+from darlei.rl.device import cpu_bfloat16
 from darlei.rl.networks import ActorCritic, neg_log_prob
 from darlei.rl.storage import RolloutBuffer
 
@@ -104,13 +109,29 @@ class PPO:
         self.lr = cfg.learning_rate
         self.opt = torch.optim.Adam(net.parameters(), lr=self.lr, eps=1e-8)
         self.amp = cfg.mixed_precision and device.type == "cuda"
+        self.bf16 = cpu_bfloat16(cfg.cpu_bfloat16, device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
         self._log_std_old = net.log_std.detach().clone()
+
+    @property
+    def precision(self) -> str:
+        """What the trunk computes in during the update (TrainResult.precision)."""
+        return "float16" if self.amp else "bfloat16" if self.bf16 else "float32"
 
     def _autocast(self) -> contextlib.AbstractContextManager:
         if self.amp:
             return torch.autocast("cuda", dtype=torch.float16)
         return contextlib.nullcontext()
+
+    def _forward(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The network on normalized observations; with cpu_bfloat16 the trunk runs under
+        bfloat16 autocast and the heads get its output back in float32, so that the means and
+        values the losses and the KL compare keep float32 resolution."""
+        if not self.bf16:
+            return self.net(obs_n)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            h = self.net.trunk(obs_n)
+        return self.net.heads(h.float())
 
     def update(self, buf: RolloutBuffer) -> UpdateStats:
         """Mini-epochs of minibatch steps over the rollout in `buf` (GAE already computed)."""
@@ -144,7 +165,7 @@ class PPO:
             for j, start in enumerate(starts):
                 sl = slice(start, start + mb)
                 with self._autocast():
-                    mu, log_std, v = net(obs_n[sl])
+                    mu, log_std, v = self._forward(obs_n[sl])
                     nlp = neg_log_prob(actions[sl], mu, log_std)
                     a_loss = actor_loss(neglogp_old[sl], nlp, adv[sl], cfg.clip_ratio)
                     c_loss = critic_loss(values_n[sl], v, returns_n[sl], clip_v)

@@ -56,6 +56,9 @@ class TrainResult:
     """Mean episode length (control steps) of that evaluation."""
     eval_speed: float = math.nan
     """Mean speed towards the target (m/s) over the evaluation's steps."""
+    precision: str = "float32"
+    """What the update's trunk computed in: float32, bfloat16 (ppo.cpu_bfloat16 on the CPU) or
+    float16 (ppo.mixed_precision on CUDA); what 'auto' resolved to on the training's machine."""
     behaviour: str | None = None
     """The behaviour descriptor as JSON text (darlei/rl/behaviour.py): foot contact frequencies
     over the fitness window, then the torso displacement per episode; None if not measured."""

@@ -74,7 +74,7 @@ def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
         eval_return=measures["eval_return"],
         eval_episode_length=ev.get("mean_episode_length", math.nan),
         eval_speed=measures["eval_speed"],
-        behaviour=descriptor_json(runner.behaviour.descriptor()))
+        precision=runner.ppo.precision, behaviour=descriptor_json(runner.behaviour.descriptor()))
 
 
 def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None, *,
