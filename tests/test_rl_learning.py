@@ -28,7 +28,9 @@ def test_quadruped_walks_towards_target_after_500k_steps():
     learns late). THRESHOLD = 0.6 m/s is 0.2 m/s below seed 0's training speed and 0.6 below
     its evaluation, and 12x the fastest untrained measurement: the test fails when learning
     breaks and holds the fixed seed 0 with margin (raised from 0.4 m/s, which the previous
-    PPO's 0.63-0.78 m/s had set).
+    PPO's 0.63-0.78 m/s had set). Those figures are float32; with the update's trunk in
+    bfloat16 (ppo.cpu_bfloat16, on by default on AMX CPUs) seed 0 reaches 0.95 / 1.48 m/s, and
+    seeds 1 and 2 (task seeded like the runner) 0.69 / 0.89 and 0.49 / 0.61.
     """
     from darlei.tasks.locomotion import LocomotionTask
 

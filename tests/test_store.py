@@ -65,12 +65,13 @@ def test_lifecycle_round_trip(store: Store, tmp_path: Path) -> None:
     store.mark_running("g0", "cpu:1")
     store.mark_pending("g0")  # lost with its worker
     store.mark_running("g0", "cpu:1")
-    assert store.mark_done("g0", train_result(fitness=2.0), 220.0) == 1
+    assert store.mark_done("g0", train_result(fitness=2.0, precision="bfloat16"), 220.0) == 1
     store.mark_running("g2", "cpu:0")
     store.mark_failed("g2", "SimulationError: blew up\nwith a second line")
     done = store.agent("g1")
     assert (done.status, done.order, done.fitness, done.train_wall_s) == ("done", 0, 1.5, 2.5)
     assert (done.env_steps, done.unstable_resets, done.sim_fraction) == (1000, 1, 0.5)
+    assert (done.precision, store.agent("g0").precision) == ("float32", "bfloat16")
     assert store.agent("g0").attempts == 2 and store.agent("g0").order == 1
     failed = store.agent("g2")
     assert failed.failure == "SimulationError: blew up with a second line"

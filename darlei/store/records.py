@@ -84,6 +84,9 @@ class AgentRecord:
     """Mean episode length of that evaluation."""
     eval_speed: float | None = None
     """Mean speed towards the target (m/s) in that evaluation."""
+    precision: str | None = None
+    """What the PPO update's trunk computed in (TrainResult.precision: float32, bfloat16 or
+    float16); None in runs stored before it was recorded (float32 then)."""
     behaviour: str | None = None
     """Behaviour descriptor, JSON text of 11 numbers (darlei/rl/behaviour.py): the foot contact
     frequencies, most used first, padded to 10, then the torso displacement per episode (m)."""
@@ -97,7 +100,7 @@ RESULT_FIELDS = {
     "unstable_resets": "unstable_resets", "mean_reward": "mean_reward",
     "inherited_from": "inherited_from",
     "eval_return": "eval_return", "eval_episode_length": "eval_episode_length",
-    "eval_speed": "eval_speed", "behaviour": "behaviour",
+    "eval_speed": "eval_speed", "precision": "precision", "behaviour": "behaviour",
 }
 """TrainResult field -> AgentRecord field: what a finished training adds to its agent."""
 
