@@ -32,11 +32,7 @@ def _initial_policy(path: Path) -> bytes:
         data = path.read_bytes()
     except OSError as e:
         raise CheckpointError(f"--init {path}: {e.strerror or e}") from None
-    try:
-        read_parent(data)
-    except CheckpointError as e:
-        why = str(e).replace("the parent's checkpoint", "it")
-        raise CheckpointError(f"--init {path}: {why}") from None
+    read_parent(data, what=f"--init {path}")
     return data
 
 

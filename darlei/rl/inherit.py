@@ -135,9 +135,9 @@ class ParentPolicy:
     layout: Layout
 
 
-def read_parent(data: bytes) -> ParentPolicy:
-    """The policy in a checkpoint's bytes (`darlei.rl.checkpoint` format); CheckpointError if
-    they are not one."""
+def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPolicy:
+    """The policy in a checkpoint's bytes (`darlei.rl.checkpoint` format); CheckpointError,
+    naming the bytes as `what`, if they are not one."""
     from darlei import config as cfg
     from darlei.rl.checkpoint import FORMAT
 
@@ -145,18 +145,16 @@ def read_parent(data: bytes) -> ParentPolicy:
         ck = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError, ValueError, OSError,
             zipfile.BadZipFile) as e:
-        raise CheckpointError(f"the parent's checkpoint is unreadable ({one_line(e)[:120]})") \
-            from None
+        raise CheckpointError(f"{what} is unreadable ({one_line(e)[:120]})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT or not isinstance(ck.get("model"),
                                                                                  dict):
-        raise CheckpointError("the parent's checkpoint is not a darlei checkpoint")
+        raise CheckpointError(f"{what} is not a darlei checkpoint")
     try:
         task = cfg.from_dict(ck["config"]).task
         return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), task.full_foot_wrench,
                                                       world_obs_size(task)))
     except (KeyError, TypeError, ConfigError, ModelError) as e:
-        raise CheckpointError(f"the parent's checkpoint is unusable ({one_line(e)[:120]})") \
-            from None
+        raise CheckpointError(f"{what} is unusable ({one_line(e)[:120]})") from None
 
 
 def warm_start(data: bytes, child_xml: str, full_foot_wrench: bool,
