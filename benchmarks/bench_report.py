@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from darlei import config as cfg
+from darlei.contracts.result import TrainResult
 from darlei.io import write_json
 from darlei.morphology.mjcf import to_xml
 from darlei.morphology.sample import initial_pool
-from darlei.rl.result import TrainResult
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 

@@ -131,7 +131,7 @@ def throughput(xml: str, worlds: int, device: str, seconds: float) -> dict[str, 
 
 
 def train_paper(xml: str, device: str, steps: int | None, dry_run: bool) -> dict:
-    from darlei.rl.job import TrainJob
+    from darlei.contracts.job import make_job
     from darlei.rl.train import train
 
     cfg = preset("smoke" if dry_run else "paper")
@@ -139,7 +139,7 @@ def train_paper(xml: str, device: str, steps: int | None, dry_run: bool) -> dict
     if steps is not None:
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, total_steps=steps))
     with tempfile.TemporaryDirectory() as out:
-        result = train(TrainJob(config=cfg, seed=0, xml=xml, device=device, out_dir=out),
+        result = train(make_job(cfg, 0, xml, device=device, out_dir=out),
                        progress=True)
     summary = result.summary()
     summary["minutes"] = result.wall_s / 60.0

@@ -32,6 +32,10 @@ class PointMassTask:
         self.vel = torch.zeros(num_envs, 2)
         self.steps = torch.zeros(num_envs, dtype=torch.int64)
 
+    def foot_force_columns(self) -> None:
+        """No feet (darlei/tasks/base.py)."""
+        return None
+
     def _reset_ids(self, ids: torch.Tensor) -> None:
         k = int(ids.numel())
         self.pos[ids] = (torch.rand(k, 2, generator=self._gen) - 0.5) * 0.4

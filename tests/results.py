@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from darlei.rl.result import TrainResult
+from darlei.contracts.result import TrainResult
 
 
 def train_result(**fields: object) -> TrainResult:

@@ -22,13 +22,13 @@ from darlei.analysis import evaluation as ev
 from darlei.analysis.report import build_report
 from darlei.analysis.rundata import read_run
 from darlei.cli import main
+from darlei.contracts.job import TrainJob
+from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError
 from darlei.evolution import evaluate as evaluate_mod
 from darlei.evolution.choice import choose
 from darlei.evolution.evaluate import parse_steps, parse_tasks, plan, seeds_for
 from darlei.evolution.executors import LocalExecutor
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
 from darlei.store.artifacts import EngineLock, RunLayout

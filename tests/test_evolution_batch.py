@@ -14,12 +14,12 @@ from typing import Any
 import pytest
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob
+from darlei.contracts.result import TrainResult
 from darlei.evolution import evaluate as evaluate_mod
 from darlei.evolution import noise
 from darlei.evolution.batch import worker_config
 from darlei.evolution.executors import LocalExecutor
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from darlei.store import evaluations, retrains
 from darlei.store.db import Store
 from tests.results import train_result

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pickle
 
+from darlei.contracts.job import make_job
 from darlei.evolution.ray_nodes import (
     Demand,
     NodeView,
@@ -15,7 +16,6 @@ from darlei.evolution.ray_nodes import (
 )
 from darlei.evolution.ray_probe import mismatch, versions
 from darlei.evolution.ray_remote import to_wire
-from darlei.rl.job import TrainJob
 from tests.test_evolution_engine import tiny
 
 
@@ -91,7 +91,7 @@ def test_versions_and_the_mismatch_line() -> None:
 
 def test_a_job_goes_out_without_the_head_folder(tmp_path) -> None:
     run_dir = tmp_path / "the-run-dir"
-    job = TrainJob(config=tiny(), seed=3, xml="<mujoco/>", name="g1",
+    job = make_job(tiny(), 3, "<mujoco/>", name="g1",
                    out_dir=str(run_dir / "agents" / "g1"))
     wire = to_wire("darlei.evolution.worker:train_job", job, None, "t")
     assert wire.collect and wire.work.out_dir is None

@@ -9,8 +9,8 @@ import torch
 
 from darlei import config as cfg
 from darlei.config import TaskConfig
-from darlei.rl.behaviour import CONTACT_FORCE_N, BehaviourMeter, foot_force_columns
-from darlei.rl.descriptor import DESCRIPTOR_SIZE, descriptor_json, parse_descriptor
+from darlei.contracts.behaviour import DESCRIPTOR_SIZE, descriptor_json, parse_descriptor
+from darlei.rl.behaviour import CONTACT_FORCE_N, BehaviourMeter
 from darlei.rl.runner import Runner
 from darlei.rl.train import make_result
 from darlei.tasks.body import quadruped_xml
@@ -28,7 +28,7 @@ def test_quadruped_descriptor_from_a_short_training() -> None:
     c = small(total=512, window=256)
     task = LocomotionTask(quadruped_xml(), TaskConfig(num_envs=16, episode_length=20), seed=0)
     try:
-        cols, scale = foot_force_columns(task)
+        cols, scale = task.foot_force_columns()
         assert cols == slice(12 + 2 * task.act_dim, 12 + 2 * task.act_dim + task.num_feet)
         assert scale == task.cfg.contact_force_scale
         runner = Runner(task, c.ppo, c.train, seed=0)
@@ -51,11 +51,10 @@ def test_contact_frequency_and_displacement_by_hand() -> None:
     """Two envs, two feet: foot forces chosen step by step; displacement = progress x dt."""
 
     class TwoFeet:
-        num_envs, act_dim, num_feet, dt = 2, 1, 2, 0.5
+        num_envs, act_dim, dt = 2, 1, 0.5
 
-        class cfg:  # noqa: N801 - the task's config, as LocomotionTask holds it
-            full_foot_wrench = False
-            contact_force_scale = 0.1
+        def foot_force_columns(self) -> tuple[slice, float]:
+            return slice(12 + 2, 12 + 2 + 2), 0.1
 
     task = TwoFeet()
     meter = BehaviourMeter(task, window_steps=2, device=torch.device("cpu"))

@@ -25,7 +25,12 @@ class ScriptedTask:
         self.num_envs = num_envs
         self.device = torch.device("cpu")
         self.unstable_resets = 0
+        self.dt = 1.0
         self.t = torch.zeros(num_envs, dtype=torch.int64)
+
+    def foot_force_columns(self) -> None:
+        """No feet (darlei/tasks/base.py)."""
+        return None
 
     def _obs(self) -> torch.Tensor:
         return torch.stack([self.t.float() / EPISODE, torch.ones(self.num_envs),

@@ -14,15 +14,15 @@ import pytest
 import torch
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob, make_job
 from darlei.errors import CheckpointError, ConfigError, GenomeError
 from darlei.morphology.genome import Genome
-from darlei.morphology.mjcf import to_xml
+from darlei.morphology.mjcf import genome_xml, to_xml
 from darlei.morphology.mutate import delete_limb, grow_limb
 from darlei.morphology.sample import initial_pool
 from darlei.morphology.validate import validate
 from darlei.rl.checkpoint import save_checkpoint
 from darlei.rl.inherit import inherit_state, layout, warm_start
-from darlei.rl.job import TrainJob
 from darlei.rl.networks import ActorCritic
 from darlei.store.db import Store
 
@@ -233,18 +233,18 @@ def test_other_networks_are_refused() -> None:
 def test_job_carries_the_parent_as_data(tmp_path: Path) -> None:
     c = cfg.override(CONFIG, ["train.total_steps=4096", "train.inherited_steps=1024"])
     g = GENOMES[0]
-    job = TrainJob(config=c, seed=1, genome_json=g.to_json(), parent_checkpoint=b"\x00\xffPK",
-                   parent_id="g0001")
+    xml = genome_xml(g.to_json(), c.morphology)
+    job = make_job(c, 1, xml, parent_checkpoint=b"\x00\xffPK", parent_id="g0001")
     assert TrainJob.from_dict(json.loads(json.dumps(job.to_dict()))) == job
     assert pickle.loads(pickle.dumps(job)) == job
     assert job.inherits and job.total_steps() == 1024
-    fresh = TrainJob(config=c, seed=1, genome_json=g.to_json())
+    fresh = make_job(c, 1, xml)
     assert not fresh.inherits and fresh.total_steps() == 4096
-    same = TrainJob(config=cfg.override(c, ["train.inherited_steps=0"]), seed=1,
-                    genome_json=g.to_json(), parent_checkpoint=b"x", parent_id="g")
+    same = make_job(cfg.override(c, ["train.inherited_steps=0"]), 1, xml,
+                    parent_checkpoint=b"x", parent_id="g")
     assert same.total_steps() == 4096
     with pytest.raises(ConfigError, match="parent checkpoint"):
-        TrainJob(config=c, seed=1, genome_json=g.to_json(), parent_id="g0001")
+        make_job(c, 1, xml, parent_id="g0001")
     with pytest.raises(ConfigError, match="inherit"):
         cfg.override(CONFIG, ["evolution.inherit=grandparent"])
     assert CONFIG.evolution.inherit == "none"

@@ -1,5 +1,5 @@
 """The typed front door: TrainJob and TrainResult survive to_dict/from_dict and pickling, and a
-job from a genome trains the same creature as a job from its MJCF."""
+job has one seed, the run's terrain seed resolved into its task."""
 
 from __future__ import annotations
 
@@ -10,32 +10,34 @@ import pickle
 import pytest
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob, make_job
+from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError
-from darlei.morphology.mjcf import to_xml
+from darlei.morphology.mjcf import genome_xml, to_xml
 from darlei.morphology.sample import initial_pool
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from tests.results import train_result
 
 
 def test_job_round_trips_as_plain_data_and_pickle() -> None:
-    c = cfg.override(cfg.preset("smoke"), ["task.num_envs=16"])
+    c = cfg.override(cfg.preset("smoke"), ["task.num_envs=16", "seed=5"])
     genome = initial_pool(c.morphology, 1, seed=3)[0]
-    job = TrainJob(config=c, seed=7, genome_json=genome.to_json(), name=genome.id,
-                   device="cpu", out_dir="/tmp/x")
+    xml = genome_xml(genome.to_json(), c.morphology)
+    assert xml == to_xml(genome, c.morphology)
+    job = make_job(c, 7, xml, name=genome.id, device="cpu", out_dir="/tmp/x")
     data = json.loads(json.dumps(job.to_dict()))
     assert TrainJob.from_dict(data) == job
     assert pickle.loads(pickle.dumps(job)) == job
-    assert job.model_xml() == to_xml(genome, c.morphology)
-    assert TrainJob(config=c, seed=1, xml="<mujoco/>").model_xml() == "<mujoco/>"
+    assert job.seed == job.config.seed == 7 and job.config.task.terrain_seed == 5
+    explicit = cfg.override(c, ["task.terrain_seed=2"])
+    assert make_job(explicit, 7, xml).config.task.terrain_seed == 2
 
 
-def test_job_needs_exactly_one_model() -> None:
+def test_job_needs_a_model_and_an_explicit_terrain_seed() -> None:
     c = cfg.preset("smoke")
-    with pytest.raises(ConfigError, match="exactly one"):
-        TrainJob(config=c, seed=0)
-    with pytest.raises(ConfigError, match="exactly one"):
-        TrainJob(config=c, seed=0, xml="<mujoco/>", genome_json="{}")
+    with pytest.raises(ConfigError, match="MJCF"):
+        make_job(c, 0, "")
+    with pytest.raises(ConfigError, match="terrain_seed"):
+        TrainJob(config=c, xml="<mujoco/>")
 
 
 def test_result_round_trips_nan_as_none() -> None:

@@ -84,13 +84,13 @@ def test_short_training_runs_end_to_end(name):
     import numpy as np
 
     from darlei import config as cfg
-    from darlei.rl.job import TrainJob
+    from darlei.contracts.job import make_job
     from darlei.rl.train import train
 
     config = cfg.override(cfg.preset("smoke"), [
         f"task.world={name}", "task.num_envs=32", "task.episode_length=200",
         "task.terrain_instances=4", "train.total_steps=8192", "train.fitness_window=2048",
         "train.device=cpu"])
-    result = train(TrainJob(config=config, seed=0, xml=XML))
+    result = train(make_job(config, 0, XML))
     assert result.env_steps >= 8192
     assert np.isfinite(result.fitness) and result.unstable_resets == 0

@@ -175,12 +175,12 @@ def test_same_seed_same_episodes_on_variable_terrain():
 
 @pytest.mark.slow
 def test_short_training_on_variable_terrain_runs_end_to_end():
-    from darlei.rl.job import TrainJob
+    from darlei.contracts.job import make_job
     from darlei.rl.train import train
 
     config = cfg.override(cfg.preset("smoke"), [
         "task.world=variable", "task.num_envs=32", "task.episode_length=200",
         "train.total_steps=8192", "train.fitness_window=2048", "train.device=cpu"])
-    result = train(TrainJob(config=config, seed=0, xml=XML))
+    result = train(make_job(config, 0, XML))
     assert result.env_steps >= 8192
     assert np.isfinite(result.fitness) and result.unstable_resets == 0

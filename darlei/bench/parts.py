@@ -29,10 +29,11 @@ class PartsMeter:
     """
 
     def __init__(self, xml: str, config: cfg.RunConfig, seed: int) -> None:
+        from darlei.contracts.job import make_job
         from darlei.rl.runner import Runner
-        from darlei.tasks.locomotion import LocomotionTask
+        from darlei.tasks.build import build_task
 
-        self.task = LocomotionTask(xml, config.task, seed)
+        self.task = build_task(make_job(config, seed, xml))
         try:
             self.runner = Runner(self.task, config.ppo, config.train, seed)
             self.runner._obs = self.task.reset()

@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob, make_job
+from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, DarleiError
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed
 
 ENV_SWEEPS: dict[str, tuple[tuple[int, int], ...]] = {
@@ -113,8 +113,7 @@ def run_sweep(kind: str, settings: Sequence[Setting], creatures: Sequence[tuple[
                 "env_radius": config.task.env_radius, "collisions": config.task.collisions,
                 "total_steps": config.train.total_steps}
             try:
-                job = TrainJob(config=config, seed=seed, xml=xml, name=name,
-                               out_dir=str(out / s.name / name))
+                job = make_job(config, seed, xml, name=name, out_dir=str(out / s.name / name))
                 summary = trainer(job).summary()
                 row.update({key: summary[key] for key in (
                     "fitness", "mean_return", "mean_episode_length", "forward_speed",

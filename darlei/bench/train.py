@@ -73,12 +73,14 @@ def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool
     The training runs in chunks of whole updates (the same updates as one run: `Runner.train`
     continues where it stopped) and its wall time excludes the parts' rollouts in between.
     """
+    from darlei.contracts.job import make_job
     from darlei.rl.callbacks import ProgressBar
     from darlei.rl.train import make_result
-    from darlei.tasks.locomotion import LocomotionTask
+    from darlei.tasks.build import build_task
 
+    job = make_job(config, seed, xml)
     with torch_threads(config.train.torch_threads):
-        task = LocomotionTask(xml, config.task, seed)
+        task = build_task(job)
         meter = None
         try:
             meter = PartsMeter(xml, config, seed)
@@ -94,7 +96,7 @@ def run_ours(xml: str, config: cfg.RunConfig, seed: int, progress: bool
             task.close()
             if meter is not None:
                 meter.close()
-        ev_task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=64), seed + 1)
+        ev_task = build_task(job, num_envs=64, seed=seed + 1)
         try:
             ev = evaluate(runner.net, ev_task, max_steps=config.task.episode_length)
         finally:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -59,8 +58,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "optimizer).")] = None,
     ) -> None:
         """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
+        from darlei.contracts.job import make_job
         from darlei.morphology.model_file import load_model_file
-        from darlei.rl.job import TrainJob
         from darlei.rl.train import TrainingInterrupted, train
 
         run = build_config(preset, config, set_, train__total_steps=steps,
@@ -69,7 +68,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
         parent = _initial_policy(init) if init is not None else b""
-        job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir),
+        job = make_job(run, run.seed, xml, name=name, out_dir=str(out_dir),
                        parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
         try:
             result = train(job, progress=True)
@@ -103,10 +102,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
         dev = resolve_device(device)
         net, run, raw = load_policy(checkpoint, device=dev)
-        from darlei.tasks.locomotion import LocomotionTask  # after the checks: imports MuJoCo
+        from darlei.contracts.job import make_job
+        from darlei.tasks.build import build_task  # after the checks: imports MuJoCo
 
-        task_cfg = replace(run.training_task(), num_envs=episodes)
-        task = LocomotionTask(raw["xml"], task_cfg, int(raw["seed"]), device=dev)
+        job = make_job(run, int(raw["seed"]), raw["xml"])
+        task_cfg = job.config.task
+        task = build_task(job, num_envs=episodes, device=dev)
         try:
             if (task.obs_dim, task.act_dim) != (net.obs_dim, net.act_dim):
                 raise CheckpointError(

@@ -14,8 +14,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob
 from darlei.evolution.executors import Executor, Job, Outcome
-from darlei.rl.job import TrainJob
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.contracts.job import TrainJob, make_job
+from darlei.contracts.result import TrainResult
 from darlei.errors import GenomeError, RunError
 from darlei.evolution import selection, strategies
 from darlei.evolution.batch import worker_config
@@ -41,8 +43,6 @@ from darlei.evolution.executors import Executor, Handle, Job, LocalExecutor, Out
 from darlei.evolution.worker import JobProgress
 from darlei.formatting import duration
 from darlei.io import write_atomic
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from darlei.seeding import derive_seed, rng
 from darlei.store import retrains
 from darlei.store.artifacts import CRASH_LOG, TRAINING_ARTIFACTS, EngineLock, RunLayout
@@ -196,14 +196,20 @@ class Engine:
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
         parent, note = self._parent_policy(rec)
-        job = Job(rec.id, TrainJob(config=self._job_config, seed=derive_seed(seed, "train", rec.id),
-                                   genome_json=rec.genome_json, name=rec.id, out_dir=str(adir),
-                                   parent_checkpoint=parent,
-                                   parent_id=(rec.parent_id or "") if parent else ""))
+        job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
         handle = self.executor.submit(job)
         self.store.mark_running(rec.id, handle.worker, handle.started_at)
         self.in_flight[rec.id] = handle
         self.event = f"{rec.id} started on {handle.worker}{note}"
+
+    def _job(self, rec: AgentRecord, seed: int, out: Path, parent: bytes) -> TrainJob:
+        """The training job of `rec` with `seed`, its artifacts in `out`."""
+        from darlei.morphology.mjcf import genome_xml
+
+        return make_job(self._job_config, seed, genome_xml(rec.genome_json,
+                                                           self.config.morphology),
+                        name=rec.id, out_dir=str(out), parent_checkpoint=parent,
+                        parent_id=(rec.parent_id or "") if parent else "")
 
     def _parent_policy(self, rec: AgentRecord) -> tuple[bytes, str]:
         """(the bytes of the parent's checkpoint, a note for the event line) for a child that
@@ -296,10 +302,7 @@ class Engine:
             if self.executor.free_slots() <= 0:
                 break
             out = self.layout.agent_dir(rec.id) / "finalist" / f"seed-{s}"
-            handle = self.executor.submit(Job(name, TrainJob(
-                config=self._job_config, seed=s, genome_json=rec.genome_json, name=rec.id,
-                out_dir=str(out), parent_checkpoint=parent,
-                parent_id=(rec.parent_id or "") if parent else "")))
+            handle = self.executor.submit(Job(name, self._job(rec, s, out, parent)))
             self.in_flight[name] = handle
             self.finalist_jobs[name] = (rec.id, s)
             started += 1

@@ -14,11 +14,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
 from darlei.evolution.batch import Planned, Progress, run_batch, worker_config
 from darlei.evolution.choice import choose
 from darlei.evolution.executors import Executor, LocalExecutor, Outcome
-from darlei.rl.job import TrainJob
+from darlei.morphology.mjcf import genome_xml
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
 from darlei.store.artifacts import EngineLock, RunLayout
@@ -131,7 +132,7 @@ def evaluate(run_dir: Path, tasks: Sequence[str], spec: str, steps: int, seeds: 
             say(f"{_count(len(chosen), 'agent')} x {_count(len(tasks), 'task')} x "
                 f"{_count(seeds, 'seed')}, {steps:,} env steps each: {len(keys) - len(todo)} "
                 f"done, {len(todo)} to train")
-            genomes = {r.id: r.genome_json for r in chosen}
+            genomes = {r.id: genome_xml(r.genome_json, config.morphology) for r in chosen}
             try:
                 _run(executor, store, run_dir, todo, configs, genomes, say, on_progress)
             except KeyboardInterrupt:
@@ -158,8 +159,7 @@ def _run(executor: Executor, store: Store, run_dir: Path, todo: list[EvalKey],
          say: Callable[[str], None], on_progress: Callable[[Progress], None] | None) -> None:
     """Train `todo` (darlei/evolution/batch.py); each outcome stored as it arrives."""
     planned = [Planned(f"{k.agent_id}/{k.task}/{k.steps}/{k.seed_index}",
-                       TrainJob(config=configs[k.task], seed=k.seed,
-                                genome_json=genomes[k.agent_id], name=k.agent_id,
+                       make_job(configs[k.task], k.seed, genomes[k.agent_id], name=k.agent_id,
                                 out_dir=str(out_dir(run_dir, k))),
                        f"{k.agent_id} on {k.task} seed {k.seed_index}") for k in todo]
     keys = {p.name: k for p, k in zip(planned, todo, strict=True)}

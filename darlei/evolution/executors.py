@@ -34,7 +34,7 @@ class Job:
     agent_id: str
     """Agent being trained."""
     work: Any
-    """What the job function receives (for training: a `darlei.rl.job.TrainJob`)."""
+    """What the job function receives (for training: a `darlei.contracts.job.TrainJob`)."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ class Outcome:
     ok: bool
     """The job function returned normally."""
     result: Any = None
-    """What it returned (ok only; for training a `darlei.rl.result.TrainResult`)."""
+    """What it returned (ok only; for training a `darlei.contracts.result.TrainResult`)."""
     artifacts: dict[str, bytes] = field(default_factory=dict)
     """Files the job made where the engine cannot see them (a remote node), by path relative
     to the agent's folder; the engine writes them there. Empty for local workers, which write

@@ -12,11 +12,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
 from darlei.evolution.batch import Planned, run_batch, worker_config
 from darlei.evolution.choice import choose
 from darlei.evolution.executors import Executor, LocalExecutor, Outcome
-from darlei.rl.job import TrainJob
+from darlei.morphology.mjcf import genome_xml
 from darlei.seeding import derive_seed
 from darlei.store import retrains
 from darlei.store.artifacts import EngineLock
@@ -51,12 +52,11 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
                 if r.status != "done" and (r.agent_id, r.seed) in set(pairs)]
         say(f"{len(chosen)} agents x {seeds} seeds: {len(pairs) - len(todo)} done, "
             f"{len(todo)} to train")
-        genomes = {r.id: r.genome_json for r in chosen}
+        genomes = {r.id: genome_xml(r.genome_json, config.morphology) for r in chosen}
         executor = (make_executor or (lambda w: LocalExecutor(w)))(workers)
         job_config = worker_config(config, executor.threads_per_worker)
-        planned = [Planned(f"{agent}/{seed}", TrainJob(
-            config=job_config, seed=seed, genome_json=genomes[agent], name=agent,
-            out_dir=str(layout.agent_dir(agent) / "noise" / f"seed-{seed}")),
+        planned = [Planned(f"{agent}/{seed}", make_job(
+            job_config, seed, genomes[agent], name=agent, out_dir=str(layout.agent_dir(agent) / "noise" / f"seed-{seed}")),
             f"{agent} seed {seed}") for agent, seed in todo]
         pairs_of = dict(zip((p.name for p in planned), todo, strict=True))
 

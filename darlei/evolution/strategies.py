@@ -27,11 +27,11 @@ from functools import lru_cache
 import numpy as np
 
 from darlei.config import EvolutionConfig
+from darlei.contracts.behaviour import parse_descriptor
 from darlei.errors import GenomeError
 from darlei.evolution import selection
 from darlei.morphology.distance import genome_distance
 from darlei.morphology.genome import Genome
-from darlei.rl.descriptor import parse_descriptor
 from darlei.store.records import AgentRecord
 
 

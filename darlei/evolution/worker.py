@@ -149,7 +149,7 @@ def _line(text: str) -> str:
 
 def train_job(work: Any, device: str | None, report: ReportFn) -> Any:
     """A TrainJob trained into its out_dir (cleared of a lost attempt's files first)."""
-    from darlei.rl.job import TrainJob
+    from darlei.contracts.job import TrainJob
     from darlei.rl.train import train
     from darlei.store.artifacts import TRAINING_ARTIFACTS
 

@@ -155,3 +155,8 @@ def to_xml(genome: Genome, cfg: MorphologyConfig) -> str:
     spec = to_spec(genome, cfg)
     _compile(genome, spec)
     return spec.to_xml()
+
+
+def genome_xml(genome_json: str, cfg: MorphologyConfig) -> str:
+    """The MJCF of a genome stored as JSON text (what a training job carries)."""
+    return to_xml(Genome.from_json(genome_json), cfg)

@@ -9,7 +9,6 @@ the task's qpos, with a camera that keeps its distance and height and follows th
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -68,14 +67,14 @@ def film_checkpoint(checkpoint: Path, out: Path, *, seconds: float = 8.0, fps: i
     """Write an MP4 of the checkpoint's policy walking for `seconds`; the path written."""
     import torch
 
+    from darlei.contracts.job import make_job
     from darlei.rl.checkpoint import load_policy
-    from darlei.tasks.locomotion import LocomotionTask
+    from darlei.tasks.build import build_task
 
     net, config, data = load_policy(Path(checkpoint))
-    task_cfg = dataclasses.replace(config.training_task(), num_envs=1, collisions=False,
-                                   backend="cpu", nthread=1)  # the terrain it trained on
     run_seed = config.seed if seed is None else seed
-    task = LocomotionTask(data["xml"], task_cfg, seed=derive_seed(run_seed, "video"))
+    job = make_job(config, derive_seed(run_seed, "video"), data["xml"])  # the terrain it trained on
+    task = build_task(job, num_envs=1, collisions=False, backend="cpu", nthread=1)
     try:
         if task.obs_dim != net.obs_dim or task.act_dim != net.act_dim:
             raise CheckpointError(f"checkpoint {checkpoint} does not fit its own task "

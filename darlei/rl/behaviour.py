@@ -11,47 +11,36 @@ mean the same for every body. It has DESCRIPTOR_SIZE = MAX_FEET + 1 entries:
   ended in the fitness window (the integral of the task's `info["progress"]` speed times `dt`
   over each episode; an episode cut by `task.random_episode_start` counts from its first step).
 
-Foot forces are read from the observation, whose layout the locomotion task documents
-(darlei/tasks/observation.py): with `task.full_foot_wrench` off, columns 12 + 2A .. 12 + 2A + F
-hold each foot's |force| x contact_force_scale (the observation that ended the step, i.e.
-`info["final_obs"]`, so a reset env counts the step it actually took). A task without feet
-(no `num_feet`, as the fake task of the tests) gets zero contact frequencies. The stored form
-(JSON text) and its parser are in descriptor.py, which needs no torch.
+Foot forces are read from the observation columns the task names (`Task.foot_force_columns`,
+darlei/tasks/base.py; the locomotion task's layout is in darlei/tasks/observation.py), in the
+observation that ended the step (`info["final_obs"]`, so a reset env counts the step it
+actually took). A task without feet (as the fake tasks of the tests) gets zero contact
+frequencies. The stored form
+(JSON text) and its parser are in darlei/contracts/behaviour.py, which needs no torch.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
 
 import torch
 
-from darlei.rl.descriptor import MAX_FEET
+from darlei.contracts.behaviour import MAX_FEET
+from darlei.tasks.base import Task
 
 CONTACT_FORCE_N = 1.0
 """A foot touches the ground on a step when its contact force exceeds this (N)."""
-
-
-def foot_force_columns(task: Any) -> tuple[slice, float] | None:
-    """(observation columns of the feet's |force|, the scale they were multiplied by), or None
-    for a task without feet or with the full foot wrench in its observation."""
-    feet = int(getattr(task, "num_feet", 0) or 0)
-    cfg = getattr(task, "cfg", None)
-    if feet == 0 or cfg is None or getattr(cfg, "full_foot_wrench", True):
-        return None
-    start = 12 + 2 * int(task.act_dim)
-    return slice(start, start + feet), float(cfg.contact_force_scale)
 
 
 class BehaviourMeter:
     """Collects the descriptor's signals step by step: a few tensor ops per step and no
     device-to-host copy, so it adds no synchronisation to a GPU rollout."""
 
-    def __init__(self, task: Any, window_steps: int, device: torch.device) -> None:
+    def __init__(self, task: Task, window_steps: int, device: torch.device) -> None:
         self.num_envs = int(task.num_envs)
-        self.dt = float(getattr(task, "dt", 1.0))
-        self.feet = foot_force_columns(task)
+        self.dt = float(task.dt)
+        self.feet = task.foot_force_columns()
         self.window: deque[torch.Tensor] = deque(maxlen=max(1, window_steps))
         """Per step: contacts of each foot (summed over envs), displacement of the episodes that
         ended on it (summed), and how many ended."""

@@ -1,7 +1,9 @@
 """The front door for "train one creature": a TrainJob in, a TrainResult out.
 
-The CLI, the evolution's workers, the sweeps and the benchmarks all call `train`; `train_on_task`
-does the work on any task with the contract of darlei/tasks/base.py (tests use a tiny fake one).
+The CLI, the evolution's workers, the sweeps and the benchmarks all call `train(job, task)`: the
+task is the one `darlei.tasks.build` makes of the job unless one is given (as Brax's
+`train(environment, ...)`); `train_on_task` does the work on any task with the contract of
+darlei/tasks/base.py (tests use a tiny fake one).
 A job that carries its parent's checkpoint starts from that policy mapped onto its body
 (darlei/rl/inherit.py) and trains for `train.inherited_steps`. With an output folder, a training
 writes `model.xml`, `checkpoint.pt`, `curve.json`, `result.json` and TensorBoard logs in `tb/`.
@@ -15,14 +17,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from darlei.config import RunConfig
+from darlei.contracts.behaviour import descriptor_json
+from darlei.contracts.job import TrainJob
+from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError
 from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
-from darlei.rl.descriptor import descriptor_json
 from darlei.rl.device import resolve_device
-from darlei.rl.job import TrainJob
-from darlei.rl.result import TrainResult
 from darlei.rl.runner import Callback, InitialState, Runner
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
@@ -142,26 +144,27 @@ def _evaluate(runner: Runner, task: Task, config: RunConfig) -> dict[str, float]
         task.close()
 
 
-def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback] = (),
-          on_progress: ProgressFn | None = None) -> TrainResult:
-    """Build the creature's LocomotionTask and train it (see `train_on_task`).
+def train(job: TrainJob, task: Task | None = None, *, progress: bool = False,
+          callbacks: Sequence[Callback] = (), on_progress: ProgressFn | None = None) -> TrainResult:
+    """Train the job's creature on `task` (default: the job's own, `darlei.tasks.build`; the
+    task is closed after) and return its result (see `train_on_task`).
 
     `progress` shows a progress bar on stderr; `on_progress` is called after every update.
     """
+    from darlei.tasks.build import build_task  # lazy: the task imports MuJoCo
+
     config = job.config
     dev = resolve_device(job.device or config.train.device)
-    xml = job.model_xml()
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_text(out_dir / "model.xml", xml)
-    from darlei.tasks.locomotion import LocomotionTask  # lazy: the task imports MuJoCo
+        write_text(out_dir / "model.xml", job.xml)
+    if task is None:
+        with torch_threads(config.train.torch_threads):
+            task = build_task(job, device=dev)
 
-    with torch_threads(config.train.torch_threads):
-        task = LocomotionTask(xml, config.training_task(), job.seed, device=dev)
     def eval_task(k: int) -> Task:
-        cfg = dataclasses.replace(config.training_task(), num_envs=k)
-        return LocomotionTask(xml, cfg, derive_seed(job.seed, "evaluation"), device=dev)
+        return build_task(job, num_envs=k, seed=derive_seed(job.seed, "evaluation"), device=dev)
 
     try:
         initial_state = None
@@ -171,10 +174,11 @@ def train(job: TrainJob, *, progress: bool = False, callbacks: Sequence[Callback
 
             # the copied normaliser count is capped at one rollout, so the child's own first
             # batch weighs as much as the parent's history (its new inputs start at 0 and 1)
-            initial_state = warm_start(job.parent_checkpoint, xml, config.task.full_foot_wrench,
+            initial_state = warm_start(job.parent_checkpoint, job.xml,
+                                       config.task.full_foot_wrench,
                                        count_cap=config.ppo.horizon * config.task.num_envs,
                                        world_inputs=world_obs_size(config.task))
-        return train_on_task(task, config, job.seed, out_dir, xml=xml, progress=progress,
+        return train_on_task(task, config, job.seed, out_dir, xml=job.xml, progress=progress,
                              callbacks=callbacks, on_progress=on_progress, eval_task=eval_task,
                              initial_state=initial_state, total_steps=job.total_steps(),
                              inherited_from=(job.parent_id or "parent") if job.inherits

@@ -29,8 +29,8 @@ import yaml
 
 import darlei
 from darlei import config as cfg
+from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError, one_line
-from darlei.rl.result import TrainResult
 from darlei.store import health
 from darlei.store.artifacts import RunLayout
 from darlei.store.records import STATUSES, AgentRecord, result_fields

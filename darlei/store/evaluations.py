@@ -18,8 +18,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from darlei.contracts.result import TrainResult
 from darlei.io import finite
-from darlei.rl.result import TrainResult
 from darlei.store.db import Store
 
 CURVE_POINTS = 200

@@ -10,8 +10,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from darlei.contracts.result import TrainResult
 from darlei.errors import RunError
-from darlei.rl.result import TrainResult
 
 STATUSES = ("pending", "running", "done", "failed")
 

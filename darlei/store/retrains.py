@@ -13,7 +13,7 @@ from __future__ import annotations
 import sqlite3
 from dataclasses import dataclass, fields
 
-from darlei.rl.result import TrainResult
+from darlei.contracts.result import TrainResult
 from darlei.store.db import Store
 
 

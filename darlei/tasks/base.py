@@ -13,6 +13,8 @@ all at once; everything crossing this contract is a torch tensor of shape (num_e
   state actually applied, and `info["final_obs"]` (N, obs_dim) holds the observation that
   ended the old one. `info["progress"]` (N,) is the speed towards the target (m/s) of the
   step; `info["unstable"]` (N,) bool marks envs whose world blew up and was reset.
+- `dt`: simulated seconds per control step; `foot_force_columns()`: where the observation holds
+  the feet's contact forces (None: nowhere), read by the behaviour descriptor.
 - `unstable_resets`: the number of envs reset so far because their simulation blew up (the
   trainer reports it; a task raises SimulationError when it happens too often).
 - `close()`: release the simulator.
@@ -46,6 +48,14 @@ class Task(Protocol):
     """Where the tensors of `reset` and `step` live."""
     unstable_resets: int
     """Envs reset so far because their world blew up."""
+    dt: float
+    """Seconds of simulated time per control step."""
+
+    def foot_force_columns(self) -> tuple[slice, float] | None:
+        """(the observation columns of each foot's |force|, the scale they were multiplied by),
+        or None for a task without feet or whose observation holds the full foot wrench: what
+        the behaviour descriptor (darlei/rl/behaviour.py) reads foot contacts from."""
+        ...
 
     def reset(self) -> torch.Tensor: ...
 

@@ -35,7 +35,7 @@ from darlei.seeding import derive_seed
 from darlei.sim import make_physics
 from darlei.tasks.arena import build_arena
 from darlei.tasks.body import foot_sensor_columns, load_task_body
-from darlei.tasks.observation import obs_dim, observe, scale_to_unit
+from darlei.tasks.observation import foot_force_columns, obs_dim, observe, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
 from darlei.threads import torch_threads
 from darlei.worlds.base import Frame
@@ -226,6 +226,12 @@ class LocomotionTask:
         return -torch.linalg.vector_norm(self.targets - self._qpos[:, 0:2], dim=-1) / self.dt
 
     # --- public API ---------------------------------------------------------------------------
+
+    def foot_force_columns(self) -> tuple[slice, float] | None:
+        """The feet's |force| columns of the observation and their scale (base.py)."""
+        if self.num_feet == 0 or self.cfg.full_foot_wrench:
+            return None
+        return foot_force_columns(self._nu, self.num_feet), float(self.cfg.contact_force_scale)
 
     def reset(self) -> torch.Tensor:
         """Reset every env; (N, obs_dim) float32 first observations."""

@@ -29,6 +29,13 @@ def obs_dim(num_motors: int, num_feet: int, full_foot_wrench: bool) -> int:
     return 12 + 3 * num_motors + (6 if full_foot_wrench else 2) * num_feet
 
 
+def foot_force_columns(num_motors: int, num_feet: int) -> slice:
+    """The columns of each foot's |force| (x contact_force_scale) in this layout (without the
+    full foot wrench)."""
+    start = 12 + 2 * num_motors
+    return slice(start, start + num_feet)
+
+
 def wrap_angle(a: torch.Tensor) -> torch.Tensor:
     """Angles wrapped to (-pi, pi]."""
     return math.pi - torch.remainder(math.pi - a, 2.0 * math.pi)

@@ -1,14 +1,18 @@
 """The typed job "train one creature": everything a training needs, and nothing else.
 
-A job crosses process boundaries (the evolution's worker processes, later Ray tasks), so it is
-plain data: a model as MJCF text or a genome as JSON, the run's config, the training seed, the
-torch device and, when artifacts should be written, the folder for them. A warm start carries its
-parent's checkpoint as bytes, not as a path: a Ray node shares no filesystem with the engine.
+A job crosses process boundaries (the evolution's worker processes, Ray tasks), so it is plain
+data: the creature as MJCF text (a genome is turned into MJCF before the job is made, by the
+part that owns genomes), the training's config, the torch device and, when artifacts should be
+written, the folder for them. A job has one seed, `config.seed`: `make_job` resolves the run's
+terrain seed into the task section first, so the job needs the run's seed for nothing else. A
+warm start carries its parent's checkpoint as bytes, not as a path: a Ray node shares no
+filesystem with the engine.
 """
 
 from __future__ import annotations
 
 import base64
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,15 +25,12 @@ class TrainJob:
     """Train one creature with PPO (see `darlei.rl.train.train`)."""
 
     config: cfg.RunConfig
-    """The run's config: task, PPO and training sections (morphology to build a genome)."""
-    seed: int
-    """Seed of this training (initialisation, actions, minibatches, resets)."""
-    xml: str = ""
-    """The creature as MJCF text; give this or `genome_json`."""
-    genome_json: str = ""
-    """The creature as a UNIMAL genome (`Genome.to_json`); built into MJCF by the trainer."""
-    name: str = ""
-    """A name for messages (default: the genome's id, or 'model')."""
+    """The training's config: the task, PPO and training sections; `seed` is this training's
+    seed (initialisation, actions, minibatches, resets) and the task's terrain seed is explicit."""
+    xml: str
+    """The creature as MJCF text."""
+    name: str = "model"
+    """A name for messages (an agent's id)."""
     device: str | None = None
     """Torch device ('auto', 'cpu', 'cuda:N'); None: the config's train.device."""
     out_dir: str | None = None
@@ -41,10 +42,18 @@ class TrainJob:
     """Whose checkpoint `parent_checkpoint` is (recorded in the result as `inherited_from`)."""
 
     def __post_init__(self) -> None:
-        if bool(self.xml) == bool(self.genome_json):
-            raise ConfigError("a training job needs exactly one of an MJCF text or a genome")
+        if not self.xml:
+            raise ConfigError("a training job needs the creature's MJCF text")
+        if self.config.task.terrain_seed < 0:
+            raise ConfigError("a training job needs an explicit task.terrain_seed (make_job "
+                              "resolves the run's)")
         if self.parent_id and not self.parent_checkpoint:
             raise ConfigError("a training job names a parent but carries no parent checkpoint")
+
+    @property
+    def seed(self) -> int:
+        """The training's one seed."""
+        return self.config.seed
 
     @property
     def inherits(self) -> bool:
@@ -57,21 +66,11 @@ class TrainJob:
         t = self.config.train
         return t.inherited_steps if self.inherits and t.inherited_steps > 0 else t.total_steps
 
-    def model_xml(self) -> str:
-        """The creature's MJCF (built from the genome with the config's morphology)."""
-        if self.xml:
-            return self.xml
-        from darlei.morphology.genome import Genome
-        from darlei.morphology.mjcf import to_xml
-
-        return to_xml(Genome.from_json(self.genome_json), self.config.morphology)
-
     def to_dict(self) -> dict[str, Any]:
         """Plain data (the config as a nested mapping, the parent checkpoint as base64 text);
         `from_dict` reads it back."""
-        return {"config": cfg.to_dict(self.config), "seed": self.seed, "xml": self.xml,
-                "genome_json": self.genome_json, "name": self.name, "device": self.device,
-                "out_dir": self.out_dir,
+        return {"config": cfg.to_dict(self.config), "xml": self.xml, "name": self.name,
+                "device": self.device, "out_dir": self.out_dir,
                 "parent_checkpoint": base64.b64encode(self.parent_checkpoint).decode("ascii"),
                 "parent_id": self.parent_id}
 
@@ -79,5 +78,14 @@ class TrainJob:
     def from_dict(cls, data: dict[str, Any]) -> TrainJob:
         """The job `to_dict` wrote."""
         parent = base64.b64decode(data.get("parent_checkpoint", "") or "")
-        return cls(**{**data, "config": cfg.from_dict(data["config"]), "seed": int(data["seed"]),
+        return cls(**{**data, "config": cfg.from_dict(data["config"]),
                       "parent_checkpoint": parent})
+
+
+def make_job(run: cfg.RunConfig, seed: int, xml: str, **fields: Any) -> TrainJob:
+    """The job of training `xml` with `seed` under the run config `run`: the run's terrain seed
+    (task.terrain_seed = -1 means the run's `seed`) is resolved into the task first, then the
+    config's seed becomes the training's, so every creature of a run meets the same terrain
+    whatever its own seed (RunConfig.training_task)."""
+    config = dataclasses.replace(run, task=run.training_task(), seed=int(seed))
+    return TrainJob(config=config, xml=xml, **fields)

@@ -1,4 +1,4 @@
-"""The stored form of the behaviour descriptor (see behaviour.py): JSON text, no torch here.
+"""The stored form of the behaviour descriptor (darlei/rl/behaviour.py measures it): JSON text.
 
 The store and the selection strategies read descriptors without importing torch.
 """
