@@ -29,9 +29,9 @@ from typing import Any
 
 from darlei import config as cfg
 from darlei.evolution.engine import evolve, local_executor
-from darlei.evolution.executors import Executor
-from darlei.evolution.ray_executor import RayExecutor, ray_executor
 from darlei.evolution.status import summarize
+from darlei.execution.executors import Executor
+from darlei.execution.ray_executor import RayExecutor, ray_executor
 from darlei.store.artifacts import RunLayout
 from darlei.store.db import Store
 

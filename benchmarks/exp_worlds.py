@@ -63,7 +63,7 @@ def _agents(run_dir: Path) -> list:
 
 def _last_generation(run_dir: Path) -> list[str]:
     """The finished agents of the run's last generation (`--agents last-generation`)."""
-    from darlei.evolution.choice import choose
+    from darlei.experiments.choice import choose
 
     return [r.id for r in choose(_agents(run_dir), "last-generation")]
 

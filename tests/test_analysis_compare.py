@@ -78,7 +78,7 @@ def test_per_generation_numbers(runs):
 
 def _speciation(run: RunData, threshold: float) -> RunData:
     config = cfg.override(run.config, ["evolution.selection=speciation",
-                                       f"evolution.species_threshold={threshold}"])
+                                       f"evolution.speciation.threshold={threshold}"])
     return dataclasses.replace(run, config=config)
 
 

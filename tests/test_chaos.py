@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from darlei.evolution.engine import Engine, _insert_initial
-from darlei.evolution.executors import LocalExecutor, Outcome
+from darlei.execution.executors import LocalExecutor, Outcome
 from darlei.store.db import Store
 from tests import disk_support
 from tests.kill_support import done_count, tiny_evolve

@@ -25,10 +25,10 @@ from darlei.cli import main
 from darlei.contracts.job import TrainJob
 from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError
-from darlei.evolution import evaluate as evaluate_mod
-from darlei.evolution.choice import choose
-from darlei.evolution.evaluate import parse_steps, parse_tasks, plan, seeds_for
-from darlei.evolution.executors import LocalExecutor
+from darlei.execution.executors import LocalExecutor
+from darlei.experiments import evaluate as evaluate_mod
+from darlei.experiments.choice import choose
+from darlei.experiments.evaluate import parse_steps, parse_tasks, plan, seeds_for
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
 from darlei.store.artifacts import EngineLock, RunLayout

@@ -16,10 +16,10 @@ import pytest
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob
 from darlei.contracts.result import TrainResult
-from darlei.evolution import evaluate as evaluate_mod
-from darlei.evolution import noise
-from darlei.evolution.batch import worker_config
-from darlei.evolution.executors import LocalExecutor
+from darlei.execution.batch import worker_config
+from darlei.execution.executors import LocalExecutor
+from darlei.experiments import evaluate as evaluate_mod
+from darlei.experiments import noise
 from darlei.store import evaluations, retrains
 from darlei.store.db import Store
 from tests.results import train_result

@@ -142,7 +142,7 @@ def test_corrupted_genome_fails_that_agent_only(tmp_path: Path) -> None:
 
 def test_a_crashed_attempt_leaves_its_traceback_in_the_agents_crash_log(tmp_path: Path) -> None:
     from darlei.evolution.engine import Engine
-    from darlei.evolution.executors import Outcome
+    from darlei.execution.executors import Outcome
     from darlei.store.artifacts import CRASH_LOG
 
     run = tmp_path / "run"
@@ -248,7 +248,7 @@ def test_engine_killed_at_random_points_and_resumed(tmp_path: Path) -> None:
 def test_child_making_rules_without_training(tmp_path: Path) -> None:
     """Tournaments wait for the initial population; an unreadable winner is failed and skipped."""
     from darlei.evolution.engine import Engine
-    from darlei.evolution.executors import LocalExecutor
+    from darlei.execution.executors import LocalExecutor
 
     config = tiny(8, population=3, per_gen=2, gens=1)
     result = train_result(fitness=1.0, wall_s=1.0, env_steps=10)

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from darlei.errors import RunError, SimulationError
-from darlei.evolution.executors import Executor, Job, LocalExecutor, Outcome, placements
+from darlei.execution.executors import Executor, Job, LocalExecutor, Outcome, placements
 
 TARGET = f"{__name__}:job"
 

@@ -9,7 +9,7 @@ import pytest
 from darlei.analysis.noise import Spread, flip_rate, spreads
 from darlei.cli import main
 from darlei.errors import ConfigError
-from darlei.evolution.noise import choose, seeds_for
+from darlei.experiments.noise import choose, seeds_for
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
 

@@ -3,7 +3,6 @@ the default is the paper's tournament bit for bit; every strategy in a real smok
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import subprocess
 from pathlib import Path
@@ -12,27 +11,29 @@ import numpy as np
 import pytest
 
 from darlei import config as cfg
-from darlei.config.schema import SELECTIONS
 from darlei.errors import ConfigError
-from darlei.evolution import selection, strategies
+from darlei.evolution import selection
 from darlei.evolution.engine import Engine, _insert_initial, evolve
-from darlei.evolution.executors import LocalExecutor
 from darlei.evolution.strategies import (
     Pool,
-    assign_species,
     choose_parent,
     niche_counts,
     novelty_scores,
     ranks,
     species_of_window,
 )
+from darlei.execution.executors import LocalExecutor
 from darlei.morphology.genome import Genome, Hinge, Limb
+from darlei.morphology.species import assign_species
+from darlei.registry import SELECTIONS as REGISTERED
 from darlei.seeding import rng
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from tests.kill_support import kill_after, resume_command, tiny_evolve
 from tests.results import train_result
 from tests.test_evolution_engine import check_run, lineage_key, tiny
+
+SELECTIONS = REGISTERED.names()
 
 
 def _limb(limb_id: int, parent: int | None = None, length: float = 0.2) -> Limb:
@@ -63,8 +64,21 @@ def _records(fitness: list[float], genomes: list[Genome] = G,
                  for i, (g, f) in enumerate(zip(genomes, fitness, strict=True)))
 
 
-def _ev(**fields: object) -> cfg.EvolutionConfig:
-    return dataclasses.replace(cfg.EvolutionConfig(), **fields)  # type: ignore[arg-type]
+KNOBS = {"radius": "fitness_sharing", "threshold": "speciation", "min_size": "speciation",
+         "weight": "novelty", "k": "novelty"}
+"""A strategy knob -> the strategy whose config holds it."""
+
+
+def _ev(base: cfg.EvolutionConfig | None = None, **fields: object) -> cfg.EvolutionConfig:
+    """`base` (default EvolutionConfig()) with `fields` set, a strategy's knobs by their own
+    names (`radius=2.0`), as `evolution.<strategy>.<knob>` would set them."""
+    data: dict[str, object] = {}
+    for key, value in fields.items():
+        if key in KNOBS:
+            data.setdefault(KNOBS[key], {})[key] = value  # type: ignore[index]
+        else:
+            data[key] = value
+    return cfg.merge(base or cfg.EvolutionConfig(), data, "evolution.")
 
 
 def test_hand_made_niche_counts() -> None:
@@ -88,7 +102,7 @@ def test_hand_made_species() -> None:
 
 def test_fitness_sharing_picks_by_shared_fitness_with_negative_fitness() -> None:
     recs = _records([-5.0, -4.0, -3.0, -2.9])
-    ev = _ev(selection="fitness_sharing", sharing_radius=2.0, participants=3)
+    ev = _ev(selection="fitness_sharing", radius=2.0, participants=3)
     m = niche_counts(G, 2.0)
     shifted = [0.0, 1.0, 2.0, 2.1]  # f - min(f): crowding can only lower a score
     score = [s / n for s, n in zip(shifted, m, strict=True)]
@@ -102,15 +116,15 @@ def test_fitness_sharing_picks_by_shared_fitness_with_negative_fitness() -> None
 
 def test_speciation_draws_species_by_mean_shifted_fitness() -> None:
     recs = _records([1.0, 2.0, 3.0, 10.0])  # species {g0, g1, g2} and {g3} at 1.5
-    ev = _ev(selection="speciation", species_threshold=1.5, min_species_size=2)
+    ev = _ev(selection="speciation", threshold=1.5, min_size=2)
     picks = [choose_parent(Pool(recs), rng(1, "tournament", k), ev).id for k in range(300)]
     assert "g3" not in picks  # its species is below the minimum size
-    ev1 = dataclasses.replace(ev, min_species_size=1)
+    ev1 = _ev(ev, min_size=1)
     picks = [choose_parent(Pool(recs), rng(1, "tournament", k), ev1).id for k in range(2000)]
     # shifted fitness [0, 1, 2, 9]: species means 1 and 9, so g3's species 9 times in 10
     assert picks.count("g3") / len(picks) == pytest.approx(0.9, abs=0.03)
     # no eligible species: all of them are
-    ev9 = dataclasses.replace(ev, min_species_size=9)
+    ev9 = _ev(ev, min_size=9)
     assert {choose_parent(Pool(recs), rng(1, "tournament", k), ev9).id
             for k in range(100)} >= {"g3"}
 
@@ -136,8 +150,8 @@ def test_novelty_hand_computed() -> None:
 def test_novelty_weight_moves_the_choice_from_fitness_to_novelty() -> None:
     recs = _records([4.0, 3.0, 2.0, 1.0],
                     behaviour=[_desc(0.0), _desc(0.1), _desc(0.2), _desc(9.0)])
-    pure = _ev(selection="novelty", novelty_weight=1.0, participants=4, novelty_k=1)
-    none = dataclasses.replace(pure, novelty_weight=0.0)
+    pure = _ev(selection="novelty", weight=1.0, participants=4, k=1)
+    none = _ev(pure, weight=0.0)
     tourn = _ev(participants=4)
     for k in range(40):
         r = choose_parent(Pool(recs), rng(3, "tournament", k), pure)
@@ -162,20 +176,23 @@ def test_aging_tournament_is_the_papers_bit_for_bit() -> None:
 
 
 def test_strategies_cover_the_config_and_config_checks() -> None:
-    assert tuple(strategies.STRATEGIES) == SELECTIONS
+    assert SELECTIONS[:4] == ("aging_tournament", "fitness_sharing", "speciation", "novelty")
     with pytest.raises(ConfigError, match="evolution.selection"):
         _ev(selection="nsga")
-    with pytest.raises(ConfigError, match="evolution.novelty_weight"):
-        _ev(novelty_weight=1.5)
-    with pytest.raises(ConfigError, match="evolution.sharing_radius"):
-        _ev(sharing_radius=0.0)
+    with pytest.raises(ConfigError, match="evolution.novelty.weight"):
+        _ev(selection="novelty", weight=1.5)
+    with pytest.raises(ConfigError, match="evolution.fitness_sharing.radius"):
+        _ev(selection="fitness_sharing", radius=0.0)
+    with pytest.raises(ConfigError, match="evolution.novelty: knobs of the selection strategy"):
+        _ev(selection="speciation", weight=0.5)
 
 
 @pytest.mark.parametrize("name", SELECTIONS)
 def test_engine_children_are_pure_functions_of_the_records(tmp_path: Path, name: str) -> None:
     """Two stores with the same records make the same children (what resume relies on); an
     unreadable window genome fails that agent and selection goes on."""
-    config = tiny(4, f"evolution.selection={name}", "evolution.sharing_radius=2.0",
+    knob = ["evolution.fitness_sharing.radius=2.0"] if name == "fitness_sharing" else []
+    config = tiny(4, f"evolution.selection={name}", *knob,
                   population=4, per_gen=2, gens=2)
     made = []
     for run in ("a", "b"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pickle
 
 from darlei.contracts.job import make_job
-from darlei.evolution.ray_nodes import (
+from darlei.execution.ray_nodes import (
     Demand,
     NodeView,
     alive_nodes,
@@ -14,8 +14,8 @@ from darlei.evolution.ray_nodes import (
     plan,
     total_slots,
 )
-from darlei.evolution.ray_probe import mismatch, versions
-from darlei.evolution.ray_remote import to_wire
+from darlei.execution.ray_probe import mismatch, versions
+from darlei.execution.ray_remote import to_wire
 from tests.test_evolution_engine import tiny
 
 
@@ -93,7 +93,7 @@ def test_a_job_goes_out_without_the_head_folder(tmp_path) -> None:
     run_dir = tmp_path / "the-run-dir"
     job = make_job(tiny(), 3, "<mujoco/>", name="g1",
                    out_dir=str(run_dir / "agents" / "g1"))
-    wire = to_wire("darlei.evolution.worker:train_job", job, None, "t")
+    wire = to_wire("darlei.execution.worker:train_job", job, None, "t")
     assert wire.collect and wire.work.out_dir is None
     assert str(tmp_path).encode() not in pickle.dumps(wire)
     assert b"the-run-dir" not in pickle.dumps(wire)

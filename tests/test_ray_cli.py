@@ -14,7 +14,7 @@ import pytest
 
 from darlei.cli import main
 from darlei.errors import RunError
-from darlei.evolution.ray_executor import check_address
+from darlei.execution.ray_executor import check_address
 
 
 def refused(args: list[str], capsys: pytest.CaptureFixture) -> str:
@@ -58,7 +58,7 @@ def test_an_address_where_nothing_listens(tmp_path: Path, capsys: pytest.Capture
 
 def test_the_default_path_never_imports_ray() -> None:
     code = ("import sys, darlei.cli.evolve, darlei.evolution.engine, "
-            "darlei.evolution.ray_executor, darlei.evolution.ray_remote; "
+            "darlei.execution.ray_executor, darlei.execution.ray_remote; "
             "from darlei.cli.evolve import pick_executor; pick_executor('local', None, None); "
             "sys.exit('ray' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0

@@ -21,8 +21,8 @@ ray = pytest.importorskip("ray", reason="the Ray executor needs the ray extra")
 from ray.cluster_utils import Cluster  # noqa: E402
 
 from darlei.errors import RunError  # noqa: E402
-from darlei.evolution.executors import Job  # noqa: E402
-from darlei.evolution.ray_executor import RayExecutor, connect, ray_executor  # noqa: E402
+from darlei.execution.executors import Job  # noqa: E402
+from darlei.execution.ray_executor import RayExecutor, connect, ray_executor  # noqa: E402
 from darlei.store.db import Store  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
 from tests.test_evolution_engine import check_run, tiny  # noqa: E402

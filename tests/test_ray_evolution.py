@@ -29,8 +29,8 @@ ray = pytest.importorskip("ray", reason="the Ray executor needs the ray extra")
 
 from darlei import config as cfg  # noqa: E402
 from darlei.evolution.engine import evolve  # noqa: E402
-from darlei.evolution.ray_executor import connect, ray_executor  # noqa: E402
-from darlei.evolution.worker import train_job  # noqa: E402
+from darlei.execution.ray_executor import connect, ray_executor  # noqa: E402
+from darlei.execution.worker import train_job  # noqa: E402
 from darlei.store.db import Store  # noqa: E402
 from tests.kill_support import kill_after, resume_command  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
@@ -217,7 +217,7 @@ def evolve_dir(run: Path, config: cfg.RunConfig, make: Any = None) -> Path:
 
 
 def _node_names() -> set[str]:
-    from darlei.evolution.ray_nodes import alive_nodes
+    from darlei.execution.ray_nodes import alive_nodes
 
     return {n.name for n in alive_nodes(ray.nodes())}
 

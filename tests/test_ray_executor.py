@@ -21,8 +21,8 @@ import pytest
 ray = pytest.importorskip("ray", reason="the Ray executor needs the ray extra")
 
 from darlei.errors import RunError, SimulationError  # noqa: E402
-from darlei.evolution.executors import Job, Outcome  # noqa: E402
-from darlei.evolution.ray_executor import RayExecutor, connect  # noqa: E402
+from darlei.execution.executors import Job, Outcome  # noqa: E402
+from darlei.execution.ray_executor import RayExecutor, connect  # noqa: E402
 from tests.ray_support import worker_env  # noqa: E402
 from tests.test_evolution_executor import collect  # noqa: E402
 

@@ -126,7 +126,7 @@ def test_the_height_map_columns_map_one_to_one() -> None:
     genome = GENOMES[1]
     xml = to_xml(genome, MORPH)
     task_cfg = cfg.override(CONFIG, ["task.num_envs=1", "task.world=variable",
-                                     "task.terrain_instances=2"]).task
+                                     "task.variable.terrain_instances=2"]).task
     extra = world_obs_size(task_cfg)
     task = LocomotionTask(xml, task_cfg, 0, device="cpu")
     try:
@@ -280,7 +280,7 @@ def test_engine_sends_the_parents_checkpoint_or_trains_from_scratch(tmp_path: Pa
     import dataclasses
 
     from darlei.evolution.engine import Engine, _insert_initial
-    from darlei.evolution.executors import LocalExecutor
+    from darlei.execution.executors import LocalExecutor
     from darlei.store.artifacts import RunLayout
 
     config = cfg.override(CONFIG, ["evolution.population=2", "evolution.inherit=parent"])

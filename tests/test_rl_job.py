@@ -27,9 +27,11 @@ def test_job_round_trips_as_plain_data_and_pickle() -> None:
     data = json.loads(json.dumps(job.to_dict()))
     assert TrainJob.from_dict(data) == job
     assert pickle.loads(pickle.dumps(job)) == job
-    assert job.seed == job.config.seed == 7 and job.config.task.terrain_seed == 5
-    explicit = cfg.override(c, ["task.terrain_seed=2"])
-    assert make_job(explicit, 7, xml).config.task.terrain_seed == 2
+    assert job.seed == job.config.seed == 7 and job.config.task.world_options is None
+    variable = cfg.override(c, ["task.world=variable"])
+    assert make_job(variable, 7, xml).config.task.world_options.terrain_seed == 5
+    explicit = cfg.override(c, ["task.world=variable", "task.variable.terrain_seed=2"])
+    assert make_job(explicit, 7, xml).config.task.world_options.terrain_seed == 2
 
 
 def test_job_needs_a_model_and_an_explicit_terrain_seed() -> None:
@@ -37,7 +39,7 @@ def test_job_needs_a_model_and_an_explicit_terrain_seed() -> None:
     with pytest.raises(ConfigError, match="MJCF"):
         make_job(c, 0, "")
     with pytest.raises(ConfigError, match="terrain_seed"):
-        TrainJob(config=c, xml="<mujoco/>")
+        TrainJob(config=cfg.override(c, ["task.world=variable"]), xml="<mujoco/>")
 
 
 def test_result_round_trips_nan_as_none() -> None:

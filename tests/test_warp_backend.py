@@ -20,11 +20,12 @@ import torch
 pytest.importorskip("mujoco_warp", reason="mujoco_warp is not installed: pip install 'darlei[warp]'")
 
 from darlei import seeding  # noqa: E402
-from darlei.config import MorphologyConfig, TaskConfig  # noqa: E402
+from darlei.config import MorphologyConfig  # noqa: E402
 from darlei.sim.mujoco_cpu import CpuPhysics  # noqa: E402
 from darlei.sim.mujoco_warp import WarpPhysics  # noqa: E402
 from darlei.sim.warp_buffers import BufferSizes  # noqa: E402
 from darlei.tasks.body import load_body  # noqa: E402
+from tests.worlds_support import task_cfg
 
 pytestmark = pytest.mark.warp
 
@@ -241,7 +242,7 @@ def test_first_step_time_is_recorded():
 def test_task_observations_and_rewards_agree():
     from darlei.tasks.locomotion import LocomotionTask
 
-    base = TaskConfig(num_envs=4, nthread=1, episode_length=50)
+    base = task_cfg(num_envs=4, nthread=1, episode_length=50)
     tasks = [LocomotionTask(TRIPOD, dataclasses.replace(base, backend=b), seed=7)
              for b in ("cpu", "warp")]
     obs = [t.reset() for t in tasks]
@@ -277,7 +278,7 @@ def test_every_world_steps_on_warp_as_on_the_cpu(world):
     from darlei.tasks.body import quadruped_xml
     from darlei.tasks.locomotion import LocomotionTask
 
-    base = TaskConfig(num_envs=4, nthread=1, episode_length=50, world=world, terrain_instances=2,
+    base = task_cfg(num_envs=4, nthread=1, episode_length=50, world=world, terrain_instances=2,
                       friction_cone="elliptic")
     tasks = [LocomotionTask(quadruped_xml(), dataclasses.replace(base, backend=b), seed=7)
              for b in ("cpu", "warp")]

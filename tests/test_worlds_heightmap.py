@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from darlei.config import TaskConfig
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 from darlei.worlds.heightmap import FLOOR, map_points, side_offsets
+from tests.worlds_support import task_cfg
 
 DERL_X = [-10, -6, -5, -3, -2, -1, *range(14), 15, 16, 17, 18, 20, 22, 24, 28, 32, 40]
 DERL_Y_LEFT = [*range(1, 14), 15, 16, 17, 18, 20, 22, 24, 28, 32, 40]
@@ -20,7 +20,7 @@ DERL_Y_LEFT = [*range(1, 14), 15, 16, 17, 18, 20, 22, 24, 28, 32, 40]
 
 @pytest.fixture(scope="module")
 def task() -> LocomotionTask:
-    t = LocomotionTask(quadruped_xml(), TaskConfig(num_envs=16, world="variable",
+    t = LocomotionTask(quadruped_xml(), task_cfg(num_envs=16, world="variable",
                                                    terrain_instances=8,
                                                    height_map_resolution=1.0), seed=2)
     t.reset()

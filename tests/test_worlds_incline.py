@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 
-from darlei.config import TaskConfig
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 from darlei.worlds.incline import (
@@ -20,13 +19,14 @@ from darlei.worlds.incline import (
     HALF_WIDTH,
     PUSH_BOX,
 )
+from tests.worlds_support import task_cfg
 
 XML = quadruped_xml()
 TAN = math.tan(math.radians(ANGLE_DEG))
 
 
 def make(world: str, n: int = 3, **kw) -> LocomotionTask:
-    return LocomotionTask(XML, TaskConfig(num_envs=n, world=world, **kw), seed=0)
+    return LocomotionTask(XML, task_cfg(num_envs=n, world=world, **kw), seed=0)
 
 
 def test_the_floor_rises_towards_plus_x_and_the_ground_reads_it():
@@ -69,7 +69,7 @@ def test_incline_pays_the_speed_along_the_slope_and_ends_at_its_sides():
     task = make("incline")
     task.reset()
     q = task._qpos.clone()
-    q[1, 1] = HALF_WIDTH - task.cfg.edge_margin + 0.1  # at a side
+    q[1, 1] = HALF_WIDTH - task.cfg.world_options.edge_margin + 0.1  # at a side
     q[2, 2] = q[2, 0] * TAN + 0.12  # a fall on flat ground (< 0.5 x 0.33 m), not on the slope
     task.physics.set_state(torch.arange(3), q, torch.zeros_like(task._qvel))
     task._read_state()

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 
-from darlei.config import TaskConfig
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 from darlei.worlds import ball as ball_world
 from darlei.worlds.base import success_bonus
 from darlei.worlds.manipulation import AHEAD, MARGIN
 from darlei.worlds.objects import box_faces, object_vector, reach_push, touch_points
+from tests.worlds_support import task_cfg
 
 XML = quadruped_xml()
 DT = 1.0 / 60.0
@@ -24,7 +24,7 @@ DT = 1.0 / 60.0
 
 def make(world: str, n: int = 4, seed: int = 0, **kw) -> LocomotionTask:
     kw.setdefault("terrain_instances", 4)
-    return LocomotionTask(XML, TaskConfig(num_envs=n, world=world, **kw), seed=seed)
+    return LocomotionTask(XML, task_cfg(num_envs=n, world=world, **kw), seed=seed)
 
 
 def test_reach_then_push_on_hand_made_distances():
@@ -97,9 +97,9 @@ def test_manipulation_places_box_and_goal_from_the_seed_in_the_corridor():
     assert box[:, 0].min() >= AHEAD[0] and box[:, 0].max() <= AHEAD[1]
     assert torch.equal(box[:, 0], box[:, 0].round())  # whole metres, DERL's
     assert (goal[:, 0] - box[:, 0]).min() >= AHEAD[0] - 1e-9  # 15 m or more beyond the box
-    far = a.cfg.terrain_length - a.cfg.terrain_start_flat - 6.0
+    far = a.cfg.world_options.terrain_length - a.cfg.world_options.terrain_start_flat - 6.0
     assert goal[:, 0].max() <= far
-    lateral = 0.5 * a.cfg.terrain_width / 2
+    lateral = 0.5 * a.cfg.world_options.terrain_width / 2
     assert box[:, 1].abs().max() <= lateral + 1e-9 and goal[:, 1].abs().max() <= lateral + 1e-9
     # the box starts level and at rest, its bottom at least DERL's 0.1 m above the ground under it
     under = a.world.grid.max_over(a._obj_q[:, 0:2], 0.2 * math.sqrt(2)).double()

@@ -16,13 +16,14 @@ from darlei.rl.networks import ActorCritic
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 from tests.render_support import needs_gl
+from tests.worlds_support import task_cfg
 
 XML = quadruped_xml()
 W, H = 160, 120
 
 
 def task_of(world: str, **kw) -> LocomotionTask:
-    return LocomotionTask(XML, cfg.TaskConfig(num_envs=1, world=world, terrain_instances=2,
+    return LocomotionTask(XML, task_cfg(num_envs=1, world=world, terrain_instances=2,
                                               nthread=1, **kw), seed=0)
 
 
@@ -42,7 +43,7 @@ def test_a_frame_of_variable_terrain_shows_the_terrain():
     cor = world.corridors[int(world.tiles[0])]
     hill = next(s for s in cor.segments if s.kind == "hills")
     q = task.physics.qpos[0].numpy().copy()
-    q[0] += hill.start - task.cfg.terrain_start_flat - 1.0  # at the foot of a hill, facing it
+    q[0] += hill.start - task.cfg.world_options.terrain_start_flat - 1.0  # at the foot of a hill, facing it
     with_hills = frames(task, [q])[0]
     without = frames(task, [q], terrain=False)[0]  # the hfield left at its lowest: flat
     changed = np.abs(with_hills.astype(int) - without.astype(int)).max(-1) > 30
@@ -71,7 +72,7 @@ def test_a_frame_of_the_manipulation_world_shows_the_box():
 @needs_gl
 def test_film_of_a_checkpoint_in_the_manipulation_world(tmp_path):
     config = cfg.override(cfg.preset("smoke"), ["task.world=manipulation",
-                                                "task.terrain_instances=2"])
+                                                "task.manipulation.terrain_instances=2"])
     task = LocomotionTask(XML, dataclasses.replace(config.task, num_envs=1), seed=0)
     net = ActorCritic(task.obs_dim, task.act_dim, config.ppo)
     task.close()

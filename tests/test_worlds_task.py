@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from darlei import config as cfg
-from darlei.config import TaskConfig
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
+from tests.worlds_support import task_cfg
 
 XML = quadruped_xml()
 FLAT_DIGESTS = {
@@ -23,7 +23,7 @@ FLAT_DIGESTS = {
 
 
 def flat_digest(**kw) -> tuple[int, str]:
-    task = LocomotionTask(XML, TaskConfig(num_envs=16, episode_length=20, **kw), seed=3)
+    task = LocomotionTask(XML, task_cfg(num_envs=16, episode_length=20, **kw), seed=3)
     h = hashlib.sha256()
     obs = task.reset()
     task.begin_training()
@@ -38,18 +38,18 @@ def flat_digest(**kw) -> tuple[int, str]:
 
 
 def test_flat_world_is_bit_for_bit_unchanged():
-    assert TaskConfig().world == "flat"
+    assert task_cfg().world == "flat"
     assert flat_digest() == (44, FLAT_DIGESTS["plain"])
     assert flat_digest(collisions=True, env_radius=1.0) == (44, FLAT_DIGESTS["collisions"])
 
 
 def variable(n: int = 8, seed: int = 0, **kw) -> LocomotionTask:
     kw.setdefault("terrain_instances", 64)
-    return LocomotionTask(XML, TaskConfig(num_envs=n, world="variable", **kw), seed=seed)
+    return LocomotionTask(XML, task_cfg(num_envs=n, world="variable", **kw), seed=seed)
 
 
 def test_height_map_is_appended_after_the_papers_columns():
-    flat = LocomotionTask(XML, TaskConfig(num_envs=8), seed=4)
+    flat = LocomotionTask(XML, task_cfg(num_envs=8), seed=4)
     var = variable(8, seed=4)
     assert var.obs_dim == 44 + 209
     f, v = flat.reset(), var.reset()
@@ -96,7 +96,7 @@ def test_spawn_keeps_the_clearance_above_uneven_ground():
     # spawn env 0 on the first hill of its corridor instead
     cor = task.world.corridors[int(task.world.tiles[0])]
     hill = next(s for s in cor.segments if s.kind == "hills")
-    x = 0.5 * (hill.start + hill.end) - task.cfg.terrain_start_flat  # its top, in spawn coords
+    x = 0.5 * (hill.start + hill.end) - task.cfg.world_options.terrain_start_flat  # its top, in spawn coords
     qpos = task._init_qpos[[0]].clone()
     qpos[0, 0] = x
     task.world.place(torch.tensor([0]), qpos, task.origins, task.targets)
@@ -130,7 +130,7 @@ def test_fall_is_measured_above_the_ground_under_the_torso():
     task.reset()
     cor = task.world.corridors[int(task.world.tiles[0])]
     hill = next(s for s in cor.segments if s.kind == "hills")
-    top = 0.5 * (hill.start + hill.end) - task.cfg.terrain_start_flat
+    top = 0.5 * (hill.start + hill.end) - task.cfg.world_options.terrain_start_flat
     put(task, 0, top, 0.0, 0.10)  # far above z = 0.165, but 0.1 m above the hill under it
     put(task, 1, top, 0.0, 0.33)  # standing on the hill
     _, reward, term, trunc, info = task.step(torch.zeros(3, task.act_dim))
@@ -143,10 +143,10 @@ def test_fall_is_measured_above_the_ground_under_the_torso():
 def test_edges_of_the_corridor_end_the_episode():
     task = variable(5, seed=0)
     task.reset()
-    c = task.cfg
-    side = c.terrain_width / 2 - c.edge_margin + 0.1
-    far = c.terrain_length - c.terrain_start_flat - c.edge_margin + 0.1
-    back = -c.terrain_start_flat + c.edge_margin - 0.1
+    c, o = task.cfg, task.cfg.world_options
+    side = o.terrain_width / 2 - o.edge_margin + 0.1
+    far = o.terrain_length - o.terrain_start_flat - o.edge_margin + 0.1
+    back = -o.terrain_start_flat + o.edge_margin - 0.1
     put(task, 0, 2.0, side, 0.33)
     put(task, 1, 2.0, -side, 0.33)
     put(task, 2, back, 0.0, 0.33)

@@ -13,6 +13,7 @@ from darlei.errors import ConfigError
 from darlei.worlds import terrain
 from darlei.worlds.terrain import CELL, corridor
 from darlei.worlds.variable import draw_corridors, layout, stack_tiles
+from tests.worlds_support import task_cfg
 
 
 def vt(seed: int) -> terrain.Corridor:
@@ -95,8 +96,9 @@ def test_only_the_configured_obstacle_kinds_appear():
 
 
 def test_corridors_are_determined_by_the_seed_and_differ_between_instances():
-    c = TaskConfig(world="variable")
-    a, b, other = draw_corridors(c, 7), draw_corridors(c, 7), draw_corridors(c, 8)
+    c = task_cfg(world="variable")
+    o = c.world_options
+    a, b, other = draw_corridors(o, 7), draw_corridors(o, 7), draw_corridors(o, 8)
     assert len(a) == 64
     assert all(np.array_equal(x.heights, y.heights) for x, y in zip(a, b, strict=True))
     assert not all(np.array_equal(x.heights, y.heights) for x, y in zip(a, other, strict=True))
@@ -111,10 +113,10 @@ def test_a_run_draws_its_terrain_from_the_run_seed_whatever_the_training_seed(wo
     from darlei.config import RunConfig, TrainConfig
     from darlei.worlds.registry import make_world
 
-    run = RunConfig(seed=5, task=TaskConfig(world=world, terrain_instances=2),
+    run = RunConfig(seed=5, task=task_cfg(world=world, terrain_instances=2),
                     train=TrainConfig())
     task = run.training_task()
-    assert task.terrain_seed == 5 and run.task.terrain_seed == -1
+    assert task.world_options.terrain_seed == 5 and run.task.world_options.terrain_seed == -1
     assert dataclasses.replace(run, task=task).training_task() is task  # set: kept
     cpu = torch.device("cpu")
 
@@ -124,16 +126,17 @@ def test_a_run_draws_its_terrain_from_the_run_seed_whatever_the_training_seed(wo
     # two trainings of a run (other training seeds) meet the same terrain ...
     assert heights(task, 11) == heights(task, 12)
     # ... another run's seed other terrain; a task built alone draws from its own seed
-    assert heights(dataclasses.replace(task, terrain_seed=6), 11) != heights(task, 11)
+    other = dataclasses.replace(task.world_options, terrain_seed=6)
+    assert heights(dataclasses.replace(task, world_options=other), 11) != heights(task, 11)
     assert heights(run.task, 5) == heights(task, 11) != heights(run.task, 11)
 
 
 def test_tiles_stack_along_y_in_order_with_one_cell_between():
-    c = TaskConfig(world="variable", terrain_instances=3, terrain_length=20.0,
+    c = task_cfg(world="variable", terrain_instances=3, terrain_length=20.0,
                    terrain_width=4.0)
-    corridors = draw_corridors(c, 1)
+    corridors = draw_corridors(c.world_options, 1)
     grid = stack_tiles(corridors)
-    lay = layout(c)
+    lay = layout(c.world_options)
     assert grid.shape == (3 * 41 + 2, 201)
     for i, cor in enumerate(corridors):
         np.testing.assert_array_equal(grid[i * 42:i * 42 + 41], cor.heights)
@@ -143,13 +146,13 @@ def test_tiles_stack_along_y_in_order_with_one_cell_between():
 
 
 def test_bad_terrain_config_is_one_line():
-    with pytest.raises(ConfigError, match="task.terrain_types\\[1\\] must be one of"):
-        TaskConfig(terrain_types=("hills", "lava"))
+    with pytest.raises(ConfigError, match="task.variable.terrain_types\\[1\\] must be one of"):
+        task_cfg(world="variable", terrain_types=("hills", "lava"))
     with pytest.raises(ConfigError, match="task.world must be one of flat, variable"):
-        TaskConfig(world="hilly")
+        task_cfg(world="hilly")
     with pytest.raises(ConfigError, match="task.world must be 'flat' while task.collisions"):
-        TaskConfig(world="variable", collisions=True)
-    with pytest.raises(ConfigError, match="task.terrain_length must be > 2 x"):
-        TaskConfig(terrain_length=7.0)
-    with pytest.raises(ConfigError, match="task.height_map_resolution must be in"):
-        TaskConfig(height_map_resolution=1.5)
+        task_cfg(world="variable", collisions=True)
+    with pytest.raises(ConfigError, match="task.variable.terrain_length must be > 2 x"):
+        task_cfg(world="variable", terrain_length=7.0)
+    with pytest.raises(ConfigError, match="task.obstacle.height_map_resolution must be in"):
+        task_cfg(world="obstacle", height_map_resolution=1.5)

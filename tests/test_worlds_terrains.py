@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 import torch
 
-from darlei.config import TaskConfig
 from darlei.tasks.body import quadruped_xml
 from darlei.tasks.locomotion import LocomotionTask
 from darlei.worlds import bowl as bowl_world
 from darlei.worlds import obstacle
 from darlei.worlds.terrain import CELL
+from tests.worlds_support import task_cfg
 
 XML = quadruped_xml()
 
 
 def test_obstacle_blocks_keep_derls_sizes_buffers_and_density():
-    cfg = TaskConfig(world="obstacle", terrain_length=60, terrain_width=20)
+    cfg = task_cfg(world="obstacle", terrain_length=60, terrain_width=20).world_options
     assert obstacle.block_count(cfg) == round(50 * 40 * 20 / (130 * 60))
     seen = 0
     for seed in range(20):
@@ -35,14 +35,14 @@ def test_obstacle_blocks_keep_derls_sizes_buffers_and_density():
 
 
 def test_obstacle_task_stands_on_the_blocks_ground_and_sees_them():
-    task = LocomotionTask(XML, TaskConfig(num_envs=2, world="obstacle", terrain_instances=2),
+    task = LocomotionTask(XML, task_cfg(num_envs=2, world="obstacle", terrain_instances=2),
                           seed=0)
     obs = task.reset()
     world = task.world
     cor = world.corridors[int(world.tiles[0])]
     block = next(s for s in cor.segments if s.kind == "block")
     row = int(np.flatnonzero(cor.heights[:, int(round((block.start + block.end) / 2 / CELL))])[0])
-    x = (block.start + block.end) / 2 - task.cfg.terrain_start_flat
+    x = (block.start + block.end) / 2 - task.cfg.world_options.terrain_start_flat
     y = world.layout.y0 + int(world.tiles[0]) * world.layout.pitch + row * CELL + 0.05
     xy = torch.tensor([[task.origins[0, 0].item() + x, y]], dtype=torch.float64)
     assert world.ground(xy).item() == pytest.approx(obstacle.BLOCK_HEIGHT)
@@ -59,14 +59,14 @@ def test_bowls_are_rings_of_bumps_and_follow_the_seed():
     ring = b[mid, mid:]  # along +x from the centre
     assert 200 <= int(np.argmax(ring)) <= 300  # highest about 25 m out
     assert not np.array_equal(b, bowl_world.bowl(np.random.default_rng(1)).heights)
-    task = LocomotionTask(XML, TaskConfig(num_envs=2, world="escape_bowl", terrain_instances=8),
+    task = LocomotionTask(XML, task_cfg(num_envs=2, world="escape_bowl", terrain_instances=8),
                           seed=0)
     assert task.world.dims.instances == bowl_world.MAX_BOWLS
     task.close()
 
 
 def test_escape_bowl_pays_radial_speed_and_ends_on_escape():
-    task = LocomotionTask(XML, TaskConfig(num_envs=2, world="escape_bowl", terrain_instances=1),
+    task = LocomotionTask(XML, task_cfg(num_envs=2, world="escape_bowl", terrain_instances=1),
                           seed=0)
     task.reset()
     assert torch.allclose(task._qpos[:, 0:2], task.origins, atol=0.01)  # at the centre

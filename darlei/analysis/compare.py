@@ -114,12 +114,12 @@ def selection_of(run: RunData) -> str:
 
 def species_counter(run: RunData) -> SpeciesCounter | None:
     """For a `speciation` run, the species count of a generation's done agents as the strategy
-    assigns them (`darlei.evolution.strategies.assign_species`: every done agent with a readable
+    assigns them (`darlei.morphology.species.assign_species`: every done agent with a readable
     genome, in completion order, joins the oldest species whose founder is closer than
-    `evolution.species_threshold`); None for a run without species."""
+    `evolution.speciation.threshold`); None for a run without species."""
     if selection_of(run) != "speciation":
         return None
-    from darlei.evolution.strategies import assign_species  # pure: genomes and distances
+    from darlei.morphology.species import assign_species  # pure: genomes and distances
 
     done = sorted((r for r in run.records if r.status == "done" and r.order is not None),
                   key=lambda r: r.order)
@@ -129,7 +129,7 @@ def species_counter(run: RunData) -> SpeciesCounter | None:
             genomes.append((r.id, Genome.from_json(r.genome_json)))
         except GenomeError:
             continue  # an unreadable genome was never selectable: it founds no species
-    labels = assign_species([g for _, g in genomes], run.config.evolution.species_threshold)
+    labels = assign_species([g for _, g in genomes], run.config.evolution.selection_options.threshold)
     species = dict(zip((i for i, _ in genomes), labels, strict=True))
 
     def count(members: Sequence[AgentRecord]) -> int | None:

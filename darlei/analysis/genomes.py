@@ -11,7 +11,7 @@ The genome distance is the selection strategies' (`darlei.morphology.distance.ge
 docs/evolution.md): limbs matched by their stable ids, 1 per limb present in one genome only,
 capped parameter differences for the limbs present in both, plus the whole-body fields. It is 0
 between a genome and its copy, in units of limbs, and needs no simulator; so the report's
-diversity figure and `evolution.species_threshold` / `sharing_radius` share one scale.
+diversity figure and `evolution.speciation.threshold` / `evolution.fitness_sharing.radius` share one scale.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Train agents from scratch on evaluation tasks (resumable): fitness and learning speed."""
         from darlei.analysis.evaluation import load, transfer
-        from darlei.evolution.evaluate import (
+        from darlei.experiments.evaluate import (
             EvaluationInterrupted,
             evaluate,
             parse_steps,

@@ -103,7 +103,7 @@ def pick_executor(executor: str, ray_address: str | None,
     if gpus is not None:
         raise ConfigError("--gpus picks GPUs of this machine; with --executor ray, Ray places "
                           "trainings on the cluster's GPUs (give --workers-per-gpu only)")
-    from darlei.evolution.ray_executor import INSTALL, check_address, ray_executor
+    from darlei.execution.ray_executor import INSTALL, check_address, ray_executor
 
     check_address(ray_address)
     if importlib.util.find_spec("ray") is None:

@@ -25,7 +25,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
         from darlei.analysis.noise import flip_rate, spreads
-        from darlei.evolution.noise import measure
+        from darlei.experiments.noise import measure
         from darlei.store import retrains
         from darlei.store.db import Store
 

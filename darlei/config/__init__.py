@@ -32,11 +32,9 @@ from darlei.config.schema import (
     DEVICE_PATTERN,
     FALL_REFERENCES,
     FILTER_PARENT_MODES,
-    FITNESS_KEYS,
     FRICTION_CONES,
     INHERIT_MODES,
     LR_SCHEDULES,
-    SELECTIONS,
     EvolutionConfig,
     MorphologyConfig,
     PPOConfig,
@@ -47,8 +45,8 @@ from darlei.config.schema import (
 
 __all__ = [
     "ACTIVATIONS", "BACKENDS", "DEFAULT_PRESET", "DEVICE_PATTERN", "FALL_REFERENCES",
-    "FILTER_PARENT_MODES", "FITNESS_KEYS", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
-    "PRESETS", "SELECTIONS", "EvolutionConfig", "MorphologyConfig", "PPOConfig", "RunConfig",
+    "FILTER_PARENT_MODES", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
+    "PRESETS", "EvolutionConfig", "MorphologyConfig", "PPOConfig", "RunConfig",
     "TaskConfig", "TrainConfig", "dump_yaml", "first_difference", "from_dict", "leaves",
     "load_yaml", "load_yaml_dict", "merge", "override", "parse_assignment", "plain", "preset",
     "set_path", "show", "to_dict",

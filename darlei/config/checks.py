@@ -155,3 +155,27 @@ class Checks:
             values = getattr(self.obj, name)
             if len(set(values)) != len(values):
                 self.fail(name, "a list of distinct values", values)
+
+
+def resolve_options(obj: Any, name_field: str, options_field: str, registry: Any) -> Any:
+    """Check that `obj.<name_field>` names an entry of `registry` and make `obj.<options_field>`
+    that entry's config: its defaults when None, kept when it is one; the entry is returned.
+
+    A config of another entry is dropped when it holds only its defaults (a `replace` of the
+    name alone) and refused otherwise, so no knob is silently lost. Built frozen sections set
+    the field with object.__setattr__, as their own __post_init__ may.
+    """
+    entry = registry.get(getattr(obj, name_field))
+    opts = getattr(obj, options_field)
+    cls = entry.config
+    other = opts is not None and (cls is None or not isinstance(opts, cls))
+    if other and not (dataclasses.is_dataclass(opts) and opts == type(opts)()):
+        section = registry.key.rpartition(".")[0]
+        raise ConfigError(f"{section}.{entry.name} has no knob of {type(opts).__name__} "
+                          f"(they belong to another {registry.kind} than {entry.name!r})")
+    if cls is None:
+        opts = None
+    elif opts is None or other:
+        opts = cls()
+    object.__setattr__(obj, options_field, opts)
+    return entry

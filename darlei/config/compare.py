@@ -17,10 +17,17 @@ from darlei.config.overrides import plain
 
 
 def leaves(config: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """(dotted path, value) of every non-section field of `config`, in schema order."""
+    """(dotted path, value) of every non-section field of `config`, in schema order (an
+    extension's knobs under its name, `task.variable.terrain_length`)."""
+    from darlei.config.schema import EXTENSIONS
+
+    ext = EXTENSIONS.get(type(config))
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
-        if dataclasses.is_dataclass(value):
+        if ext is not None and f.name == ext.options_field:
+            if value is not None:
+                yield from leaves(value, f"{prefix}{getattr(config, ext.name_field)}.")
+        elif dataclasses.is_dataclass(value):
             yield from leaves(value, f"{prefix}{f.name}.")
         else:
             yield f"{prefix}{f.name}", value
@@ -28,13 +35,15 @@ def leaves(config: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
 
 def first_difference(stored: Any, given: Any, ignore: Collection[str] = ()
                      ) -> tuple[str, Any, Any] | None:
-    """(path, stored value, given value) of the first field that differs, skipping `ignore`.
+    """(path, stored value, given value) of the first field that differs, skipping `ignore`
+    (a knob that only one of the two has differs from None).
 
     Both configs must be of one type; values compare with == (so 2 and 2.0 are equal).
     """
-    for (path, a), (_, b) in zip(leaves(stored), leaves(given), strict=True):
-        if path not in ignore and a != b:
-            return path, a, b
+    a, b = dict(leaves(stored)), dict(leaves(given))
+    for path in list(a) + [p for p in b if p not in a]:
+        if path not in ignore and a.get(path) != b.get(path):
+            return path, a.get(path), b.get(path)
     return None
 
 

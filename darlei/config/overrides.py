@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from darlei.config.checks import field_types, suggest
-from darlei.config.schema import RunConfig
+from darlei.config.schema import EXTENSIONS, LEGACY_KNOBS, Extension, RunConfig
 from darlei.errors import ConfigError, one_line
 from darlei.io import write_text
 
@@ -114,15 +114,81 @@ def _convert_tuple(value: Any, args: tuple[Any, ...], where: str) -> tuple[Any, 
 
 
 def _from_dict(cls: type, data: dict[Any, Any], where: str = "") -> Any:
-    names = [f.name for f in fields(cls)]
+    data = _migrate(cls, data)
+    names = _names(cls)
     hints = field_types(cls)
+    ext = EXTENSIONS.get(cls)
     kwargs = {}
+    knobs: dict[str, Any] = {}
     for key, value in data.items():
         path = f"{where}.{key}" if where else str(key)
+        if ext is not None and key in ext.registry:
+            knobs[key] = value
+            continue
         if key not in names:
             raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
         kwargs[key] = _convert(value, hints[key], path)
+    if ext is not None and knobs:
+        chosen = kwargs.get(ext.name_field, _default(cls, ext.name_field))
+        kwargs[ext.options_field] = _knobs(ext, chosen, None, knobs, where)
     return cls(**kwargs)
+
+
+def _names(cls: type) -> list[str]:
+    """The keys a section may be given: its fields, less the field an extension's config is
+    held in (written under the extension's name instead)."""
+    ext = EXTENSIONS.get(cls)
+    return [f.name for f in fields(cls) if ext is None or f.name != ext.options_field]
+
+
+def _default(cls: type, name: str) -> Any:
+    return next(f.default for f in fields(cls) if f.name == name)
+
+
+def _knobs(ext: Extension, chosen: str, current: Any, knobs: dict[str, Any], where: str) -> Any:
+    """The config of the extension `chosen` from the mappings `knobs` ({name: {knob: value}}),
+    on top of `current` (its config so far, or None for its defaults)."""
+    section = where.rstrip(".")
+    for name in knobs:
+        if name != chosen:
+            raise ConfigError(f"{section}.{name}: knobs of the {ext.registry.kind} {name!r}, but "
+                              f"{section}.{ext.name_field} is {chosen!r}")
+    entry = ext.registry.get(chosen)
+    prefix = f"{section}.{chosen}"
+    if entry.config is None:
+        raise ConfigError(f"{prefix}: the {ext.registry.kind} {chosen!r} has no knobs")
+    value = knobs[chosen]
+    try:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{prefix}: expected a mapping, got {type(value).__name__}")
+        base = current if isinstance(current, entry.config) else entry.config()
+        return merge(base, value, f"{prefix}.")
+    except ConfigError as e:  # its own checks name the generic field
+        raise ConfigError(str(e).replace(f"{section}.{ext.options_field}.", f"{prefix}.")) \
+            from None
+
+
+def _migrate(cls: type, data: dict[Any, Any]) -> dict[Any, Any]:
+    """A section mapping written by an earlier version with its extension knobs moved to
+    `<entry>: {knob: value}` (schema.LEGACY_KNOBS)."""
+    legacy = LEGACY_KNOBS.get(cls)
+    if not legacy or not isinstance(data, dict) or not any(k in data for k in legacy):
+        return data
+    ext = EXTENSIONS[cls]
+    out = {k: v for k, v in data.items() if k not in legacy}
+    chosen = out.get(ext.name_field, _default(cls, ext.name_field))
+    try:
+        entry = ext.registry.get(chosen)
+    except ConfigError:
+        return out  # the name's own check reports it
+    knob_names = {f.name for f in fields(entry.config)} if entry.config is not None else set()
+    for old, new in legacy.items():
+        if old not in data:
+            continue
+        owner, _, knob = new.rpartition(".")
+        if (owner or chosen) == chosen and knob in knob_names:
+            out.setdefault(chosen, {})[knob] = data[old]
+    return out
 
 
 def from_dict(data: dict[str, Any]) -> RunConfig:
@@ -133,9 +199,19 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
 
 
 def plain(value: Any) -> Any:
-    """`value` with dataclasses as dicts and tuples as lists: what YAML and JSON can hold."""
+    """`value` with dataclasses as dicts and tuples as lists: what YAML and JSON can hold; an
+    extension's config appears under the extension's name (`task: {world: variable,
+    variable: {...}}`)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        value = dataclasses.asdict(value)
+        ext = EXTENSIONS.get(type(value))
+        out = {}
+        for f in fields(value):
+            if ext is not None and f.name == ext.options_field:
+                continue
+            out[f.name] = plain(getattr(value, f.name))
+        if ext is not None and getattr(value, ext.options_field) is not None:
+            out[getattr(value, ext.name_field)] = plain(getattr(value, ext.options_field))
+        return out
     if isinstance(value, dict):
         return {k: plain(v) for k, v in value.items()}
     if isinstance(value, (tuple, list)):
@@ -193,16 +269,23 @@ def merge(config: Any, data: dict[str, Any], _prefix: str = "") -> Any:
     """`config` with the fields present in the nested mapping `data` replaced, checked by type.
 
     Each section is rebuilt once with all its changes (one `replace`), so checks that relate two
-    fields of a section (ppo.lr_min <= ppo.lr_max) see both new values.
+    fields of a section (ppo.lr_min <= ppo.lr_max) see both new values. An extension named anew
+    starts from its own defaults; its knobs are given under its name.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{_prefix.rstrip('.') or 'a config'}: expected a mapping, got "
                           f"{type(data).__name__}")
-    names = [f.name for f in fields(config)]
+    data = _migrate(type(config), data)
+    names = _names(type(config))
     hints = field_types(type(config))
+    ext = EXTENSIONS.get(type(config))
     changes: dict[str, Any] = {}
+    knobs: dict[str, Any] = {}
     for key, value in data.items():
         path = f"{_prefix}{key}"
+        if ext is not None and key in ext.registry:
+            knobs[key] = value
+            continue
         if key not in names:
             raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
         inner = getattr(config, key)
@@ -210,13 +293,31 @@ def merge(config: Any, data: dict[str, Any], _prefix: str = "") -> Any:
             changes[key] = merge(inner, value, f"{path}.")
         else:
             changes[key] = _convert(value, hints[key], path)
+    if ext is not None:
+        before = getattr(config, ext.name_field)
+        chosen = changes.get(ext.name_field, before)
+        current = getattr(config, ext.options_field) if chosen == before else None
+        if knobs:
+            changes[ext.options_field] = _knobs(ext, chosen, current, knobs, _prefix)
+        elif chosen != before:
+            changes[ext.options_field] = None  # the new one's defaults
     return replace(config, **changes) if changes else config
 
 
 def _check_path(cls: type, path: str, prefix: str = "") -> None:
-    """ConfigError unless the dotted `path` names a field of the dataclass `cls`."""
+    """ConfigError unless the dotted `path` names a field of the dataclass `cls` (or a knob of
+    an extension registered for it)."""
     head, _, rest = path.partition(".")
-    names = [f.name for f in fields(cls)]
+    names = _names(cls)
+    ext = EXTENSIONS.get(cls)
+    if ext is not None and head in ext.registry:
+        entry = ext.registry.get(head)
+        if entry.config is None:
+            raise ConfigError(f"{prefix + head!r}: the {ext.registry.kind} {head!r} has no knobs")
+        if not rest:
+            raise ConfigError(f"config key {prefix + head!r} needs a knob: {prefix + head}.<knob>")
+        _check_path(entry.config, rest, f"{prefix}{head}.")
+        return
     if head not in names:
         raise ConfigError(f"unknown config key {prefix + path!r}{suggest(head, names)}")
     if rest:

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
-from darlei.config.checks import Checks
+from darlei.config.checks import Checks, resolve_options
+from darlei.registry import FITNESS, SELECTIONS, WORLDS
 
 BACKENDS = ("cpu", "warp", "auto")
 """Physics backends of `task.backend`."""
@@ -21,12 +23,6 @@ FALL_REFERENCES = ("auto", "initial", "settled")
 """Values of `task.fall_reference`."""
 FILTER_PARENT_MODES = ("model", "on", "off")
 """Values of `task.filter_parent`."""
-WORLDS = ("flat", "variable", "manipulation", "patrol", "point_nav", "obstacle", "incline",
-          "push_box_incline", "exploration", "escape_bowl", "manipulate_ball")
-"""Values of `task.world` (docs/worlds.md): the evolution worlds, then the evaluation tasks
-(darlei/worlds/registry.py builds each)."""
-TERRAIN_TYPES = ("hills", "steps", "rubble")
-"""Obstacle kinds `task.terrain_types` may name (DERL's curve_slope, steps, rugged_square)."""
 ACTIVATIONS = ("elu", "relu", "tanh")
 """Hidden activations of `ppo.activation`."""
 LR_SCHEDULES = ("adaptive", "fixed")
@@ -34,12 +30,8 @@ LR_SCHEDULES = ("adaptive", "fixed")
 CPU_BFLOAT16_MODES = ("auto", "on", "off")
 """Values of `ppo.cpu_bfloat16`: auto is on where the CPU has bfloat16 matrix units (AMX)."""
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
-SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty")
-"""Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py)."""
 INHERIT_MODES = ("none", "parent")
 """What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
-FITNESS_KEYS = ("mean_reward", "mean_return", "forward_speed", "eval_return", "eval_speed")
-"""What `train.fitness` may name (docs/training.md); the eval_ ones need train.eval_episodes."""
 """The torch device names `train.device` accepts."""
 
 
@@ -179,35 +171,14 @@ class TaskConfig:
     max_unstable_fraction: float = 0.05
     """SimulationError when more than this fraction of the last 100 steps' env steps blew up."""
     world: str = "flat"
-    """The world or evaluation task (WORLDS; docs/worlds.md): 'flat' (the paper's ground
-    plane), 'variable' (DERL's corridors of hills, steps and rubble, with a height map),
-    'manipulation' (variable terrain and a box to push to a goal), or one of DERL's evaluation
-    tasks."""
-    terrain_instances: int = 64
-    """variable: corridors drawn from the seed and laid side by side in one model; each env
-    that resets lands on one drawn at random."""
-    terrain_seed: int = -1
-    """variable and the worlds built on it: the seed the terrain instances are drawn from; -1:
-    the run's `seed`, so every creature of a run, its retrainings and its evaluations meet the
-    same corridors (RunConfig.training_task)."""
-    terrain_length: float = 60.0
-    """variable: full length (m) of a corridor along +x, its start box included (DERL's VT:
-    100 m; a 1000-step episode at 2 m/s covers 33 m, and up to 28 m every obstacle fits, so
-    the part walked is laid out as DERL's; docs/worlds.md)."""
-    terrain_width: float = 12.0
-    """variable: full width (m) of a corridor (DERL's VT: 100 m)."""
-    terrain_start_flat: float = 3.0
-    """variable: half-length (m) of the flat start box centred on the spawn point (DERL: 3)."""
-    terrain_types: tuple[str, ...] = TERRAIN_TYPES
-    """variable: obstacle kinds drawn, uniformly, for each obstacle slot (empty: flat corridor)."""
-    edge_margin: float = 1.0
-    """variable: an episode ends when the torso comes this close (m) to a side or the back edge
-    (terminated) or to the far end (truncated) of its corridor (DERL: 1)."""
-    height_map_extent: tuple[float, float, float, float] = (1.0, 4.0, 4.0, 4.0)
-    """variable: the height map's reach (m) behind, ahead, right and left of the torso (DERL's)."""
-    height_map_resolution: float = 0.25
-    """variable: points per side of the height map as a fraction of DERL's (1.0: DERL's
-    30 x 47 = 1410 points; 0.25: 11 x 19 = 209; 0: no height map), docs/worlds.md."""
+    """The world or evaluation task (darlei.registry.WORLDS; docs/worlds.md): 'flat' (the
+    paper's ground plane), 'variable' (DERL's corridors of hills, steps and rubble, with a
+    height map), 'manipulation' (variable terrain and a box to push to a goal), one of DERL's
+    evaluation tasks, or a plugin's world."""
+    world_options: Any = None
+    """The selected world's own config (its entry's dataclass, darlei/worlds/options.py), with
+    its defaults when not given; written `task.<world>.<knob>` in YAML and `--set`
+    (`task.variable.terrain_length=80`); None for a world without knobs."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "task")
@@ -223,23 +194,7 @@ class TaskConfig:
         c.at_least(0, "reset_joint_noise", "reset_velocity_noise", "dof_velocity_scale",
                    "contact_force_scale", "action_cost", "energy_cost", "joint_limit_cost",
                    "floor_friction")
-        c.one_of("world", WORLDS)
-        c.at_least(1, "terrain_instances")
-        c.at_least(-1, "terrain_seed")
-        c.positive("terrain_length", "terrain_width")
-        c.at_least(0, "terrain_start_flat", "edge_margin")
-        c.each_at_least(0, "height_map_extent")
-        c.within(0, 1, "height_map_resolution")
-        c.distinct("terrain_types")
-        for i, kind in enumerate(self.terrain_types):
-            if kind not in TERRAIN_TYPES:
-                c.fail(f"terrain_types[{i}]", f"one of {', '.join(TERRAIN_TYPES)}", kind)
-        if self.terrain_length <= 2 * self.terrain_start_flat + 2 * self.edge_margin:
-            c.fail("terrain_length", "> 2 x (terrain_start_flat + edge_margin) "
-                   f"({2 * (self.terrain_start_flat + self.edge_margin):g})", self.terrain_length)
-        if self.terrain_width <= 2 * self.edge_margin:
-            c.fail("terrain_width", f"> 2 x edge_margin ({2 * self.edge_margin:g})",
-                   self.terrain_width)
+        resolve_options(self, "world", "world_options", WORLDS)
         if self.world != "flat" and self.collisions:
             c.fail("world", "'flat' while task.collisions is true (agents sharing a world "
                    "beyond the flat one are not built yet)", self.world)
@@ -342,10 +297,14 @@ class TrainConfig:
     torch_threads: int = 0
     """Torch intra-op threads (0: one per core)."""
     fitness: str = "mean_reward"
-    """The agent's fitness (the tournament key): 'mean_reward' (the paper's: mean reward per env
-    step over the fitness window), 'mean_return' (mean return of the last 100 episodes),
-    'forward_speed' (m/s towards the target over the window), or 'eval_return' / 'eval_speed'
-    (of the deterministic evaluation after training; needs eval_episodes)."""
+    """The agent's fitness (the tournament key; darlei.registry.FITNESS, darlei/rl/fitness.py):
+    'mean_reward' (the paper's: mean reward per env step over the fitness window),
+    'mean_return' (mean return of the last 100 episodes), 'forward_speed' (m/s towards the
+    target over the window), 'eval_return' / 'eval_speed' (of the deterministic evaluation
+    after training; needs eval_episodes), or a plugin's measure."""
+    fitness_options: Any = None
+    """The selected measure's own config, written `train.<measure>.<knob>`; None for a measure
+    without knobs (all of darlei's)."""
     eval_episodes: int = 0
     """Episodes of the deterministic policy (mean action) from fresh resets after training,
     stored per agent (0: no evaluation)."""
@@ -358,8 +317,8 @@ class TrainConfig:
         c.at_least(1, "total_steps", "fitness_window")
         c.at_least(0, "torch_threads", "eval_episodes", "inherited_steps")
         c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
-        c.one_of("fitness", FITNESS_KEYS)
-        if self.fitness.startswith("eval_") and self.eval_episodes < 1:
+        measure = resolve_options(self, "fitness", "fitness_options", FITNESS)
+        if measure.info.get("needs_eval") and self.eval_episodes < 1:
             c.fail("fitness", "mean_reward, mean_return or forward_speed while "
                    "train.eval_episodes is 0", self.fitness)
 
@@ -387,19 +346,12 @@ class EvolutionConfig:
     job_timeout_s: float = 0.0
     """A training running longer than this (s) is killed and retried (0: no limit)."""
     selection: str = "aging_tournament"
-    """How a child's parent is chosen (SELECTIONS; docs/evolution.md): the paper's tournament,
-    or one that keeps diversity."""
-    sharing_radius: float = 3.0
-    """fitness_sharing: genomes closer than this (genome distance) share a niche."""
-    species_threshold: float = 3.0
-    """speciation: an agent joins the oldest species whose founder is closer than this."""
-    min_species_size: int = 2
-    """speciation: species with fewer members in the window are not chosen (unless none has
-    that many)."""
-    novelty_weight: float = 0.5
-    """novelty: w in score = (1 - w) rank(fitness) + w rank(novelty)."""
-    novelty_k: int = 5
-    """novelty: nearest neighbours (window plus archive) averaged for an agent's novelty."""
+    """How a child's parent is chosen (darlei.registry.SELECTIONS; docs/evolution.md): the
+    paper's tournament, one that keeps diversity, or a plugin's strategy."""
+    selection_options: Any = None
+    """The selected strategy's own config (darlei/evolution/strategies.py), written
+    `evolution.<strategy>.<knob>` (`evolution.fitness_sharing.radius=2`); None for a strategy
+    without knobs."""
     finalist_seeds: int = 1
     """Trainings that decide a close tournament's winner (1: the paper's one training): with
     N > 1 the winner of an aging tournament whose lead over the runner-up is below
@@ -420,15 +372,12 @@ class EvolutionConfig:
         c.at_least(0, "generations", "max_retries", "job_timeout_s")
         c.each_at_least(0, "gpus")
         c.distinct("gpus")
-        c.one_of("selection", SELECTIONS)
-        c.positive("sharing_radius", "species_threshold")
+        resolve_options(self, "selection", "selection_options", SELECTIONS)
         c.at_least(1, "finalist_seeds")
         c.at_least(0, "finalist_margin")
         if self.finalist_seeds > 1 and self.selection != "aging_tournament":
             c.fail("finalist_seeds", "1 unless evolution.selection is aging_tournament (only a "
                    "tournament has a runner-up to be close to)", self.finalist_seeds)
-        c.at_least(1, "min_species_size", "novelty_k")
-        c.within(0.0, 1.0, "novelty_weight")
         c.one_of("inherit", INHERIT_MODES)
 
 
@@ -451,8 +400,43 @@ class RunConfig:
         Checks(self, "").at_least(0, "seed")
 
     def training_task(self) -> TaskConfig:
-        """The task section as a training builds its task: a `terrain_seed` of -1 is the run's
-        `seed` (the training's own seed only decides resets, noise and goals)."""
-        if self.task.terrain_seed >= 0:
+        """The task section as a training builds its task: a world's `terrain_seed` of -1 is
+        the run's `seed` (the training's own seed only decides resets, noise and goals)."""
+        opts = self.task.world_options
+        if getattr(opts, "terrain_seed", 0) >= 0:
             return self.task
-        return dataclasses.replace(self.task, terrain_seed=self.seed)
+        return dataclasses.replace(
+            self.task, world_options=dataclasses.replace(opts, terrain_seed=self.seed))
+
+
+@dataclass(frozen=True)
+class Extension:
+    """A section field that names a registry entry, and the field that holds its config."""
+
+    name_field: str
+    options_field: str
+    registry: Any
+
+
+EXTENSIONS: dict[type, Extension] = {
+    TaskConfig: Extension("world", "world_options", WORLDS),
+    TrainConfig: Extension("fitness", "fitness_options", FITNESS),
+    EvolutionConfig: Extension("selection", "selection_options", SELECTIONS),
+}
+"""The sections whose chosen extension brings its own config, written `<section>.<name>.<knob>`
+(overrides.py reads and writes them)."""
+
+LEGACY_KNOBS: dict[type, dict[str, str]] = {
+    TaskConfig: {k: k for k in (
+        "terrain_instances", "terrain_seed", "terrain_length", "terrain_width",
+        "terrain_start_flat", "terrain_types", "edge_margin", "height_map_extent",
+        "height_map_resolution")},
+    EvolutionConfig: {"sharing_radius": "fitness_sharing.radius",
+                      "species_threshold": "speciation.threshold",
+                      "min_species_size": "speciation.min_size",
+                      "novelty_weight": "novelty.weight", "novelty_k": "novelty.k"},
+}
+"""Fields of sections written before extensions had their own configs -> where they live now
+(`<entry>.<knob>`, or a knob of whichever world is selected): stores and checkpoints of earlier
+versions still read (overrides.py moves them; knobs of an entry not selected are dropped, as
+they had no effect)."""

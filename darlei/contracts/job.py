@@ -44,9 +44,9 @@ class TrainJob:
     def __post_init__(self) -> None:
         if not self.xml:
             raise ConfigError("a training job needs the creature's MJCF text")
-        if self.config.task.terrain_seed < 0:
-            raise ConfigError("a training job needs an explicit task.terrain_seed (make_job "
-                              "resolves the run's)")
+        if getattr(self.config.task.world_options, "terrain_seed", 0) < 0:
+            raise ConfigError(f"a training job needs an explicit task.{self.config.task.world}"
+                              ".terrain_seed (make_job resolves the run's)")
         if self.parent_id and not self.parent_checkpoint:
             raise ConfigError("a training job names a parent but carries no parent checkpoint")
 

@@ -38,9 +38,9 @@ from darlei.contracts.job import TrainJob, make_job
 from darlei.contracts.result import TrainResult
 from darlei.errors import GenomeError, RunError
 from darlei.evolution import selection, strategies
-from darlei.evolution.batch import worker_config
-from darlei.evolution.executors import Executor, Handle, Job, LocalExecutor, Outcome
-from darlei.evolution.worker import JobProgress
+from darlei.execution.batch import worker_config
+from darlei.execution.executors import Executor, Handle, Job, LocalExecutor, Outcome
+from darlei.execution.worker import JobProgress
 from darlei.formatting import duration
 from darlei.io import write_atomic
 from darlei.seeding import derive_seed, rng

@@ -1,4 +1,5 @@
-"""Parent-selection strategies behind one interface: `choose_parent(pool, rng, config)`.
+"""Parent-selection strategies behind one interface: `choose_parent(pool, rng, config)`; each is
+registered in `darlei.registry.SELECTIONS` with its config dataclass (`evolution.<name>.<knob>`).
 
 Each strategy is a pure function of the pool (the aging window's records and the older finished
 agents, with their genomes and behaviour descriptors as stored), the keyed random stream the
@@ -27,11 +28,14 @@ from functools import lru_cache
 import numpy as np
 
 from darlei.config import EvolutionConfig
+from darlei.config.checks import Checks
 from darlei.contracts.behaviour import parse_descriptor
 from darlei.errors import GenomeError
 from darlei.evolution import selection
 from darlei.morphology.distance import genome_distance
 from darlei.morphology.genome import Genome
+from darlei.morphology.species import assign_species
+from darlei.registry import SELECTIONS
 from darlei.store.records import AgentRecord
 
 
@@ -57,14 +61,55 @@ Strategy = Callable[[Pool, np.random.Generator, EvolutionConfig], AgentRecord]
 
 
 def choose_parent(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentRecord:
-    """The parent of the next child under `ev.selection`."""
+    """The parent of the next child under `ev.selection` (its entry in SELECTIONS)."""
     if not pool.window:
         raise ValueError("cannot choose a parent from an empty window")
-    if ev.selection not in STRATEGIES:
-        raise ValueError(f"unknown selection strategy {ev.selection!r}")
-    return STRATEGIES[ev.selection](pool, rng, ev)
+    return SELECTIONS.get(ev.selection).build(pool, rng, ev)
 
 
+@dataclass(frozen=True)
+class SharingConfig:
+    """fitness_sharing's knobs (`evolution.fitness_sharing.<knob>`)."""
+
+    radius: float = 3.0
+    """Genomes closer than this (genome distance) share a niche."""
+
+    def __post_init__(self) -> None:
+        Checks(self, "evolution.fitness_sharing").positive("radius")
+
+
+@dataclass(frozen=True)
+class SpeciationConfig:
+    """speciation's knobs (`evolution.speciation.<knob>`)."""
+
+    threshold: float = 3.0
+    """An agent joins the oldest species whose founder is closer than this."""
+    min_size: int = 2
+    """Species with fewer members in the window are not chosen (unless none has that many)."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "evolution.speciation")
+        c.positive("threshold")
+        c.at_least(1, "min_size")
+
+
+@dataclass(frozen=True)
+class NoveltyConfig:
+    """novelty's knobs (`evolution.novelty.<knob>`)."""
+
+    weight: float = 0.5
+    """w in score = (1 - w) rank(fitness) + w rank(novelty)."""
+    k: int = 5
+    """Nearest neighbours (window plus archive) averaged for an agent's novelty."""
+
+    def __post_init__(self) -> None:
+        c = Checks(self, "evolution.novelty")
+        c.within(0.0, 1.0, "weight")
+        c.at_least(1, "k")
+
+
+@SELECTIONS.register("aging_tournament", "the paper's: the fittest of `participants` agents "
+                     "drawn from the aging window")
 def aging_tournament(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentRecord:
     """The paper's: the fittest of `participants` agents drawn uniformly from the window."""
     return selection.tournament(pool.window, rng, ev.participants)
@@ -130,37 +175,21 @@ def niche_counts(genomes: Sequence[Genome], radius: float,
     return [sum(sharing(genome_distance(genomes[i], g), radius) for g in genomes) for i in idx]
 
 
+@SELECTIONS.register("fitness_sharing", "tournament on shifted fitness divided by the niche "
+                     "count within a genome distance", SharingConfig)
 def fitness_sharing(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentRecord:
-    """Tournament on shifted fitness divided by the niche count within `sharing_radius`."""
+    """Tournament on shifted fitness divided by the niche count within `radius`."""
     win = pool.window
     genomes = [genome_of(r) for r in win]
     drawn = _draw_indices(len(win), rng, ev.participants)
     shifted = shifted_fitness(win)
     unique = sorted(set(drawn))
-    niches = dict(zip(unique, niche_counts(genomes, ev.sharing_radius, unique), strict=True))
+    niches = dict(zip(unique, niche_counts(genomes, ev.selection_options.radius, unique), strict=True))
     score = [shifted[i] / niches[i] if i in niches else 0.0 for i in range(len(win))]
     return win[_best(drawn, score)]
 
 
 # -- speciation -------------------------------------------------------------------------------
-
-def assign_species(genomes: Sequence[Genome], threshold: float) -> list[int]:
-    """Species index of each genome, given oldest first: a genome joins the first species (in
-    founding order) whose founder, its oldest member and representative, is closer than
-    `threshold`, else it founds a new one. The founders stay representatives for the whole
-    run, so the species follow from the records alone."""
-    founders: list[Genome] = []
-    out: list[int] = []
-    for g in genomes:
-        for s, f in enumerate(founders):
-            if genome_distance(g, f) < threshold:
-                out.append(s)
-                break
-        else:
-            out.append(len(founders))
-            founders.append(g)
-    return out
-
 
 def species_of_window(pool: Pool, threshold: float) -> list[list[int]]:
     """The window's species as lists of window indices, in founding order (empty ones left
@@ -178,13 +207,15 @@ def species_of_window(pool: Pool, threshold: float) -> list[list[int]]:
     return [groups[s] for s in sorted(groups)]
 
 
+@SELECTIONS.register("speciation", "a species drawn by its mean shifted fitness, then a "
+                     "tournament within it", SpeciationConfig)
 def speciation(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentRecord:
     """A species drawn with probability proportional to its mean shifted fitness (the sum of
-    its members' adjusted fitness f / |S|), among species with at least `min_species_size`
+    its members' adjusted fitness f / |S|), among species with at least `min_size`
     members in the window (all species when none has that many), then a tournament in it."""
-    win = pool.window
-    species = species_of_window(pool, ev.species_threshold)
-    eligible = [s for s in species if len(s) >= ev.min_species_size] or species
+    win, opts = pool.window, ev.selection_options
+    species = species_of_window(pool, opts.threshold)
+    eligible = [s for s in species if len(s) >= opts.min_size] or species
     shifted = shifted_fitness(win)
     weights = np.array([sum(shifted[i] for i in s) / len(s) for s in eligible])
     total = float(weights.sum())
@@ -237,22 +268,17 @@ def novelty_scores(window_desc: Sequence[tuple[float, ...] | None],
     return out
 
 
+@SELECTIONS.register("novelty", "tournament on a mix of fitness rank and behaviour novelty "
+                     "rank", NoveltyConfig)
 def novelty(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentRecord:
     """Tournament on (1 - w) rank(fitness) + w rank(novelty); the archive is every done agent
     older than the window that has a descriptor."""
     win = pool.window
     desc = [parse_descriptor(r.behaviour) for r in win]
     archive = [d for d in (parse_descriptor(r.behaviour) for r in pool.older) if d is not None]
-    nov = novelty_scores(desc, archive, ev.novelty_k)
+    nov = novelty_scores(desc, archive, ev.selection_options.k)
     rf, rn = ranks([fitness_of(r) for r in win]), ranks(nov)
-    w = ev.novelty_weight
+    w = ev.selection_options.weight
     score = [(1.0 - w) * a + w * b for a, b in zip(rf, rn, strict=True)]
     drawn = _draw_indices(len(win), rng, ev.participants)
     return win[_best(drawn, score)]
-
-
-STRATEGIES: dict[str, Strategy] = {
-    "aging_tournament": aging_tournament, "fitness_sharing": fitness_sharing,
-    "speciation": speciation, "novelty": novelty,
-}
-"""evolution.selection -> strategy (the names of SELECTIONS)."""

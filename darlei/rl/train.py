@@ -25,6 +25,7 @@ from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
 from darlei.rl.device import resolve_device
+from darlei.rl.fitness import fitness_of, needs_eval
 from darlei.rl.runner import Callback, InitialState, Runner
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
@@ -55,26 +56,31 @@ class _Report(Callback):
 
 def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
                 interrupted: bool = False, evaluation: dict[str, float] | None = None,
-                fitness_key: str = "mean_reward") -> TrainResult:
+                fitness_key: str = "mean_reward", fitness_options: object = None
+                ) -> TrainResult:
     """The TrainResult of a runner that has trained on `task` (and, if given, the figures of
-    its deterministic evaluation); `fitness` is the measure `fitness_key` names."""
+    its deterministic evaluation); `fitness` is the measure `fitness_key` names
+    (darlei/rl/fitness.py)."""
     ret, length = runner.episodes.means()
     wall = max(runner.times["wall"], 1e-9)
     sim, learn = runner.times["sim"] / wall, runner.times["learn"] / wall
     ev = evaluation or {}
     measures = {"mean_reward": runner.fitness(), "mean_return": ret,
-                "forward_speed": runner.forward_speed(),
+                "mean_episode_length": length, "forward_speed": runner.forward_speed(),
                 "eval_return": ev.get("mean_return", math.nan),
-                "eval_speed": ev.get("forward_speed", math.nan)}
+                "eval_episode_length": ev.get("mean_episode_length", math.nan),
+                "eval_speed": ev.get("forward_speed", math.nan),
+                "env_steps": float(runner.env_steps),
+                "unstable_resets": float(task.unstable_resets)}
     return TrainResult(
-        fitness=measures[fitness_key], mean_return=ret, mean_episode_length=length,
-        forward_speed=measures["forward_speed"], env_steps=runner.env_steps, wall_s=wall,
+        fitness=fitness_of(fitness_key, measures, fitness_options), mean_return=ret,
+        mean_episode_length=length, forward_speed=measures["forward_speed"],
+        env_steps=runner.env_steps, wall_s=wall,
         env_steps_per_s=runner.env_steps / wall, sim_fraction=sim, learn_fraction=learn,
         other_fraction=max(0.0, 1.0 - sim - learn), unstable_resets=int(task.unstable_resets),
         curve=tuple(runner.curve), checkpoint=checkpoint, interrupted=interrupted,
         mean_reward=measures["mean_reward"], fitness_key=fitness_key,
-        eval_return=measures["eval_return"],
-        eval_episode_length=ev.get("mean_episode_length", math.nan),
+        eval_return=measures["eval_return"], eval_episode_length=measures["eval_episode_length"],
         eval_speed=measures["eval_speed"],
         precision=runner.ppo.precision, behaviour=descriptor_json(runner.behaviour.descriptor()))
 
@@ -120,10 +126,10 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
             if eval_task is None:
                 raise ConfigError("train.eval_episodes needs a task to evaluate on")
             evaluation = _evaluate(runner, eval_task(k), config)
-        key = config.train.fitness
-        if key.startswith("eval_") and evaluation is None:  # interrupted before evaluating
-            key = "mean_reward"
-        result = make_result(runner, task, checkpoint, interrupted, evaluation, key)
+        key, options = config.train.fitness, config.train.fitness_options
+        if needs_eval(key) and evaluation is None:  # interrupted before evaluating
+            key, options = "mean_reward", None
+        result = make_result(runner, task, checkpoint, interrupted, evaluation, key, options)
         if inherited_from is not None:
             result = dataclasses.replace(result, inherited_from=inherited_from)
         if out_dir is not None:

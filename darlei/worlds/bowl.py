@@ -24,6 +24,7 @@ import torch
 from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
 from darlei.worlds.base import Frame
+from darlei.worlds.options import VariableConfig
 from darlei.worlds.terrain import CELL, Corridor, Segment, grid_shape
 from darlei.worlds.variable import Dims, VariableWorld, terrain_seed
 
@@ -56,7 +57,7 @@ def bowl(gen: np.random.Generator) -> Corridor:
     return Corridor(heights, (Segment("bowl", 0.0, SIZE),))
 
 
-def bowl_count(cfg: TaskConfig) -> int:
+def bowl_count(cfg: VariableConfig) -> int:
     """Bowls of a task."""
     return min(cfg.terrain_instances, MAX_BOWLS)
 
@@ -67,11 +68,12 @@ class EscapeBowlWorld(VariableWorld):
     name = "escape_bowl"
 
     def __init__(self, cfg: TaskConfig, seed: int, device: torch.device) -> None:
-        n = bowl_count(cfg)
+        opts = cfg.world_options
+        n = bowl_count(opts)
         bowls = []
         for i in range(n):  # bumps are drawn from a continuum: instances never repeat
             bowls.append(bowl(np.random.default_rng(
-                derive_seed(terrain_seed(cfg, seed), "world", "bowl", i, 0))))
+                derive_seed(terrain_seed(opts, seed), "world", "bowl", i, 0))))
         super().__init__(cfg, seed, device, corridors=bowls,
                          dims=Dims(SIZE, SIZE, SIZE / 2, n))
         self._r = torch.zeros(0, dtype=torch.float64)

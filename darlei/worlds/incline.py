@@ -6,7 +6,7 @@ env's origin, so the ground under x is x tan(angle). The creature starts as in i
 whole start pose turned by the same pitch about the origin: it keeps its clearance above the
 slope and leans into it (DERL pitched its agent likewise). Falls are measured vertically above
 the slope (DERL's analytic map) at DERL's ratio for the inclines, 0.2 of the reference height;
-the episode ends (terminated) when the torso comes within `task.edge_margin` of the sides of
+the episode ends (terminated) when the torso comes within `task.incline.edge_margin` of the sides of
 DERL's 40 m wide floor. The progress term is the speed along the slope: the speed towards +x
 divided by cos(angle) (DERL's x-velocity / cos 10 degrees). No observation entries are added.
 """
@@ -87,7 +87,7 @@ class InclineWorld(World):
         terms["progress"] = terms["progress"] / math.cos(self.angle)
 
     def ends(self, frame: Frame) -> tuple[torch.Tensor, torch.Tensor]:
-        side = (frame.qpos[:, 1] - frame.origins[:, 1]).abs() >= HALF_WIDTH - self.cfg.edge_margin
+        side = (frame.qpos[:, 1] - frame.origins[:, 1]).abs() >= HALF_WIDTH - self.cfg.world_options.edge_margin
         return side, torch.zeros_like(side)
 
 

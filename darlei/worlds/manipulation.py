@@ -53,7 +53,7 @@ DROP = 0.1
 
 def obs_size(cfg: TaskConfig) -> int:
     """Entries after the paper's: the height map and the object vector."""
-    return height_map_size(cfg) + OBJECT_OBS
+    return height_map_size(cfg.world_options) + OBJECT_OBS
 
 
 class ManipulationWorld(VariableWorld):

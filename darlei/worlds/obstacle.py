@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from darlei.config import TaskConfig
+from darlei.worlds.options import VariableConfig
 from darlei.worlds.terrain import CELL, Corridor, Segment, grid_shape
 from darlei.worlds.variable import VariableWorld, draw_corridors, terrain_seed
 
@@ -31,13 +32,13 @@ DENSITY = 50 / (130.0 * 60.0)
 TRIES = 10
 
 
-def block_count(cfg: TaskConfig) -> int:
+def block_count(cfg: VariableConfig) -> int:
     """Blocks per corridor: DERL's density over the placement area, at least one."""
     length = cfg.terrain_length - cfg.terrain_start_flat - START_BUFFER - END_BUFFER
     return max(1, int(round(DENSITY * max(length, 0.0) * cfg.terrain_width)))
 
 
-def obstacle_corridor(gen: np.random.Generator, cfg: TaskConfig) -> Corridor:
+def obstacle_corridor(gen: np.random.Generator, cfg: VariableConfig) -> Corridor:
     """One corridor of blocks (module docstring); x from the back edge, y from the -y side."""
     rows, cols = grid_shape(cfg.terrain_length, cfg.terrain_width)
     heights = np.zeros((rows, cols), dtype=np.float32)
@@ -71,7 +72,8 @@ class ObstacleWorld(VariableWorld):
     name = "obstacle"
 
     def __init__(self, cfg: TaskConfig, seed: int, device: torch.device) -> None:
-        corridors = draw_corridors(cfg, terrain_seed(cfg, seed),
-                                   draw=lambda g: obstacle_corridor(g, cfg),
+        opts = cfg.world_options
+        corridors = draw_corridors(opts, terrain_seed(opts, seed),
+                                   draw=lambda g: obstacle_corridor(g, opts),
                                    stream="obstacle")
         super().__init__(cfg, seed, device, corridors=corridors)

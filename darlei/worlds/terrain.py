@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from darlei.config.schema import TERRAIN_TYPES
+from darlei.worlds.options import TERRAIN_TYPES
 
 CELL = 0.1
 """Grid spacing (m): DERL's 10 cells per metre."""

@@ -29,6 +29,7 @@ from darlei.config import TaskConfig
 from darlei.seeding import derive_seed
 from darlei.worlds.base import Frame, World, heading
 from darlei.worlds.heightmap import HeightGrid, HeightMap, map_points
+from darlei.worlds.options import VariableConfig
 from darlei.worlds.terrain import CELL, Corridor, corridor, grid_shape
 
 HFIELD_NAME = "terrain"
@@ -60,7 +61,7 @@ class Layout:
         return self.y0 + half + np.arange(instances) * self.pitch
 
 
-def height_map_size(cfg: TaskConfig) -> int:
+def height_map_size(cfg: VariableConfig) -> int:
     """Entries of the height map `cfg` asks for (0: none), without building it."""
     if cfg.height_map_resolution <= 0:
         return 0
@@ -82,15 +83,15 @@ class Dims:
     """Tiles side by side."""
 
     @staticmethod
-    def of(cfg: TaskConfig) -> Dims:
-        """The corridors `task.terrain_*` ask for."""
+    def of(cfg: VariableConfig) -> Dims:
+        """The corridors `task.<world>.terrain_*` ask for."""
         return Dims(cfg.terrain_length, cfg.terrain_width, cfg.terrain_start_flat,
                     cfg.terrain_instances)
 
 
-def layout(cfg: TaskConfig | Dims) -> Layout:
+def layout(cfg: VariableConfig | Dims) -> Layout:
     """The tile layout: tiles along y, centred on y = 0, spawn points at x = 0."""
-    d = Dims.of(cfg) if isinstance(cfg, TaskConfig) else cfg
+    d = Dims.of(cfg) if isinstance(cfg, VariableConfig) else cfg
     rows, cols = grid_shape(d.length, d.width)
     pitch = (rows + 1) * CELL  # one cell between neighbouring tiles
     total = d.instances * (rows + 1) - 1
@@ -101,13 +102,13 @@ DISTINCT_TRIES = 100
 """Redraws of an instance that repeats an earlier one before the repeat is kept."""
 
 
-def terrain_seed(cfg: TaskConfig, seed: int) -> int:
-    """The seed a task's terrain instances are drawn from: `task.terrain_seed`, or the task's
+def terrain_seed(cfg: VariableConfig, seed: int) -> int:
+    """The seed a task's terrain instances are drawn from: `terrain_seed`, or the task's
     own seed where it is -1 (a task built outside a training, RunConfig.training_task)."""
     return cfg.terrain_seed if cfg.terrain_seed >= 0 else seed
 
 
-def draw_corridors(cfg: TaskConfig, seed: int, draw=None, stream: str = "terrain"
+def draw_corridors(cfg: VariableConfig, seed: int, draw=None, stream: str = "terrain"
                    ) -> list[Corridor]:
     """The T distinct corridors of a task seed: corridor i from its own stream (seed, 'world',
     `stream`, i, try). Layouts without random heights (flats and steps only) can repeat; such
@@ -157,16 +158,18 @@ class VariableWorld(World):
     def __init__(self, cfg: TaskConfig, seed: int, device: torch.device,
                  corridors: list[Corridor] | None = None, dims: Dims | None = None) -> None:
         self.cfg = cfg
+        self.opts = opts = cfg.world_options
         self.device = device
-        self.dims = Dims.of(cfg) if dims is None else dims
+        self.dims = Dims.of(opts) if dims is None else dims
         self.layout = lay = layout(self.dims)
-        self.corridors = draw_corridors(cfg, terrain_seed(cfg, seed)) if corridors is None \
+        self.corridors = draw_corridors(opts, terrain_seed(opts, seed)) if corridors is None \
             else corridors
         self.data = terrain_data(stack_tiles(self.corridors))
         """The hfield's samples (m), tiles stacked along y; the torch grid shares this memory."""
         self.grid = HeightGrid(self.data, lay.x0, lay.y0, CELL, device)
-        self.height_map = HeightMap(self.grid, cfg.height_map_extent, cfg.height_map_resolution) \
-            if cfg.height_map_resolution > 0 else None
+        self.height_map = HeightMap(self.grid, opts.height_map_extent,
+                                    opts.height_map_resolution) \
+            if opts.height_map_resolution > 0 else None
         centres = lay.centre_y(self.dims.instances)
         self.tile_origins = torch.as_tensor(
             np.stack((np.zeros_like(centres), centres), -1), dtype=torch.float64, device=device)
@@ -271,7 +274,7 @@ class VariableWorld(World):
     def edges(self, xy: torch.Tensor, origin: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(terminated, truncated) (N,) bool: the torso at a side or the back edge (within
         `edge_margin`), or at the far end of its corridor."""
-        d, margin = self.dims, self.cfg.edge_margin
+        d, margin = self.dims, self.opts.edge_margin
         rel = xy - origin
         side = rel[:, 1].abs() >= d.width / 2.0 - margin
         back = rel[:, 0] <= -d.start_flat + margin

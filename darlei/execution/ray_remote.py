@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from darlei.evolution.worker import JobProgress, Reply, load_target, run_guarded
+from darlei.execution.worker import JobProgress, Reply, load_target, run_guarded
 
 TMP_PREFIX = "darlei-ray-"
 """Prefix of a job's temporary folder on its node (under the node's TMPDIR)."""
@@ -29,7 +29,7 @@ class Wire:
     """What travels to the node for one job."""
 
     target: str
-    """The job function, 'module:function' (see `darlei.evolution.worker.load_target`)."""
+    """The job function, 'module:function' (see `darlei.execution.worker.load_target`)."""
     work: Any
     """Its argument, with no `out_dir` (see `to_wire`)."""
     device: str | None

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob
-from darlei.evolution.executors import Executor, Job, Outcome
+from darlei.execution.executors import Executor, Job, Outcome
 
 
 @dataclass(frozen=True)

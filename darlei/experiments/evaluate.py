@@ -16,9 +16,9 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
-from darlei.evolution.batch import Planned, Progress, run_batch, worker_config
-from darlei.evolution.choice import choose
-from darlei.evolution.executors import Executor, LocalExecutor, Outcome
+from darlei.execution.batch import Planned, Progress, run_batch, worker_config
+from darlei.execution.executors import Executor, LocalExecutor, Outcome
+from darlei.experiments.choice import choose
 from darlei.morphology.mjcf import genome_xml
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
@@ -29,9 +29,9 @@ from darlei.store.evaluations import EvalKey
 
 def known_tasks() -> tuple[str, ...]:
     """The task names `task.world` accepts (the training worlds and the evaluation tasks)."""
-    from darlei.config import schema
+    from darlei.registry import WORLDS
 
-    return tuple(schema.WORLDS)
+    return WORLDS.names()
 
 
 def parse_tasks(text: str) -> tuple[str, ...]:
@@ -157,7 +157,7 @@ def _mine(store: Store, keys: Sequence[EvalKey], status: str) -> list[evaluation
 def _run(executor: Executor, store: Store, run_dir: Path, todo: list[EvalKey],
          configs: dict[str, cfg.RunConfig], genomes: dict[str, str],
          say: Callable[[str], None], on_progress: Callable[[Progress], None] | None) -> None:
-    """Train `todo` (darlei/evolution/batch.py); each outcome stored as it arrives."""
+    """Train `todo` (darlei/execution/batch.py); each outcome stored as it arrives."""
     planned = [Planned(f"{k.agent_id}/{k.task}/{k.steps}/{k.seed_index}",
                        make_job(configs[k.task], k.seed, genomes[k.agent_id], name=k.agent_id,
                                 out_dir=str(out_dir(run_dir, k))),

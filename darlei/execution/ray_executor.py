@@ -26,8 +26,8 @@ from typing import Any
 
 from darlei import config as cfg
 from darlei.errors import RunError, one_line
-from darlei.evolution.executors import Executor, Handle, Job, Outcome
-from darlei.evolution.ray_nodes import (
+from darlei.execution.executors import Executor, Handle, Job, Outcome
+from darlei.execution.ray_nodes import (
     Demand,
     NodeView,
     alive_nodes,
@@ -36,7 +36,7 @@ from darlei.evolution.ray_nodes import (
     plan,
     total_slots,
 )
-from darlei.evolution.worker import TRAIN_JOB, JobProgress
+from darlei.execution.worker import TRAIN_JOB, JobProgress
 
 log = logging.getLogger(__name__)
 
@@ -198,8 +198,8 @@ class RayExecutor(Executor):
         ray = self._ray
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-        from darlei.evolution import ray_probe
-        from darlei.evolution.ray_remote import ProgressBoard, run_on_node
+        from darlei.execution import ray_probe
+        from darlei.execution.ray_remote import ProgressBoard, run_on_node
 
         self._affinity = NodeAffinitySchedulingStrategy
         ray.cloudpickle.register_pickle_by_value(ray_probe)  # see ray_probe's docstring
@@ -249,7 +249,7 @@ class RayExecutor(Executor):
         self._collect_probes(0.0)
 
     def _collect_probes(self, timeout: float) -> None:
-        from darlei.evolution.ray_probe import mismatch
+        from darlei.execution.ray_probe import mismatch
 
         ray = self._ray
         pending = {n.probe: n for n in self._nodes.values() if n.probe is not None}
@@ -321,7 +321,7 @@ class RayExecutor(Executor):
     # -- jobs ---------------------------------------------------------------------------------
 
     def submit(self, job: Job) -> Handle:
-        from darlei.evolution.ray_remote import to_wire
+        from darlei.execution.ray_remote import to_wire
 
         self._refresh()
         choices = [(f, n) for f, n in self._free_by_node() if f > 0]

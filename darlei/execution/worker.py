@@ -30,7 +30,7 @@ ReportFn = Callable[[int, int, float], None]
 JobFn = Callable[[Any, "str | None", ReportFn], Any]
 """A job function: (work, torch device of the slot or None, report) -> result."""
 
-TRAIN_JOB = "darlei.evolution.worker:train_job"
+TRAIN_JOB = "darlei.execution.worker:train_job"
 """The default job function: train one creature."""
 
 

@@ -24,7 +24,7 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from darlei.errors import RunError
-from darlei.evolution.worker import TRAIN_JOB, JobProgress, Reply, worker_main
+from darlei.execution.worker import TRAIN_JOB, JobProgress, Reply, worker_main
 
 
 @dataclass(frozen=True)

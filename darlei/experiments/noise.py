@@ -14,9 +14,9 @@ from pathlib import Path
 
 from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
-from darlei.evolution.batch import Planned, run_batch, worker_config
-from darlei.evolution.choice import choose
-from darlei.evolution.executors import Executor, LocalExecutor, Outcome
+from darlei.execution.batch import Planned, run_batch, worker_config
+from darlei.execution.executors import Executor, LocalExecutor, Outcome
+from darlei.experiments.choice import choose
 from darlei.morphology.mjcf import genome_xml
 from darlei.seeding import derive_seed
 from darlei.store import retrains
