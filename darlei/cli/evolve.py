@@ -77,8 +77,6 @@ def _check_gpus(gpus: tuple[int, ...]) -> None:
                           f"GPU{'s' if count != 1 else ''} (indices 0 to {count - 1})")
 
 
-EXECUTORS = ("local", "ray")
-"""The values of `darlei evolve --executor`."""
 
 
 def pick_executor(executor: str, ray_address: str | None,
@@ -92,23 +90,22 @@ def pick_executor(executor: str, ray_address: str | None,
     import functools
     import importlib.util
 
-    from darlei.evolution.engine import local_executor
+    from darlei.registry import EXECUTORS
 
-    if executor not in EXECUTORS:
-        raise ConfigError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
-    if executor == "local":
+    entry = EXECUTORS.get(executor)  # one line naming the choices
+    if executor != "ray":
         if ray_address is not None:
             raise ConfigError("--ray-address needs --executor ray")
-        return local_executor
+        return entry.build
     if gpus is not None:
         raise ConfigError("--gpus picks GPUs of this machine; with --executor ray, Ray places "
                           "trainings on the cluster's GPUs (give --workers-per-gpu only)")
-    from darlei.execution.ray_executor import INSTALL, check_address, ray_executor
+    from darlei.execution.ray_executor import INSTALL, check_address
 
     check_address(ray_address)
     if importlib.util.find_spec("ray") is None:
         raise ConfigError(f"--executor ray needs Ray: {INSTALL}")
-    return functools.partial(ray_executor, address=ray_address)
+    return functools.partial(entry.build, address=ray_address)
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

@@ -39,7 +39,7 @@ from darlei.contracts.result import TrainResult
 from darlei.errors import GenomeError, RunError
 from darlei.evolution import selection, strategies
 from darlei.execution.batch import worker_config
-from darlei.execution.executors import Executor, Handle, Job, LocalExecutor, Outcome
+from darlei.execution.executors import Executor, Handle, Job, Outcome, local_executor
 from darlei.execution.worker import JobProgress
 from darlei.formatting import duration
 from darlei.io import write_atomic
@@ -129,13 +129,6 @@ def execution_config(config: cfg.RunConfig, **fields: object) -> cfg.RunConfig:
         if value is not None:
             config = cfg.set_path(config, f"evolution.{name}", value)
     return config
-
-
-def local_executor(config: cfg.RunConfig) -> Executor:
-    """The default executor of a config: local worker processes (GPU placement if gpus)."""
-    ev = config.evolution
-    return LocalExecutor(ev.workers, gpus=ev.gpus, workers_per_gpu=ev.workers_per_gpu,
-                         job_timeout_s=ev.job_timeout_s)
 
 
 class Engine:
