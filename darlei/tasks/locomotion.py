@@ -35,7 +35,7 @@ from darlei.seeding import derive_seed
 from darlei.sim import make_physics
 from darlei.tasks.arena import build_arena
 from darlei.tasks.body import foot_sensor_columns, load_task_body
-from darlei.tasks.observation import obs_dim, observe, scale_to_unit
+from darlei.tasks.observation import obs_dim, observe, rotation_index, scale_to_unit
 from darlei.tasks.reward import reward_terms, total_reward
 from darlei.threads import torch_threads
 from darlei.worlds.base import Frame
@@ -45,6 +45,14 @@ from darlei.worlds.variable import horizontal_reach
 UNSTABLE_WINDOW = 100
 """Control steps over which the unstable fraction is judged (see `max_unstable_fraction`)."""
 _MIN_STEPS_FOR_ERROR = 10
+
+
+def _columns(index: np.ndarray, device: torch.device) -> slice | torch.Tensor:
+    """Columns to read: a slice (a view, no gather) where they are consecutive, else indices."""
+    index = np.asarray(index, dtype=np.int64)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return torch.as_tensor(index, device=device)
 
 
 class LocomotionTask:
@@ -91,14 +99,14 @@ class LocomotionTask:
     def _setup_indices(self, m: mujoco.MjModel) -> None:
         dev, f64 = self.device, torch.float64
         joints = m.actuator_trnid[:, 0]
-        self._act_qadr = torch.as_tensor(m.jnt_qposadr[joints], device=dev)
-        self._act_vadr = torch.as_tensor(m.jnt_dofadr[joints], device=dev)
+        self._act_qadr = _columns(m.jnt_qposadr[joints], dev)
+        self._act_vadr = _columns(m.jnt_dofadr[joints], dev)
         limited = m.jnt_limited[joints].astype(bool)
         rng = np.where(limited[:, None], m.jnt_range[joints], np.array([-np.pi, np.pi]))
         self._act_low = torch.as_tensor(rng[:, 0], dtype=f64, device=dev)
         self._act_high = torch.as_tensor(rng[:, 1], dtype=f64, device=dev)
-        self._foot_cols = torch.as_tensor(foot_sensor_columns(m, self.body.feet).reshape(-1),
-                                          device=dev)
+        self._foot_cols = _columns(foot_sensor_columns(m, self.body.feet).reshape(-1), dev)
+        self._rot_index = rotation_index(dev)
         # every non-root joint is reset to 0 + noise, clamped into its range
         j = np.arange(1, m.njnt)
         self._jq = torch.as_tensor(m.jnt_qposadr[j], device=dev)
@@ -129,6 +137,9 @@ class LocomotionTask:
         self._obj_v = torch.zeros(n, w.object_nv, dtype=f64, device=dev)
         self._wsens = torch.zeros(n, w.extra_sensors, dtype=f64, device=dev)
         self._ground: torch.Tensor | None = None
+        # the current state's vector and distance to the target (`_potential_now`), or None
+        self._to_target: torch.Tensor | None = None
+        self._distance: torch.Tensor | None = None
 
     # --- state transfer -----------------------------------------------------------------------
 
@@ -139,6 +150,7 @@ class LocomotionTask:
         (one env per world then): the creature's slice goes to the task, the rest to the world."""
         w, k, p = self.arena.num_worlds, self._k, self.physics
         ns = self._sens.shape[1]
+        self._to_target = self._distance = None  # of the previous state
         if self._flat or (self._obj_q.shape[1] == 0 and self._wsens.shape[1] == 0):
             self._qpos.view(w, k, self._nq).copy_(p.qpos.view(w, k, self._nq))
             self._qvel.view(w, k, self._nv).copy_(p.qvel.view(w, k, self._nv))
@@ -203,7 +215,9 @@ class LocomotionTask:
         q, v, cfg = self._qpos, self._qvel, self.cfg
         pos = q[:, 0:3].clone()
         pos[:, 0:2] -= self.origins
-        to_target = self.targets - q[:, 0:2]
+        to_target, distance = self._to_target, self._distance
+        if to_target is None or not self._flat:  # only the flat world never moves a target
+            to_target, distance = self.targets - q[:, 0:2], None
         jpos = scale_to_unit(q[:, self._act_qadr], self._act_low, self._act_high)
         jvel = v[:, self._act_vadr] * cfg.dof_velocity_scale
         wrench = self._sens[:, self._foot_cols].view(-1, self.num_feet, 2, 3)
@@ -216,14 +230,17 @@ class LocomotionTask:
             self._height = pos[:, 2]
         obs, up, heading = observe(pos, q[:, 3:7], v[:, 0:3], v[:, 3:6], to_target, jpos, jvel,
                                    wrench, self._actions, cfg.contact_force_scale,
-                                   cfg.full_foot_wrench)
+                                   cfg.full_foot_wrench, distance, self._rot_index)
         if world.obs_size:
             extra = world.observe(self._frame(), changed)
             obs = torch.cat((obs, extra), dim=-1)
         return obs, up, heading, jpos, jvel
 
     def _potential_now(self) -> torch.Tensor:
-        return -torch.linalg.vector_norm(self.targets - self._qpos[:, 0:2], dim=-1) / self.dt
+        """-distance to the target / dt; the vector and distance are kept for `_observe`."""
+        self._to_target = self.targets - self._qpos[:, 0:2]
+        self._distance = torch.linalg.vector_norm(self._to_target, dim=-1)
+        return -self._distance / self.dt
 
     # --- public API ---------------------------------------------------------------------------
 
@@ -265,10 +282,12 @@ class LocomotionTask:
     def _step(self, actions: torch.Tensor
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg
-        self._actions.copy_(actions.detach().to(self._actions).clamp(-1.0, 1.0))
+        self._actions.copy_(actions.detach()).clamp_(-1.0, 1.0)
         self._write_ctrl(self._actions)
-        bad_worlds = self.physics.step(cfg.substeps)
-        unstable = bad_worlds.to(self.device)[self._world_of_env]
+        bad_worlds = self.physics.step(cfg.substeps).to(self.device)
+        # the backend reuses its tensor: a copy, expanded to the envs when worlds are shared
+        unstable = bad_worlds.clone() if self._k == 1 else bad_worlds[self._world_of_env]
+        n_unstable = int(unstable.sum())
         self._read_state()
         potential = self._potential_now()
         progress = potential - self._potential
@@ -291,21 +310,22 @@ class LocomotionTask:
         edge, far = (None, None) if ends is None else ends
         reward = total_reward(terms, fallen, cfg)
         self._ep_len += 1
-        if edge is None:
+        timeout = self._ep_len >= cfg.episode_length
+        if edge is not None:
+            fallen, timeout = fallen | edge, timeout | far
+        final_obs = obs
+        if n_unstable:  # (without, the masks below change nothing: skipped, a dozen calls less)
             terminated = fallen & ~unstable
-            truncated = ((self._ep_len >= cfg.episode_length) & ~terminated) | unstable
-        else:
-            terminated = (fallen | edge) & ~unstable
-            truncated = (((self._ep_len >= cfg.episode_length) | far) & ~terminated) | unstable
-        # an unstable env's last transition is meaningless: no reward, and it bootstraps from
-        # the last observation that was still sound
-        final_obs = torch.where(unstable.unsqueeze(-1), self._obs.to(obs.dtype), obs)
-        reward = torch.where(unstable, torch.zeros_like(reward), reward)
-        progress = torch.where(unstable, torch.zeros_like(progress), progress)
-        done = terminated | truncated
-        n_unstable = int(unstable.sum())
-        if n_unstable:
+            truncated = (timeout & ~terminated) | unstable
+            # an unstable env's last transition is meaningless: no reward, and it bootstraps
+            # from the last observation that was still sound
+            final_obs = torch.where(unstable.unsqueeze(-1), self._obs.to(obs.dtype), obs)
+            reward = torch.where(unstable, torch.zeros_like(reward), reward)
+            progress = torch.where(unstable, torch.zeros_like(progress), progress)
             self.unstable_resets += n_unstable
+        else:
+            terminated, truncated = fallen, timeout & ~fallen
+        done = terminated | truncated
         self._check_unstable(n_unstable)
         if bool(done.any()):
             ids = done.nonzero().squeeze(-1)

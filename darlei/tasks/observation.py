@@ -56,27 +56,65 @@ def scale_to_unit(q: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> tor
     return (2.0 * q - (high + low)) / (high - low)
 
 
+# The rotation matrix's entries from the products q_i q_j (w, x, y, z = 0..3, flat index
+# 4i + j), each the expression of `quat_axes`: the diagonal x, y, z as 1 - 2 (a + b), then
+# 2 (a + b) and 2 (a - b) of the same three pairs. One gather and a few calls on (9, N) rows
+# instead of ~60 small ones: the step's fixed cost is its number of torch calls.
+_A = (10, 5, 5, 6, 11, 7, 6, 11, 7)  # yy xx xx | xy yz xz | xy yz xz
+_B = (15, 15, 10, 3, 1, 2, 3, 1, 2)  # zz zz yy | wz wx wy | wz wx wy (subtracted)
+# entry rows -> rot[n, i, j] = axis j's component i, row-major: x axis in rows 0 3 8,
+# y axis in 6 1 4, z axis in 5 7 2
+_ROT = (0, 6, 5, 3, 1, 7, 8, 4, 2)
+
+
+def rotation_index(device: torch.device | str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
+    """The gathers `rotation` needs, made once by a caller that calls it every step."""
+    return (torch.tensor(_A + _B, device=device), torch.tensor(_ROT, device=device))
+
+
+def rotation(q: torch.Tensor, index: tuple[torch.Tensor, torch.Tensor] | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(rot (N, 3, 3) with the torso axes as columns, entries (9, N) in `_A` order) of q (N, 4).
+
+    Bit for bit `quat_axes`: the same products, sums and scalings (IEEE + and * commute,
+    a - b is a + (-b) and 1 - c is -c + 1), the rows contiguous like its results."""
+    pairs, to_rot = rotation_index(q.device) if index is None else index
+    qt = q.T
+    g = (qt.unsqueeze(1) * qt.unsqueeze(0)).flatten(0, 1).index_select(0, pairs)
+    g[15:].neg_()
+    e = (g[:9] + g[9:]).mul_(2)
+    e[:3].neg_().add_(1)
+    return e.T.index_select(1, to_rot).view(-1, 3, 3), e
+
+
 def observe(pos: torch.Tensor, quat: torch.Tensor, lin_vel_world: torch.Tensor,
             ang_vel_local: torch.Tensor, to_target: torch.Tensor, joint_pos_unit: torch.Tensor,
             joint_vel_scaled: torch.Tensor, foot_wrench: torch.Tensor, actions: torch.Tensor,
-            contact_force_scale: float, full_foot_wrench: bool
+            contact_force_scale: float, full_foot_wrench: bool,
+            target_distance: torch.Tensor | None = None,
+            index: tuple[torch.Tensor, torch.Tensor] | None = None
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(obs, up projection, heading projection) for N envs.
 
     pos (N, 3) torso position (z above the floor); quat (N, 4); lin_vel_world (N, 3) as in a
     free joint's qvel; ang_vel_local (N, 3) likewise in the torso frame; to_target (N, 2)
     horizontal vector from the torso to the target; joint_pos_unit, joint_vel_scaled (N, A);
-    foot_wrench (N, F, 2, 3) force and torque per foot; actions (N, A).
+    foot_wrench (N, F, 2, 3) force and torque per foot; actions (N, A); target_distance (N,)
+    the norm of to_target where the caller has it already; index: `rotation_index()`.
     """
-    ax, ay, az = quat_axes(quat)
-    rot = torch.stack((ax, ay, az), -1)  # columns are the torso axes
+    rot, e = rotation(quat, index)
     lin_vel_local = torch.einsum("nij,ni->nj", rot, lin_vel_world)
-    yaw, roll = yaw_roll(quat)
-    dist = torch.linalg.vector_norm(to_target, dim=-1).clamp_min(1e-9)
+    # yaw = atan2(ax_y, ax_x), roll = atan2(ay_z, az_z): `yaw_roll`'s arguments exactly, and
+    # contiguous as there, so that atan2 takes the same (vectorized) path
+    yaw = torch.atan2(e[3], e[0])
+    roll = torch.atan2(e[4], e[2])
+    if target_distance is None:
+        target_distance = torch.linalg.vector_norm(to_target, dim=-1)
+    dist = target_distance.clamp_min(1e-9)
     target_dir = to_target / dist.unsqueeze(-1)
     angle_to_target = wrap_angle(torch.atan2(to_target[:, 1], to_target[:, 0]) - yaw)
-    up_proj = az[:, 2]
-    heading_proj = ax[:, 0] * target_dir[:, 0] + ax[:, 1] * target_dir[:, 1]
+    up_proj = e[2]
+    heading_proj = e[0] * target_dir[:, 0] + e[3] * target_dir[:, 1]
     if full_foot_wrench:
         feet = foot_wrench.flatten(1) * contact_force_scale
     else:
