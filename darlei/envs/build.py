@@ -1,0 +1,50 @@
+"""What a VectorEnv is made of: a creature's MJCF from any body, and the batched task on it.
+
+`build_task` is the one place this package makes a task, the way `darlei.rl.train` makes the
+task it trains on (the config's training task, its device and torch threads), so that an
+outside learner steps exactly what darlei's PPO steps.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from darlei.config import MorphologyConfig, RunConfig
+from darlei.rl.device import resolve_device
+from darlei.threads import torch_threads
+
+if TYPE_CHECKING:
+    from darlei.morphology.genome import Genome
+    from darlei.tasks.locomotion import LocomotionTask
+
+def body_xml(body: Genome | str | Path | None, morphology: MorphologyConfig) -> str:
+    """The MJCF of `body`: a UNIMAL genome (built with `morphology`), MJCF or genome JSON
+    text, a path to an MJCF or genome JSON file, or None (the packaged quadruped)."""
+    from darlei.morphology.genome import Genome
+    from darlei.morphology.mjcf import to_xml
+
+    if body is None:
+        from darlei.tasks.body import quadruped_xml
+
+        return quadruped_xml()
+    if isinstance(body, Genome):
+        return to_xml(body, morphology)
+    if isinstance(body, str) and body.lstrip().startswith("<"):
+        return body
+    if isinstance(body, str) and body.lstrip().startswith("{"):
+        return to_xml(Genome.from_json(body), morphology)
+    from darlei.morphology.model_file import load_model_file
+
+    return load_model_file(Path(body), morphology)[1]
+
+
+def build_task(xml: str, config: RunConfig, seed: int, device: str | None = None
+               ) -> LocomotionTask:
+    """The batched task `darlei.rl.train.train` would train `xml` on with this config and
+    training seed; `device` None takes `train.device`."""
+    from darlei.tasks.locomotion import LocomotionTask  # lazy: the task imports MuJoCo
+
+    dev = resolve_device(device or config.train.device)
+    with torch_threads(config.train.torch_threads):
+        return LocomotionTask(xml, config.training_task(), seed, device=dev)
