@@ -48,6 +48,23 @@ def timed(step, actions) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+class TimedTask:
+    """The env's real task, adding up the wall time spent inside its `step`: what the
+    VectorEnv adds is the rest of `env.step` (less sensitive to other load than a ratio)."""
+
+    def __init__(self, task) -> None:
+        self.task, self.inside = task, 0.0
+
+    def __getattr__(self, name: str):
+        return getattr(self.task, name)
+
+    def step(self, actions):
+        t0 = time.perf_counter()
+        out = self.task.step(actions)
+        self.inside += time.perf_counter() - t0
+        return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, default=256)
@@ -69,17 +86,23 @@ def main(argv: list[str] | None = None) -> int:
     task.reset()
     timed(env.step, warm)
     timed(task.step, [torch.from_numpy(a) for a in warm])
+    env.task = timed_task = TimedTask(env.task)
     rates: dict[str, list[float]] = {"task": [], "vecenv": []}
+    added: list[float] = []  # seconds per env.step outside the task's step
     cpu: dict[str, list[float]] = {"task": [], "vecenv": []}
     n = args.steps * args.envs
     for r in range(args.repeats):
         order = ("task", "vecenv") if r % 2 == 0 else ("vecenv", "task")
         for kind in order:
+            timed_task.inside = 0.0
             wall, cpu_s = timed(task.step, run_t) if kind == "task" else timed(env.step, run)
+            if kind == "vecenv":
+                added.append((wall - timed_task.inside) / args.steps)
             rates[kind].append(n / wall)
             cpu[kind].append(n / cpu_s)
             print(f"repeat {r} {kind:>6}: {rates[kind][-1]:,.0f} env steps/s, "
                   f"{cpu[kind][-1]:,.0f} per CPU-second", file=sys.stderr)
+    env.task = timed_task.task
     env.close()
     task.close()
     ratios = [v / t for v, t in zip(rates["vecenv"], rates["task"], strict=True)]
@@ -93,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_per_repeat": ratios, "ratio_median": statistics.median(ratios),
         "task_env_steps_per_cpu_s": cpu["task"], "vecenv_env_steps_per_cpu_s": cpu["vecenv"],
         "cpu_ratio_per_repeat": cpu_ratios, "cpu_ratio_median": statistics.median(cpu_ratios),
+        "added_us_per_step": [a * 1e6 for a in added],
+        "added_us_per_step_median": statistics.median(added) * 1e6,
+        "added_fraction_of_task_step": statistics.median(added) * task_med / args.envs,
         "meets_target": statistics.median(ratios) >= 0.9,
         "machine": {"cpu": cpu_name(), "cores": cores(), "load_average": os.getloadavg(),
                     "python": platform.python_version(), "torch": torch.__version__},
@@ -101,7 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"task {task_med:,.0f}  vecenv {vec_med:,.0f} env steps/s  ratio "
           f"{result['ratio_median']:.3f} (median of {args.repeats} interleaved repeats; per "
-          f"CPU-second {result['cpu_ratio_median']:.3f})")
+          f"CPU-second {result['cpu_ratio_median']:.3f}); the VectorEnv adds "
+          f"{result['added_us_per_step_median']:.0f} us per step "
+          f"({result['added_fraction_of_task_step']:.2%} of the task's step)")
     print(f"wrote {args.out}")
     return 0
 

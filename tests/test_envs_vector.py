@@ -4,6 +4,7 @@ render, registration, gymnasium's own checks, zero copy, and the other-learner e
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -273,6 +274,19 @@ def test_arrays_are_views_of_the_tasks_tensors():
         env.task = env.task.task
     finally:
         env.close()
+
+
+def test_benchmark_writes_both_rates(tmp_path):
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_vecenv.py"
+    spec = importlib.util.spec_from_file_location("bench_vecenv", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "b.json"
+    assert module.main(["--envs", "2", "--steps", "3", "--repeats", "2", "--warmup", "1",
+                        "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert len(result["task_env_steps_per_s"]) == len(result["vecenv_env_steps_per_s"]) == 2
+    assert result["ratio_median"] > 0 and result["added_us_per_step_median"] > 0
 
 
 def test_example_trains_a_body_with_stable_baselines3(tmp_path):
