@@ -1,8 +1,8 @@
 """What a VectorEnv is made of: a creature's MJCF from any body, and the batched task on it.
 
-`build_task` is the one place this package makes a task, the way `darlei.rl.train` makes the
-task it trains on (the config's training task, its device and torch threads), so that an
-outside learner steps exactly what darlei's PPO steps.
+`build_task` makes the task through darlei's one builder (darlei/tasks/build.py) from the job
+`darlei.rl.train.train` would run (the config's training task, its device and torch threads),
+so that an outside learner steps exactly what darlei's PPO steps.
 """
 
 from __future__ import annotations
@@ -43,8 +43,9 @@ def build_task(xml: str, config: RunConfig, seed: int, device: str | None = None
                ) -> LocomotionTask:
     """The batched task `darlei.rl.train.train` would train `xml` on with this config and
     training seed; `device` None takes `train.device`."""
-    from darlei.tasks.locomotion import LocomotionTask  # lazy: the task imports MuJoCo
+    from darlei.contracts.job import make_job
+    from darlei.tasks.build import build_task as task_of_job  # lazy: the task imports MuJoCo
 
     dev = resolve_device(device or config.train.device)
     with torch_threads(config.train.torch_threads):
-        return LocomotionTask(xml, config.training_task(), seed, device=dev)
+        return task_of_job(make_job(config, seed, xml), device=dev)
