@@ -60,15 +60,19 @@ def check_run(run_dir: Path, expect_failed: int | None = 0) -> list:
     layout = RunLayout(run_dir)
     for r in records:
         genome = Genome.from_json(r.genome_json) if r.status == "done" else None
-        if r.parent_id is None:
-            assert r.generation == 0 and r.created < ev.population
+        if r.created < ev.population:
+            assert r.generation == 0 and r.parent_id is None and r.mutation is None
         else:
-            parent = by_id[r.parent_id]
-            assert parent.order is not None and parent.finished_at <= r.created_at
             # the generation formula, from the agents finished when the child was made
             q = sum(1 for o in records if o.order is not None and o.finished_at <= r.created_at)
             g = selection.generation(q, ev.population, ev.tournaments_per_generation)
             assert r.generation == g + 1
+        if r.created >= ev.population and r.parent_id is None:  # random_search: a fresh body
+            assert ev.selection == "random_search" and r.mutation == "random"
+            assert genome is None or (genome.parent_id is None and genome.mutation == "random")
+        elif r.parent_id is not None:
+            parent = by_id[r.parent_id]
+            assert parent.order is not None and parent.finished_at <= r.created_at
             assert parent.order >= ev.tournaments_per_generation * g  # parent was in the window
             assert genome is None or (genome.parent_id == parent.id
                                       and genome.mutation == r.mutation)

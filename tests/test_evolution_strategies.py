@@ -162,7 +162,12 @@ def test_aging_tournament_is_the_papers_bit_for_bit() -> None:
 
 
 def test_strategies_cover_the_config_and_config_checks() -> None:
-    assert tuple(strategies.STRATEGIES) == SELECTIONS
+    assert tuple(strategies.STRATEGIES) + tuple(strategies.FRESH) == SELECTIONS
+    with pytest.raises(ConfigError, match="evolution.inherit"):
+        _ev(selection="random_search", inherit="parent")
+    with pytest.raises(ValueError, match="without parents"):
+        choose_parent(Pool(_records([1.0, 2.0, 3.0, 4.0])), rng(0, "tournament", 0),
+                      _ev(selection="random_search"))
     with pytest.raises(ConfigError, match="evolution.selection"):
         _ev(selection="nsga")
     with pytest.raises(ConfigError, match="evolution.novelty_weight"):
@@ -211,6 +216,41 @@ def test_unreadable_window_genome_is_failed(tmp_path: Path) -> None:
         assert store.agent(ids[0]).status == "failed"
 
 
+def test_random_search_children_are_valid_fresh_bodies_of_their_own_stream() -> None:
+    from darlei.morphology.genome import canonical_form
+    from darlei.morphology.sample import grow_random
+    from darlei.morphology.validate import validate
+
+    morph = cfg.preset("smoke").morphology
+    kids = [strategies.random_search(morph, 7, k, f"c{k:05d}") for k in range(3, 9)]
+    again = [strategies.random_search(morph, 7, k, f"c{k:05d}") for k in range(3, 9)]
+    assert [g.to_json() for g in kids] == [g.to_json() for g in again]
+    assert len({canonical_form(g) for g in kids}) > 1  # not one body over and over
+    for k, g in zip(range(3, 9), kids, strict=True):
+        validate(g, morph)
+        assert (g.id, g.parent_id, g.mutation) == (f"c{k:05d}", None, "random")
+        # a key of its own: not the initial candidate of the same index, nor another seed's
+        assert not g.body_equal(grow_random(morph, rng(7, "candidate", k), "x"))
+    assert strategies.random_search(morph, 8, 3, "c00003").to_json() != kids[0].to_json()
+
+
+def test_engine_makes_random_search_children_without_parents(tmp_path: Path) -> None:
+    config = tiny(4, "evolution.selection=random_search", population=3, per_gen=2, gens=2)
+    with Store.create(tmp_path, config) as store:
+        _insert_initial(store, config)
+        engine = Engine(tmp_path, config, store, LocalExecutor(1))
+        for i, r in enumerate(store.agents()):
+            store.mark_running(r.id, "cpu:0")
+            store.mark_done(r.id, train_result(fitness=float(i)))
+        child = engine._make_child()
+        assert child is not None
+        assert (child.created, child.generation, child.parent_id, child.mutation) \
+            == (3, 1, None, "random")
+        expected = strategies.random_search(config.morphology, 4, 3, child.id)
+        assert child.genome_json == expected.to_json()
+        assert store.agent(child.id).status == "pending"
+
+
 # -- real evolutions (slow) -------------------------------------------------------------------
 
 @pytest.mark.slow
@@ -223,6 +263,36 @@ def test_smoke_evolution_with_each_strategy(tmp_path: Path, name: str) -> None:
     for r in records:  # every trained agent stored its behaviour descriptor
         values = json.loads(r.behaviour)
         assert len(values) == 11 and all(0.0 <= v <= 1.0 for v in values[:10])
+
+
+@pytest.mark.slow
+def test_random_search_is_deterministic_resumes_after_sigkill_and_analyses(
+        tmp_path: Path) -> None:
+    """One worker, the same seed: the same genomes and fitness twice, and after a SIGKILL and a
+    resume; the analysis reads a run whose children have no parents."""
+    from darlei.analysis import frames
+    from darlei.cli import main
+
+    new = tiny_evolve(6, "evolution.selection=random_search", generations=2)
+    runs = []
+    for name in ("ref", "again"):
+        runs.append(tmp_path / name)
+        subprocess.run([*new, "--run-dir", str(runs[-1])], check=True, capture_output=True,
+                       timeout=600)
+    expected = lineage_key(check_run(runs[0]))
+    assert lineage_key(check_run(runs[1])) == expected
+    run = tmp_path / "run"
+    counts = kill_after([*new, "--run-dir", str(run)], run, 4)
+    assert 0 < counts["done"] < len(expected)
+    subprocess.run(resume_command(run), check=True, capture_output=True, timeout=600)
+    records = check_run(run)
+    assert lineage_key(records) == expected
+    kids = [r for r in records if r.generation > 0]
+    assert len(kids) == 4 and all(r.parent_id is None for r in kids)
+    assert all(frames.mutation_cycles(records)[r.id] == 0 for r in kids)  # their own ancestor
+    assert all(frames.improvements(records)[r.id] == 0.0 for r in kids)
+    assert main(["report", str(run), "--no-thumbnails", "--out", str(tmp_path / "rep")]) == 0
+    assert "random" in (tmp_path / "rep" / "index.html").read_text()
 
 
 @pytest.mark.slow

@@ -34,8 +34,9 @@ LR_SCHEDULES = ("adaptive", "fixed")
 CPU_BFLOAT16_MODES = ("auto", "on", "off")
 """Values of `ppo.cpu_bfloat16`: auto is on where the CPU has bfloat16 matrix units (AMX)."""
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
-SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty")
-"""Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py)."""
+SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty", "random_search")
+"""Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py);
+random_search is the baseline without parents: every child a fresh random creature."""
 INHERIT_MODES = ("none", "parent")
 """What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
 FITNESS_KEYS = ("mean_reward", "mean_return", "forward_speed", "eval_return", "eval_speed")
@@ -388,7 +389,7 @@ class EvolutionConfig:
     """A training running longer than this (s) is killed and retried (0: no limit)."""
     selection: str = "aging_tournament"
     """How a child's parent is chosen (SELECTIONS; docs/evolution.md): the paper's tournament,
-    or one that keeps diversity."""
+    one that keeps diversity, or random_search (no parent: a fresh random creature)."""
     sharing_radius: float = 3.0
     """fitness_sharing: genomes closer than this (genome distance) share a niche."""
     species_threshold: float = 3.0
@@ -430,6 +431,9 @@ class EvolutionConfig:
         c.at_least(1, "min_species_size", "novelty_k")
         c.within(0.0, 1.0, "novelty_weight")
         c.one_of("inherit", INHERIT_MODES)
+        if self.inherit == "parent" and self.selection == "random_search":
+            c.fail("inherit", "'none' while evolution.selection is random_search (its children "
+                   "have no parent to inherit from)", self.inherit)
 
 
 @dataclass(frozen=True)

@@ -362,8 +362,10 @@ class Engine:
         if any(r.generation == 0 and r.status in ("pending", "running") for r in records):
             return None  # tournaments begin once the initial population is finished
         ev, seed = self.config.evolution, self.config.seed
-        sel_rng, mut_rng = rng(seed, "tournament", index), rng(seed, "mutation", index)
         cid = child_id(index)
+        if ev.selection in strategies.FRESH:  # random_search: no tournament, no parent
+            return self._fresh_child(index, cid, records)
+        sel_rng, mut_rng = rng(seed, "tournament", index), rng(seed, "mutation", index)
         for _ in range(MAX_DRAWS):
             g, win = selection.window(records, ev.population, ev.tournaments_per_generation)
             if not win:
@@ -404,6 +406,23 @@ class Engine:
             self.event = f"{cid} = {child.mutation}({parent.id}), generation {g + 1}"
             return rec
         raise RunError(f"no tournament winner could be mutated in {MAX_DRAWS} draws")
+
+    def _fresh_child(self, index: int, cid: str, records: list[AgentRecord]) -> AgentRecord:
+        """Insert child `index` of a strategy in strategies.FRESH: a body without a parent, of
+        the generation a tournament's child would have (so runs compare at equal steps)."""
+        ev = self.config.evolution
+        g, _ = selection.window(records, ev.population, ev.tournaments_per_generation)
+        try:
+            genome = strategies.FRESH[ev.selection](self.config.morphology, self.config.seed,
+                                                    index, cid)
+        except GenomeError as e:
+            raise RunError(f"{ev.selection} could not draw child {cid}: {e}") from None
+        rec = AgentRecord(id=cid, created=index, generation=g + 1, parent_id=None,
+                          mutation=genome.mutation, genome_json=genome.to_json(),
+                          status="pending", created_at=time.time())
+        self.store.add([rec])
+        self.event = f"{cid} = {genome.mutation} body ({genome.num_limbs} limbs), generation {g + 1}"
+        return rec
 
     # -- progress -----------------------------------------------------------------------------
 

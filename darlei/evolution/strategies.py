@@ -12,6 +12,8 @@ asynchronous. `evolution.selection` names the strategy (docs/evolution.md):
 - `speciation`: a species chosen in proportion to its mean shifted fitness, then a tournament
   within it.
 - `novelty`: tournament on (1 - w) rank(fitness) + w rank(novelty).
+- `random_search`: no parent at all; every child is a fresh random creature (`FRESH`), the
+  baseline an evolution must beat at equal env steps.
 
 Fitness may be negative, and dividing a negative number by a niche count would reward
 crowding, so sharing and speciation use the shifted fitness f - min(f over the window) >= 0.
@@ -19,6 +21,7 @@ crowding, so sharing and speciation use the shifted fitness f - min(f over the w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,12 +29,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from darlei.config import EvolutionConfig
+from darlei.config import EvolutionConfig, MorphologyConfig
 from darlei.errors import GenomeError
 from darlei.evolution import selection
 from darlei.morphology.distance import genome_distance
 from darlei.morphology.genome import Genome
 from darlei.rl.descriptor import parse_descriptor
+from darlei.seeding import rng as seeded_rng
 from darlei.store.records import AgentRecord
 
 
@@ -60,6 +64,8 @@ def choose_parent(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> 
     """The parent of the next child under `ev.selection`."""
     if not pool.window:
         raise ValueError("cannot choose a parent from an empty window")
+    if ev.selection in FRESH:
+        raise ValueError(f"{ev.selection} makes children without parents (FRESH)")
     if ev.selection not in STRATEGIES:
         raise ValueError(f"unknown selection strategy {ev.selection!r}")
     return STRATEGIES[ev.selection](pool, rng, ev)
@@ -256,3 +262,27 @@ STRATEGIES: dict[str, Strategy] = {
     "speciation": speciation, "novelty": novelty,
 }
 """evolution.selection -> strategy (the names of SELECTIONS)."""
+
+
+# -- random search ----------------------------------------------------------------------------
+
+RANDOM_MUTATION = "random"
+"""The mutation name of a random_search child: a body drawn afresh, not mutated from a parent."""
+
+FreshChild = Callable[[MorphologyConfig, int, int, str], Genome]
+"""(morphology, run seed, child index, child id) -> the child's genome, with no parent."""
+
+
+def random_search(morphology: MorphologyConfig, seed: int, index: int, child_id: str) -> Genome:
+    """A fresh valid random creature, grown as the initial population's candidates are
+    (`sample_genome`) but from a stream of its own, `rng(seed, "random_search", index)`, so a
+    resumed run draws the same child k; GenomeError if no valid body grows."""
+    from darlei.morphology.sample import sample_genome
+
+    genome = sample_genome(morphology, seeded_rng(seed, "random_search", index), child_id)
+    return dataclasses.replace(genome, mutation=RANDOM_MUTATION)
+
+
+FRESH: dict[str, FreshChild] = {"random_search": random_search}
+"""evolution.selection -> the maker of parentless children; with STRATEGIES, the names of
+SELECTIONS. The engine asks FRESH before it draws a tournament."""
