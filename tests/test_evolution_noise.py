@@ -14,9 +14,9 @@ from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
 
 
-def rec(i: int, fitness: float | None, status: str = "done") -> AgentRecord:
-    return AgentRecord(id=f"a{i}", created=i, generation=0, parent_id=None, mutation=None,
-                       genome_json="{}", status=status, fitness=fitness)
+def rec(i: int, fitness: float | None, status: str = "done", generation: int = 0) -> AgentRecord:
+    return AgentRecord(id=f"a{i}", created=i, generation=generation, parent_id=None,
+                       mutation=None, genome_json="{}", status=status, fitness=fitness)
 
 
 def test_choose_best_and_by_id() -> None:
@@ -26,6 +26,16 @@ def test_choose_best_and_by_id() -> None:
     for bad in ("best:0", "best:x", "a2", "nobody", ""):
         with pytest.raises(ConfigError):
             choose(records, bad)
+
+
+def test_choose_among_the_initial_population() -> None:
+    records = [rec(0, 1.0), rec(1, 3.0), rec(2, 9.0, generation=1), rec(3, 2.0),
+               rec(4, 5.0, generation=2)]
+    assert [r.id for r in choose(records, "best:2")] == ["a2", "a4"]
+    assert [r.id for r in choose(records, "best:2", initial=True)] == ["a1", "a3"]
+    assert [r.id for r in choose(records, "best:9", initial=True)] == ["a1", "a3", "a0"]
+    with pytest.raises(ConfigError, match="initial population"):
+        choose(records, "a2", initial=True)
 
 
 def test_seeds_are_per_agent_and_stable() -> None:
@@ -71,3 +81,8 @@ def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     captured = capsys.readouterr()
     assert json.loads(captured.out) == first  # nothing trained again
     assert main(["noise", str(run), "--agents", "best:0"]) == 2
+    capsys.readouterr()
+    # --initial: a run without children has the same best initial agents, nothing to train
+    assert main(["noise", str(run), "--agents", "best:2", "--initial", "--seeds", "1",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == first

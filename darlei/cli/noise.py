@@ -17,6 +17,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         run_dir: Annotated[Path, typer.Argument(help="Run directory of `darlei evolve`.")],
         agents: Annotated[str, typer.Option(
             "--agents", help="best:K (the K fittest) or comma-separated agent ids.")] = "best:4",
+        initial: Annotated[bool, typer.Option(
+            "--initial", help="Choose among the initial population (generation 0) only: "
+            "the bodies chance drew.")] = False,
         seeds: Annotated[int, typer.Option(
             "--seeds", help="Retrainings per agent, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
@@ -30,7 +33,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.store.db import Store
 
         say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
-        chosen = measure(run_dir, agents, seeds, workers=workers, on_event=say)
+        chosen = measure(run_dir, agents, seeds, workers=workers, initial=initial,
+                         on_event=say)
         with Store.open(run_dir, readonly=True) as store:
             spread = [s for s in spreads(store.agents(), retrains.read(store))
                       if s.agent_id in chosen]

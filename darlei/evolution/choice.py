@@ -11,9 +11,14 @@ LAST_GENERATION = "last-generation"
 """The --agents value naming the finished agents of the latest generation."""
 
 
-def choose(records: Sequence[AgentRecord], spec: str) -> list[AgentRecord]:
+def choose(records: Sequence[AgentRecord], spec: str, *,
+           initial: bool = False) -> list[AgentRecord]:
     """The agents `spec` names: 'best:K' (the K fittest finished ones), 'last-generation' (the
-    finished agents of the latest generation that has any, fittest first) or 'id,id,...'."""
+    finished agents of the latest generation that has any, fittest first) or 'id,id,...';
+    with `initial`, only among the initial population (generation 0): the bodies chance drew,
+    against which the evolved ones are judged (docs/population.md)."""
+    if initial:
+        records = [r for r in records if r.generation == 0]
     done = [r for r in records if r.status == "done" and r.fitness is not None]
     if not done:
         raise RunError("no agent of the run has finished training yet, so none can be evaluated")
@@ -36,7 +41,8 @@ def choose(records: Sequence[AgentRecord], spec: str) -> list[AgentRecord]:
     by_id = {r.id: r for r in records}
     for i in ids:
         if i not in by_id:
-            raise ConfigError(f"--agents: no agent {i!r} in the run")
+            where = "the run's initial population" if initial else "the run"
+            raise ConfigError(f"--agents: no agent {i!r} in {where}")
         if by_id[i].status != "done" or by_id[i].fitness is None:
             raise ConfigError(f"--agents: agent {i!r} has not finished training "
                               f"(it is {by_id[i].status})")

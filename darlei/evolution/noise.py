@@ -1,9 +1,9 @@
 """How much of a fitness is the body and how much the training's luck: retrain and compare.
 
-`darlei noise RUN_DIR --agents best:K --seeds S` trains each chosen agent S more times, each
-with a seed of its own (`derive_seed(run seed, "noise", agent, k)`), on the run's config, and
-stores the results (`darlei.store.retrains`), so an interrupted measurement resumes where it
-stopped. `darlei.analysis.noise` turns them into each agent's spread and the tournament flip
+`darlei noise RUN_DIR --agents best:K [--initial] --seeds S` trains each chosen agent (with
+`--initial`: chosen among the initial population) S more times, each with a seed of its own
+(`derive_seed(run seed, "noise", agent, k)`), on the run's config, and stores the results
+(`darlei.store.retrains`), so an interrupted measurement resumes where it stopped. `darlei.analysis.noise` turns them into each agent's spread and the tournament flip
 rate.
 """
 
@@ -28,10 +28,11 @@ def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
     return [derive_seed(run_seed, "noise", agent_id, k) for k in range(1, count + 1)]
 
 
-def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
+def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: bool = False,
             make_executor: Callable[[int], Executor] | None = None,
             on_event: Callable[[str], None] | None = None) -> list[str]:
-    """Retrain the agents of `spec` with `seeds` seeds each (resuming); their ids.
+    """Retrain the agents of `spec` (among the initial population with `initial`) with `seeds`
+    seeds each (resuming); their ids.
 
     Holds the run's engine lock: the evolution and the measurement never write at once. The
     spreads and the flip rate are computed from the store by `darlei.analysis.noise`.
@@ -44,7 +45,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
     layout = Store.require(run_dir, new=False)
     with EngineLock(layout), Store.open(run_dir) as store:
         config = store.config()
-        chosen = choose(store.agents(), spec)
+        chosen = choose(store.agents(), spec, initial=initial)
         pairs = [(r.id, s) for r in chosen for s in seeds_for(config.seed, r.id, seeds)]
         retrains.add_pending(store, pairs)
         todo = [(r.agent_id, r.seed) for r in retrains.read(store)
