@@ -1,0 +1,203 @@
+"""The population experiment (issue #23): the paper's P = 100 on a laptop, and its budget.
+
+`calibrate` picks the training budget of the `population` preset. It samples the first
+`--creatures` initial creatures of the paper's population (P = 100, the run's seed), trains
+each with `--seeds` seeds at every candidate budget (`--budgets`, env steps), through the
+trainer the CLI and the evolution use (`darlei.rl.train.train`). One training per creature and
+seed runs to the largest budget and the smaller ones are read off its curve (`at_budget`: a
+shorter training is exactly its first updates). It reports per budget:
+
+- between: the spread between creatures, the standard deviation of the creature means;
+- within: the spread between seeds of one creature, the pooled within-creature standard
+  deviation (root of the mean of the per-creature variances);
+- their ratio, and the mean wall time and env steps/s of one training.
+
+A budget at which `between` clearly exceeds `within` lets one training per creature rank the
+bodies, which is what a tournament needs. Each finished training is appended to the JSON at
+once and skipped on a rerun, so the script resumes after a kill. Each creature trains with two
+seeds in turn, then the third seeds follow (`order`), so a calibration stopped early has both
+spreads over its first creatures.
+
+    python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000,250000]
+        [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16]
+    python benchmarks/exp_population.py calibrate --table
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+from darlei import config as cfg
+from darlei.seeding import derive_seed
+
+RESULTS = Path("benchmarks/results/exp_population_calibration.json")
+PAPER_POPULATION = 100
+"""The paper's P: the creatures are the first of its initial population."""
+
+
+FITNESS_WINDOW = 50_000
+"""Env steps the fitness is averaged over, the same at every budget (see `at_budget`)."""
+
+
+def calibration_config(steps: int, num_envs: int, horizon: int, minibatch: int,
+                       seed: int) -> cfg.RunConfig:
+    """The demo preset at a budget of `steps` env steps with `num_envs` x `horizon` batches."""
+    return cfg.merge(cfg.preset("demo"), {
+        "seed": seed,
+        "task": {"num_envs": num_envs},
+        "ppo": {"horizon": horizon, "minibatch_size": minibatch},
+        "train": {"total_steps": steps, "fitness_window": FITNESS_WINDOW},
+    })
+
+
+def at_budget(curve: list[dict], steps: int) -> dict | None:
+    """The curve record a training of `steps` env steps ends on: nothing in a training depends
+    on its budget (the learning rate follows the KL, the fitness window is fixed), so a
+    training of B steps is the first updates of a longer one with the same seed, and its
+    fitness is the longer one's curve at the first update with env steps >= B (checked by
+    tests/test_exp_population.py)."""
+    return next((r for r in curve if r["env_steps"] >= steps), None)
+
+
+def creatures(count: int, seed: int) -> list:
+    """The first `count` creatures (by candidate index) of the paper's initial population."""
+    from darlei.morphology.sample import initial_pool
+
+    pool = initial_pool(cfg.preset("demo").morphology, PAPER_POPULATION, seed)
+    return pool[:count]
+
+
+def _load(path: Path) -> dict:
+    if path.is_file():
+        return json.loads(path.read_text())
+    return {"experiment": "population_calibration", "trainings": []}
+
+
+def _save(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    tmp.replace(path)
+
+
+def summarise(trainings: list[dict]) -> list[dict]:
+    """Per budget: between- and within-creature spreads of fitness, ratio, time per training."""
+    out = []
+    for steps in sorted({t["steps"] for t in trainings}):
+        rows = [t for t in trainings if t["steps"] == steps and math.isfinite(t["fitness"])]
+        by: dict[str, list[float]] = {}
+        for t in rows:
+            by.setdefault(t["creature"], []).append(t["fitness"])
+        full = {c: f for c, f in by.items() if len(f) >= 2}
+        means = [statistics.mean(f) for f in full.values()]
+        between = statistics.stdev(means) if len(means) >= 2 else math.nan
+        within = (math.sqrt(statistics.mean(statistics.variance(f) for f in full.values()))
+                  if full else math.nan)
+        out.append({
+            "steps": steps, "creatures": len(full), "trainings": len(rows),
+            "between_sd": between, "within_sd": within,
+            "ratio": between / within if within and math.isfinite(within) else math.nan,
+            "mean_fitness": statistics.mean(means) if means else math.nan,
+            "wall_s": statistics.mean(t["wall_s"] for t in rows) if rows else math.nan,
+            "steps_per_s": statistics.mean(t["steps_per_s"] for t in rows) if rows else math.nan,
+        })
+    return out
+
+
+def table(summary: list[dict]) -> str:
+    """The calibration as a markdown table."""
+    lines = ["| env steps | creatures x seeds | between creatures (sd of means) | "
+             "within (pooled sd over seeds) | ratio | mean fitness | wall s per training | "
+             "env steps/s |", "|---|---|---|---|---|---|---|---|"]
+    for s in summary:
+        lines.append(f"| {s['steps']:,} | {s['creatures']} ({s['trainings']} trainings) | "
+                     f"{s['between_sd']:.3f} | {s['within_sd']:.3f} | {s['ratio']:.2f} | "
+                     f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} |")
+    return "\n".join(lines)
+
+
+def budget_rows(curve: list[dict], budgets: list[int]) -> list[dict]:
+    """What a training of each budget would have ended with, read off one longer curve."""
+    rows = []
+    for steps in budgets:
+        r = at_budget(curve, steps)
+        if r is not None:
+            rows.append({"steps": steps, "fitness": r["fitness"], "env_steps": r["env_steps"],
+                         "forward_speed": r["forward_speed"], "mean_return": r["mean_return"],
+                         "wall_s": r["wall_s"], "steps_per_s": r["env_steps"] / r["wall_s"]})
+    return rows
+
+
+def order(bodies: list, seeds: int) -> list[tuple]:
+    """(creature, seed index) in training order: two seeds of each creature in turn, then the
+    further seeds, so a calibration stopped early has both spreads over its first creatures."""
+    first = min(2, seeds)
+    return ([(g, k) for g in bodies for k in range(first)]
+            + [(g, k) for k in range(first, seeds) for g in bodies])
+
+
+def calibrate(args: argparse.Namespace) -> None:
+    from darlei.rl.job import TrainJob
+    from darlei.rl.train import train
+
+    budgets = sorted(int(b) for b in args.budgets.split(","))
+    data = _load(args.json)
+    data["settings"] = {"seed": args.seed, "creatures": args.creatures, "seeds": args.seeds,
+                        "num_envs": args.num_envs, "horizon": args.horizon,
+                        "minibatch_size": args.minibatch, "budgets": budgets,
+                        "fitness_window": FITNESS_WINDOW, "base": "demo preset",
+                        "trained_to": budgets[-1]}
+    done = {(t["creature"], t["seed"]) for t in data["trainings"]}
+    bodies = creatures(args.creatures, args.seed)
+    print(f"{len(bodies)} creatures of the paper's population (seed {args.seed}): "
+          + ", ".join(f"{g.id} ({g.num_limbs} limbs)" for g in bodies), flush=True)
+    config = calibration_config(budgets[-1], args.num_envs, args.horizon, args.minibatch,
+                                args.seed)
+    for g, k in order(bodies, args.seeds):
+        seed = derive_seed(args.seed, "calibration", g.id, k)
+        if (g.id, seed) in done:
+            continue
+        start = time.time()
+        r = train(TrainJob(config=config, seed=seed, genome_json=g.to_json(), name=g.id))
+        for row in budget_rows(list(r.curve), budgets):
+            data["trainings"].append({"creature": g.id, "limbs": g.num_limbs,
+                                      "seed": seed, "seed_index": k, **row})
+        data["summary"] = summarise(data["trainings"])
+        _save(args.json, data)
+        print(f"{g.id} seed {k}: fitness " + ", ".join(
+            f"{t['fitness']:.3f} at {t['steps'] // 1000}k" for t in data["trainings"]
+            if t["creature"] == g.id and t["seed"] == seed)
+            + f" in {time.time() - start:.0f} s ({r.env_steps_per_s:,.0f} env steps/s)",
+            flush=True)
+    data["summary"] = summarise(data["trainings"])
+    _save(args.json, data)
+    print(table(data["summary"]), flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("calibrate", help="the spreads between creatures and between seeds")
+    c.add_argument("--budgets", default="50000,100000,150000,250000")
+    c.add_argument("--creatures", type=int, default=10)
+    c.add_argument("--seeds", type=int, default=3)
+    c.add_argument("--seed", type=int, default=0, help="the population's seed")
+    c.add_argument("--num-envs", type=int, default=128)
+    c.add_argument("--horizon", type=int, default=16)
+    c.add_argument("--minibatch", type=int, default=1024)
+    c.add_argument("--json", type=Path, default=RESULTS)
+    c.add_argument("--table", action="store_true", help="print the table of the JSON and stop")
+    args = parser.parse_args()
+    if args.table:
+        print(table(_load(args.json).get("summary", [])))
+        return
+    calibrate(args)
+
+
+if __name__ == "__main__":
+    main()

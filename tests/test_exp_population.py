@@ -1,0 +1,49 @@
+"""The population calibration (benchmarks/exp_population.py): a shorter budget read off a longer
+training is the shorter training itself, and the spreads are computed as documented."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import statistics
+from pathlib import Path
+
+import pytest
+
+from darlei import config as cfg
+from darlei.morphology.sample import sample_genome
+from darlei.rl.job import TrainJob
+from darlei.rl.train import train
+from darlei.seeding import rng
+
+_SPEC = importlib.util.spec_from_file_location(
+    "exp_population", Path(__file__).parent.parent / "benchmarks" / "exp_population.py")
+exp = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(exp)
+
+
+def test_a_budget_read_off_a_longer_curve_is_the_shorter_training():
+    genome = sample_genome(cfg.preset("demo").morphology, rng(0, "test"), "g0000")
+    envs, horizon = 16, 8  # 128 env steps per update
+    short, long_ = (train(TrainJob(config=exp.calibration_config(steps, envs, horizon, 64, 0),
+                                   seed=5, genome_json=genome.to_json()))
+                    for steps in (384, 768))
+    row = exp.at_budget(list(long_.curve), 384)
+    assert row is not None and row["env_steps"] == short.env_steps == 384
+    assert row["fitness"] == pytest.approx(short.fitness, rel=1e-6)
+    assert long_.fitness != pytest.approx(short.fitness, rel=1e-6)  # the window moved on
+
+
+def test_spreads_between_and_within_creatures():
+    rows = [{"creature": c, "steps": 10, "fitness": f, "wall_s": 1.0, "steps_per_s": 10.0}
+            for c, fs in (("a", (1.0, 1.2)), ("b", (2.0, 2.4)), ("c", (3.0, 3.0)))
+            for f in fs]
+    rows.append({"creature": "d", "steps": 10, "fitness": 9.0, "wall_s": 1.0,
+                 "steps_per_s": 10.0})  # one seed only: no spread of its own, left out
+    (s,) = exp.summarise(rows)
+    assert s["creatures"] == 3
+    assert s["between_sd"] == pytest.approx(statistics.stdev([1.1, 2.2, 3.0]))
+    within = math.sqrt((0.02 + 0.08 + 0.0) / 3)
+    assert s["within_sd"] == pytest.approx(within)
+    assert s["ratio"] == pytest.approx(s["between_sd"] / within)
+    assert "| 10 |" in exp.table([s])
