@@ -111,6 +111,14 @@ def test_budget_curve_follows_completion_order(runs):
         == [8192, 16384, 24576, 32768]
 
 
+def test_best_fitness_at_equal_env_steps(runs):
+    curves = [compare.budget_curve(read_run(r).records) for r in runs]
+    steps, best = compare.equal_steps(curves)
+    assert steps == 32768  # the second run spent the least
+    assert best == [20, max(p.best for p in curves[1])]
+    assert compare.equal_steps([curves[0], []]) == (None, [None, None])
+
+
 def test_labels_and_config_differences(runs):
     data = [read_run(r) for r in runs]
     assert compare.wall_time(compare.compare_runs(data)[1]) == 13.0

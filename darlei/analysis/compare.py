@@ -15,7 +15,9 @@ stores built by hand); `build_comparison` writes the figures and OUT/index.html.
 - species (runs whose `evolution.selection` is `speciation`): the distinct species among a
   generation's done agents, as the strategy assigns them (`species_counter`);
 - budget curve: done agents in completion order (`order`), env steps summed over them, and the
-  best fitness among the agents done so far: the fair axis when runs spend different budgets.
+  best fitness among the agents done so far: the fair axis when runs spend different budgets;
+- at equal env steps: each run's best fitness among the agents done within the fewest env steps
+  any run has spent (`equal_steps`), so an unfinished run is set fairly against a finished one.
 """
 
 from __future__ import annotations
@@ -179,6 +181,16 @@ def budget_curve(records: Sequence[AgentRecord]) -> list[BudgetPoint]:
         if best is not None:
             out.append(BudgetPoint(r.id, steps, best))
     return out
+
+
+def equal_steps(curves: Sequence[Sequence[BudgetPoint]]) -> tuple[int | None, list[float | None]]:
+    """(the fewest env steps any run has spent, each run's best fitness within them); (None,
+    all None) when a run has no point yet."""
+    if not curves or not all(curves):
+        return None, [None] * len(curves)
+    steps = min(c[-1].env_steps for c in curves)
+    return steps, [max((p.best for p in c if p.env_steps <= steps), default=None)
+                   for c in curves]
 
 
 def compare_runs(runs: Sequence[RunData],

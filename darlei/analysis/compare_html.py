@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from darlei.analysis.compare import ComparedRun, selection_of, wall_time
+from darlei.analysis.compare import ComparedRun, equal_steps, selection_of, wall_time
 from darlei.analysis.report_html import CSS, Figure, _e, _figures, _fmt
 from darlei.analysis.rundata import status_line
 from darlei.config.compare import show
@@ -17,8 +17,11 @@ def _steps(n: int) -> str:
 
 
 def _runs(runs: Sequence[ComparedRun]) -> str:
+    steps, at = equal_steps([c.curve for c in runs])
+    equal = "–" if steps is None else _steps(steps)
     head = ("<tr><th>run</th><th>state</th><th>selection</th><th>seed</th><th>done</th>"
-            "<th>failed</th><th>best fitness</th><th>env steps</th><th>wall time</th></tr>")
+            "<th>failed</th><th>best fitness</th><th>env steps</th><th>wall time</th>"
+            f"<th>best fitness within {equal} env steps (the least any run spent)</th></tr>")
     body = []
     for i, c in enumerate(runs):
         recs = c.run.records
@@ -30,7 +33,8 @@ def _runs(runs: Sequence[ComparedRun]) -> str:
             f"<td class=num>{sum(r.status == 'failed' for r in recs)}</td>"
             f"<td class=num>{_fmt(max(fits) if fits else None)}</td>"
             f"<td class=num>{_steps(sum(r.env_steps or 0 for r in recs))}</td>"
-            f"<td class=num>{_e(duration(wall_time(c)))}</td></tr>")
+            f"<td class=num>{_e(duration(wall_time(c)))}</td>"
+            f"<td class=num>{_fmt(at[i])}</td></tr>")
     return f"<table>{head}{''.join(body)}</table>"
 
 
