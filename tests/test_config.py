@@ -29,6 +29,7 @@ def test_defaults_are_the_default_preset():
     ("smoke", (4, 2, 2, 2, 64, 16, 16_384, 4096, "cpu")),
     ("demo", (10, 5, 3, 2, 256, 32, 1_000_000, 100_000, "cpu")),
     ("paper", (100, 50, 10, 1, 8192, 16, 30_000_000, 100_000, "auto")),
+    ("population", (100, 50, 10, 2, 128, 16, cfg.POPULATION_STEPS, 50_000, "cpu")),
 ])
 def test_preset_values(name, values):
     c = cfg.preset(name)
@@ -42,7 +43,7 @@ def test_presets_change_only_what_they_name():
     demo = cfg.RunConfig()
     changed = {name: {p for (p, a), (_, b) in zip(cfg.leaves(demo), cfg.leaves(cfg.preset(name)),
                                                    strict=True) if a != b}
-               for name in ("smoke", "paper")}
+               for name in ("smoke", "paper", "population")}
     assert changed["smoke"] == {
         "task.num_envs", "task.episode_length", "ppo.horizon", "ppo.minibatch_size",
         "train.total_steps", "train.fitness_window", "evolution.population",
@@ -51,6 +52,11 @@ def test_presets_change_only_what_they_name():
         "task.num_envs", "task.backend", "task.collisions", "task.floor_friction",
         "ppo.horizon", "train.total_steps", "evolution.population", "evolution.tournaments_per_generation", "evolution.generations",
         "evolution.workers", "evolution.workers_per_gpu"}
+    assert changed["population"] == {
+        "task.num_envs", "ppo.horizon", "ppo.minibatch_size", "train.total_steps",
+        "train.fitness_window", "evolution.population", "evolution.tournaments_per_generation",
+        "evolution.generations"}
+    assert cfg.preset("population").evolution.participants == 4  # the paper's tournament
 
 
 def test_override_converts_types():

@@ -47,3 +47,10 @@ def test_spreads_between_and_within_creatures():
     assert s["within_sd"] == pytest.approx(within)
     assert s["ratio"] == pytest.approx(s["between_sd"] / within)
     assert "| 10 |" in exp.table([s])
+
+
+def test_the_calibration_trains_as_the_population_preset():
+    preset = cfg.preset("population")
+    c = exp.calibration_config(cfg.POPULATION_STEPS, 128, 16, 1024, 0)
+    assert (c.task, c.ppo, c.train, c.morphology) \
+        == (preset.task, preset.ppo, preset.train, preset.morphology)

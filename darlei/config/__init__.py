@@ -25,7 +25,7 @@ from darlei.config.overrides import (
     set_path,
     to_dict,
 )
-from darlei.config.presets import DEFAULT_PRESET, PRESETS, preset
+from darlei.config.presets import DEFAULT_PRESET, POPULATION_STEPS, PRESETS, preset
 from darlei.config.schema import (
     ACTIVATIONS,
     BACKENDS,
@@ -48,8 +48,8 @@ from darlei.config.schema import (
 __all__ = [
     "ACTIVATIONS", "BACKENDS", "DEFAULT_PRESET", "DEVICE_PATTERN", "FALL_REFERENCES",
     "FILTER_PARENT_MODES", "FITNESS_KEYS", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
-    "PRESETS", "SELECTIONS", "EvolutionConfig", "MorphologyConfig", "PPOConfig", "RunConfig",
-    "TaskConfig", "TrainConfig", "dump_yaml", "first_difference", "from_dict", "leaves",
-    "load_yaml", "load_yaml_dict", "merge", "override", "parse_assignment", "plain", "preset",
-    "set_path", "show", "to_dict",
+    "POPULATION_STEPS", "PRESETS", "SELECTIONS", "EvolutionConfig", "MorphologyConfig",
+    "PPOConfig", "RunConfig", "TaskConfig", "TrainConfig", "dump_yaml", "first_difference",
+    "from_dict", "leaves", "load_yaml", "load_yaml_dict", "merge", "override",
+    "parse_assignment", "plain", "preset", "set_path", "show", "to_dict",
 ]

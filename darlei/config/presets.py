@@ -5,6 +5,7 @@
 | smoke | 4 | 2 | 2 | 64 x 16 | 16k | tests: about 20 s on 2 cores |
 | demo | 10 | 5 | 3 | 256 x 32 | 1M | a real small evolution on a CPU (the default) |
 | paper | 100 | 50 | 10 | 8192 x 16 | 30M | the DARLEI paper's setting, on GPUs |
+| population | 100 | 50 | 10 | 128 x 16 | 100k | the paper's population on 2 CPU cores (issue 23) |
 """
 
 from __future__ import annotations
@@ -51,10 +52,28 @@ def _paper() -> RunConfig:
     )
 
 
+POPULATION_STEPS = 100_000
+"""Env steps per agent of the `population` preset: the cheapest calibrated budget at which the
+bodies' fitness spread clearly exceeds the seeds' (docs/population.md)."""
+
+
+def _population() -> RunConfig:
+    # The paper's P, T, generations and tournament of 4, at a budget a 2-core machine can
+    # afford for 600 agents; small batches (128 envs x 16) learn in fewer env steps, and the
+    # fitness window is fixed so the budget calibration reads every budget off one curve.
+    return _changed(
+        task={"num_envs": 128},
+        ppo={"horizon": 16, "minibatch_size": 1024},
+        train={"total_steps": POPULATION_STEPS, "fitness_window": 50_000},
+        evolution={"population": 100, "tournaments_per_generation": 50, "generations": 10},
+    )
+
+
 PRESETS: dict[str, Callable[[], RunConfig]] = {
     "smoke": _smoke,
     "demo": _demo,
     "paper": _paper,
+    "population": _population,
 }
 """Preset name -> a function that builds it."""
 
