@@ -347,7 +347,8 @@ class EvolutionConfig:
     """A training running longer than this (s) is killed and retried (0: no limit)."""
     selection: str = "aging_tournament"
     """How a child's parent is chosen (darlei.registry.SELECTIONS; docs/evolution.md): the
-    paper's tournament, one that keeps diversity, or a plugin's strategy."""
+    paper's tournament, one that keeps diversity, random_search (no parent: a fresh random
+    creature), or a plugin's strategy."""
     selection_options: Any = None
     """The selected strategy's own config (darlei/evolution/strategies.py), written
     `evolution.<strategy>.<knob>` (`evolution.fitness_sharing.radius=2`); None for a strategy
@@ -379,6 +380,9 @@ class EvolutionConfig:
             c.fail("finalist_seeds", "1 unless evolution.selection is aging_tournament (only a "
                    "tournament has a runner-up to be close to)", self.finalist_seeds)
         c.one_of("inherit", INHERIT_MODES)
+        if self.inherit == "parent" and self.selection == "random_search":
+            c.fail("inherit", "'none' while evolution.selection is random_search (its children "
+                   "have no parent to inherit from)", self.inherit)
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,8 @@ asynchronous. `evolution.selection` names the strategy (docs/evolution.md):
 - `speciation`: a species chosen in proportion to its mean shifted fitness, then a tournament
   within it.
 - `novelty`: tournament on (1 - w) rank(fitness) + w rank(novelty).
+- `random_search`: no parent at all; every child is a fresh random creature (fresh=True), the
+  baseline an evolution must beat at equal env steps.
 
 Fitness may be negative, and dividing a negative number by a niche count would reward
 crowding, so sharing and speciation use the shifted fitness f - min(f over the window) >= 0.
@@ -20,6 +22,7 @@ crowding, so sharing and speciation use the shifted fitness f - min(f over the w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -27,7 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from darlei.config import EvolutionConfig
+from darlei.config import EvolutionConfig, MorphologyConfig
 from darlei.config.checks import Checks
 from darlei.contracts.behaviour import parse_descriptor
 from darlei.errors import GenomeError
@@ -35,7 +38,8 @@ from darlei.evolution import selection
 from darlei.morphology.distance import genome_distance
 from darlei.morphology.genome import Genome
 from darlei.morphology.species import assign_species
-from darlei.registry import SELECTIONS
+from darlei.registry import SELECTIONS, Entry
+from darlei.seeding import rng as seeded_rng
 from darlei.store.records import AgentRecord
 
 
@@ -64,7 +68,10 @@ def choose_parent(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> 
     """The parent of the next child under `ev.selection` (its entry in SELECTIONS)."""
     if not pool.window:
         raise ValueError("cannot choose a parent from an empty window")
-    return SELECTIONS.get(ev.selection).build(pool, rng, ev)
+    entry = SELECTIONS.get(ev.selection)
+    if entry.info.get("fresh"):
+        raise ValueError(f"{ev.selection} makes children without parents")
+    return entry.build(pool, rng, ev)
 
 
 @dataclass(frozen=True)
@@ -282,3 +289,29 @@ def novelty(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentR
     score = [(1.0 - w) * a + w * b for a, b in zip(rf, rn, strict=True)]
     drawn = _draw_indices(len(win), rng, ev.participants)
     return win[_best(drawn, score)]
+
+
+
+# -- random search ----------------------------------------------------------------------------
+
+RANDOM_MUTATION = "random"
+"""The mutation name of a random_search child: a body drawn afresh, not mutated from a parent."""
+
+FreshChild = Callable[[MorphologyConfig, int, int, str], Genome]
+"""(morphology, run seed, child index, child id) -> the child's genome, with no parent."""
+
+
+def random_search(morphology: MorphologyConfig, seed: int, index: int, child_id: str) -> Genome:
+    """A fresh valid random creature, grown as the initial population's candidates are
+    (`sample_genome`) but from a stream of its own, `rng(seed, "random_search", index)`, so a
+    resumed run draws the same child k; GenomeError if no valid body grows."""
+    from darlei.morphology.sample import sample_genome
+
+    genome = sample_genome(morphology, seeded_rng(seed, "random_search", index), child_id)
+    return dataclasses.replace(genome, mutation=RANDOM_MUTATION)
+
+
+SELECTIONS.add(Entry("random_search", random_search, "the baseline without parents: every "
+                     "child a fresh random creature", info={"fresh": True}))
+"""A strategy whose entry's info says fresh=True makes parentless children: its build is a
+FreshChild, and the engine asks it before it draws a tournament."""
