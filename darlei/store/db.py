@@ -70,24 +70,13 @@ class Store:
         """A new, empty store for `config` in `run_dir`; RunError if the directory has one."""
         layout = cls.require(run_dir, new=True)
         layout.make()
-        tmp = layout.db.with_name(layout.db.name + ".new")  # renamed once complete, so a
-        tmp.unlink(missing_ok=True)                          # kill never leaves half a store
-        conn = cls._connect(tmp, readonly=False)
-        cols = ", ".join(
-            f"{_q(n)} {_TYPES[n]}" + (" PRIMARY KEY" if n == "id" else "") for n in _FIELDS)
-        with conn:
-            conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-            conn.execute(f"CREATE TABLE agents ({cols})")
-            conn.execute('CREATE UNIQUE INDEX agents_created ON agents ("created")')
-            conn.execute('CREATE UNIQUE INDEX agents_order ON agents ("order")')
-            conn.executemany("INSERT INTO meta VALUES (?, ?)", [
-                ("schema_version", str(SCHEMA_VERSION)),
-                ("config", cfg.dump_yaml(config)),
-                ("seed", str(config.seed)),
-                ("created_at", repr(time.time())),
-                ("darlei_version", darlei.__version__),
-            ])
-        conn.close()
+        tmp = layout.db.with_name(layout.db.name + ".new")  # renamed once complete, so a kill
+        _remove_db_files(tmp)                                # or a full disk never leaves half
+        try:                                                 # a store under the real name
+            _build(tmp, config)
+        except BaseException:
+            _remove_db_files(tmp)
+            raise
         tmp.replace(layout.db)
         cfg.dump_yaml(config, layout.config)
         return cls(cls._connect(layout.db, readonly=False), layout, readonly=False)
@@ -320,6 +309,44 @@ class Store:
         with self._write() as c:
             self._update(c, id, {"status": "failed", "failure": line[:500],
                                  "finished_at": finished_at or time.time()})
+
+
+def _build(path: Path, config: cfg.RunConfig) -> None:
+    """The new store's tables and meta rows in `path`, every page in the file itself.
+
+    Built in rollback-journal mode (not WAL) and synced: a WAL-mode build would leave its pages
+    in `path`-wal until a checkpoint at close, which a full disk makes fail silently, and the
+    rename would then give the run a file without its tables. `open` switches to WAL.
+    """
+    cols = ", ".join(
+        f"{_q(n)} {_TYPES[n]}" + (" PRIMARY KEY" if n == "id" else "") for n in _FIELDS)
+    conn = sqlite3.connect(path, timeout=10)
+    try:
+        conn.execute("PRAGMA journal_mode=DELETE")
+        conn.execute("PRAGMA synchronous=FULL")
+        with conn:
+            conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            conn.execute(f"CREATE TABLE agents ({cols})")
+            conn.execute('CREATE UNIQUE INDEX agents_created ON agents ("created")')
+            conn.execute('CREATE UNIQUE INDEX agents_order ON agents ("order")')
+            conn.executemany("INSERT INTO meta VALUES (?, ?)", [
+                ("schema_version", str(SCHEMA_VERSION)),
+                ("config", cfg.dump_yaml(config)),
+                ("seed", str(config.seed)),
+                ("created_at", repr(time.time())),
+                ("darlei_version", darlei.__version__),
+            ])
+    finally:
+        conn.close()
+
+
+_SIDE_SUFFIXES = ("-journal", "-wal", "-shm")
+
+
+def _remove_db_files(path: Path) -> None:
+    """`path` and its journal, WAL and shared-memory files, where they exist."""
+    for name in (path.name, *(path.name + s for s in _SIDE_SUFFIXES)):
+        path.with_name(name).unlink(missing_ok=True)
 
 
 def _check_status(status: str) -> None:
