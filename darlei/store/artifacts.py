@@ -3,7 +3,7 @@
 ```
 run_dir/
   population.sqlite        the store (WAL: -wal and -shm files beside it)
-  engine.lock              flock-ed by the running engine
+  engine.lock              the running engine's pid (the lock is on run_dir itself)
   config.yaml              the run's config, for reading by eye (the store holds the real one)
   agents/<id>/genome.json  the genome as stored
               model.xml    its MJCF (written by the worker that trains it)
@@ -68,50 +68,65 @@ class RunLayout:
 
 
 class EngineLock:
-    """An exclusive flock on run_dir/engine.lock for the engine's lifetime.
+    """An exclusive flock on the run directory itself for the engine's lifetime.
 
-    The kernel drops the lock when the process dies, SIGKILL included, so a killed engine never
-    leaves a stale lock behind; the file itself may stay. The descriptor is not inherited by
-    worker processes (Python opens files non-inheritable), so workers cannot keep it alive.
+    The lock is taken on a descriptor of the directory, which cannot be removed while it holds a
+    run, so no `rm engine.lock` lets a second engine in beside a running one (a lock on a file
+    inside it could be unlinked, and the next engine locked a new file of the same name).
+    SQLite's own locks on the store are POSIX fcntl locks, independent of flock on Linux, so
+    the two never interfere. `engine.lock` is still written, with the engine's pid, for a reader
+    (and flock-ed too, so an older darlei on the same run sees the engine). The kernel drops
+    the locks when the process dies, SIGKILL included, so a killed engine never leaves a stale
+    one. The descriptors are not inherited by worker processes (Python opens files
+    non-inheritable), so workers cannot keep them alive.
     """
 
     def __init__(self, layout: RunLayout) -> None:
         self.layout = layout
         self.path = layout.lock
-        self._fd: int | None = None
+        self._fds: list[int] = []
 
     def acquire(self) -> None:
         self.layout.make()
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            self._lock(os.open(self.layout.run_dir, os.O_RDONLY | os.O_DIRECTORY))
+            self._lock(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644))
+        except BaseException:
+            self.release()
+            raise
+        os.ftruncate(self._fds[-1], 0)
+        os.write(self._fds[-1], f"{os.getpid()}\n".encode())
+
+    def _lock(self, fd: int) -> None:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise RunError(f"another engine is running on {self.path.parent} "
-                           f"(it holds {self.path.name})") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        self._fd = fd
+            raise RunError(f"another engine is running on {self.layout.run_dir} (it holds the "
+                           "run directory's lock)") from None
+        self._fds.append(fd)
 
     def held(self) -> bool:
         """Whether some engine holds the lock now (probed without blocking or creating it)."""
-        try:
-            fd = os.open(self.path, os.O_RDONLY)
-        except FileNotFoundError:
-            return False
-        try:
-            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        finally:
-            os.close(fd)  # closing drops the probe's own shared lock
+        for path, flags in ((self.layout.run_dir, os.O_RDONLY | os.O_DIRECTORY),
+                            (self.path, os.O_RDONLY)):
+            try:
+                fd = os.open(path, flags)
+            except OSError:  # no run directory, or no engine.lock: nothing holds that one
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            finally:
+                os.close(fd)  # closing drops the probe's own shared lock
         return False
 
     def release(self) -> None:
-        if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
+        while self._fds:
+            fd = self._fds.pop()
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
 
     def __enter__(self) -> EngineLock:
         self.acquire()
