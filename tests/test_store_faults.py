@@ -2,21 +2,32 @@
 
 A new run's store created on a nearly full disk: the run directory holds a complete store or
 none (before, the store was renamed into place while its tables were still in the WAL of the
-temporary name: "malformed" forever after).
+temporary name: "malformed" forever after). The engine lock with `engine.lock` deleted: every
+command that takes it is still refused (before, a second engine started beside the first).
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import signal
 import sqlite3
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from darlei import config as cfg
 from darlei.cli import EXIT_RESOURCE, main
+from darlei.io import write_json
+from darlei.rl.result import TrainResult
+from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
+from darlei.store.records import AgentRecord, result_fields
 from tests import disk_support
+from tests.kill_support import tiny_evolve
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -94,3 +105,174 @@ def test_evolve_on_a_nearly_full_disk_can_resume(disk, capsys):
     with Store.open(run_dir, readonly=True) as store:  # the resume it advises can read it
         assert store.config().seed == cfg.preset("smoke").seed
     assert run(capsys, "status", str(run_dir))[0] == 0
+
+
+# --- the engine lock, with engine.lock deleted ---------------------------------------------
+
+def _hold_lock(run_dir: str, ready, stop) -> None:
+    with EngineLock(RunLayout(run_dir)):
+        ready.set()
+        stop.wait(60)
+
+
+def files_of(run_dir: Path) -> dict[str, int]:
+    """name -> size of the run directory's files (SQLite's -wal and -shm left out: a reader
+    makes them)."""
+    return {p.name: p.stat().st_size for p in run_dir.iterdir()
+            if not p.name.endswith(("-wal", "-shm"))}
+
+
+def small_run(run_dir: Path) -> None:
+    with Store.create(run_dir, cfg.preset("smoke")) as store:
+        store.add([AgentRecord(id=f"a{i}", created=i, generation=0, parent_id=None,
+                               mutation=None, genome_json="{}", status="pending")
+                   for i in range(2)])
+
+
+@pytest.mark.parametrize("argv", [
+    ["evolve", "--resume", "--run-dir", "{run}", "--json"],
+    ["noise", "{run}", "--json"],
+    ["evaluate", "{run}", "--steps", "1000", "--json"],
+    ["recover", "{run}", "--force"],
+], ids=lambda a: a[0])
+def test_the_lock_holds_without_engine_lock(tmp_path, capsys, argv):
+    run_dir = tmp_path / "run"
+    small_run(run_dir)
+    ctx = mp.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    proc = ctx.Process(target=_hold_lock, args=(str(run_dir), ready, stop))
+    proc.start()
+    try:
+        assert ready.wait(30)
+        (run_dir / "engine.lock").unlink()  # what the tester did
+        assert EngineLock(RunLayout(run_dir)).held()
+        before = files_of(run_dir)
+        code, out, err = run(capsys, *(a.format(run=run_dir) for a in argv))
+        assert code == 2 and "another engine is running" in one_line(err), err
+        assert out == "" and files_of(run_dir) == before  # nothing written
+    finally:
+        stop.set()
+        proc.join(10)
+    assert not EngineLock(RunLayout(run_dir)).held()
+
+
+@pytest.mark.slow
+def test_a_second_resume_beside_a_running_engine_is_refused(tmp_path):
+    run_dir = tmp_path / "run"
+    engine = subprocess.Popen([*tiny_evolve(3, generations=40), "--run-dir", str(run_dir)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        running: list[str] = []
+        end = time.time() + 120
+        while not running and time.time() < end and engine.poll() is None:
+            time.sleep(0.2)
+            try:
+                with Store.open(run_dir, readonly=True) as store:
+                    running = [r.id for r in store.agents("running")]
+            except Exception:  # not created yet
+                continue
+        assert running, "the engine never started a training"
+        (run_dir / "engine.lock").unlink()
+        second = subprocess.run([sys.executable, "-m", "darlei", "evolve", "--resume",
+                                 "--run-dir", str(run_dir), "--json"],
+                                capture_output=True, text=True, timeout=120)
+        assert engine.poll() is None  # the first engine still runs
+        assert second.returncode == 2 and "another engine is running" in one_line(second.stderr)
+        assert (run_dir / "agents" / running[0] / "genome.json").is_file()  # not wiped
+    finally:
+        engine.send_signal(signal.SIGKILL)
+        engine.wait(60)
+
+
+# --- recover rebuilds finished agents from their result files ------------------------------
+
+def trained_run(run_dir: Path, n: int = 8) -> list[AgentRecord]:
+    """A run of `n` done agents whose folders hold result.json and checkpoint.pt, as the
+    trainer leaves them; genomes of realistic size, so the agents table spans several pages."""
+    records = []
+    for i in range(n):
+        result = TrainResult(fitness=0.5 + i, mean_return=10.0 * i, mean_episode_length=100.0,
+                             forward_speed=0.1 * i, env_steps=2048, wall_s=1.5 + i,
+                             env_steps_per_s=1000.0, sim_fraction=0.5, learn_fraction=0.4,
+                             other_fraction=0.1, unstable_resets=i % 2, mean_reward=0.01 * i,
+                             eval_return=float(i), eval_episode_length=50.0, eval_speed=0.2,
+                             behaviour="[0.5]")
+        folder = run_dir / "agents" / f"a{i}"
+        folder.mkdir(parents=True)
+        (folder / "genome.json").write_text(f'{{"id": "a{i}", "parent_id": null}}')
+        write_json(folder / "result.json", result.summary())
+        os.utime(folder / "result.json", (1000.0 + i, 1000.0 + i))
+        (folder / "checkpoint.pt").write_bytes(b"weights")
+        records.append(AgentRecord(
+            id=f"a{i}", created=i, generation=0, parent_id=None, mutation=None,
+            genome_json=f'{{"id": "a{i}", "padding": "{"x" * 1500}"}}', status="pending"))
+    with Store.create(run_dir, cfg.preset("smoke")) as store:
+        store.add(records)
+        for i, r in enumerate(records):
+            store.mark_running(r.id, "cpu:0")
+            assert store.mark_done(r.id, read_result(run_dir, r.id), 1000.0 + i) == i
+        return store.agents()
+
+
+def read_result(run_dir: Path, agent_id: str) -> TrainResult:
+    import json
+
+    return TrainResult.from_dict(
+        json.loads((run_dir / "agents" / agent_id / "result.json").read_text()))
+
+
+def zero_agents_pages(db: Path) -> None:
+    """Zero every leaf page of the agents table (8 kB and more), as the tester did."""
+    from tests.test_store_damage import pages_of
+
+    with sqlite3.connect(db) as conn:
+        size = conn.execute("PRAGMA page_size").fetchone()[0]
+        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.close()
+    leaves = pages_of(db, "agents")
+    assert len(leaves) >= 2
+    with db.open("r+b") as f:
+        for page in leaves:
+            f.seek((page - 1) * size)
+            f.write(bytes(size))
+
+
+def test_recover_rebuilds_done_agents_from_their_result_files(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    before = trained_run(run_dir)
+    zero_agents_pages(run_dir / "population.sqlite")
+    code, out, err = run(capsys, "recover", str(run_dir))
+    assert code == 0, err
+    assert "8 rebuilt as done from their result.json" in out and "kept as failed" not in out
+    with Store.open(run_dir, readonly=True) as store:
+        after = store.agents()
+    assert [r.id for r in after] == [r.id for r in before]
+    for old, new in zip(before, after, strict=True):
+        assert new.status == "done" and new.failure is None
+        assert new.order == old.order and new.finished_at == old.finished_at
+        assert result_fields(read_result(run_dir, old.id)) == {
+            k: getattr(new, k) for k in result_fields(read_result(run_dir, old.id))}
+        assert new.fitness == old.fitness
+
+
+def test_recover_orders_results_the_index_lost_by_their_files(tmp_path, capsys):
+    """Without the order index, the completion orders follow the result files' times."""
+    run_dir = tmp_path / "run"
+    before = trained_run(run_dir)
+    for i, r in enumerate(reversed(before)):  # written in the reverse order
+        os.utime(run_dir / "agents" / r.id / "result.json", (2000.0 + i, 2000.0 + i))
+    (run_dir / "agents" / "a3" / "result.json").write_text("{not json")
+    db = run_dir / "population.sqlite"
+    with sqlite3.connect(db) as conn:
+        conn.execute("DROP INDEX agents_order")
+    conn.close()
+    zero_agents_pages(db)
+    code, out, err = run(capsys, "recover", str(run_dir))
+    assert code == 0, err
+    assert "7 rebuilt as done" in out and "1 kept as failed agents" in out
+    with Store.open(run_dir, readonly=True) as store:
+        after = {r.id: r for r in store.agents()}
+    assert after["a3"].status == "failed" and after["a3"].order is None
+    done = sorted((r for r in after.values() if r.status == "done"), key=lambda r: r.order)
+    assert [r.id for r in done] == ["a7", "a6", "a5", "a4", "a2", "a1", "a0"]
+    assert [r.order for r in done] == list(range(7))

@@ -17,8 +17,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     ) -> None:
         """Copy every readable agent of a damaged store into a new one (the old file is kept).
 
-        Agents whose rows cannot be read but whose index entries can are kept as failed agents,
-        so `darlei evolve --resume` neither loses nor reuses them.
+        Agents whose rows cannot be read but whose index entries can are kept, so `darlei
+        evolve --resume` neither loses nor reuses them: done, with its figures, where their
+        result.json reads; failed otherwise.
         """
         from darlei.store.recover import recover
 

@@ -4,9 +4,12 @@ SQLite's own `.recover` lives in the sqlite3 shell, and only in builds with the 
 table (Debian's sqlite3 3.40, for one, fails with "SQL logic error"), so darlei carries its own:
 every row that reads back (`health.readable_rows`) is copied into a new file with the original
 schema, rowids and indexes. An agent whose row is lost but whose index entries survive (id,
-created, order) is kept as a failed agent, with its genome from `agents/<id>/genome.json` when
-that file exists, so a resumed run neither reuses its id nor its creation number. The damaged
-file is kept beside the new one; nothing is deleted.
+created, order) is rebuilt from its folder: its genome from `agents/<id>/genome.json`, and, where
+`agents/<id>/result.json` reads as a training result, as a done agent with that result's figures
+(its completion order from the index, else after every known one in the order the result files
+were written); without a result it is kept as a failed agent. So a resumed run neither reuses
+its id nor its creation number, nor trains again what had finished. The damaged file is kept
+beside the new one; nothing is deleted.
 """
 
 from __future__ import annotations
@@ -22,9 +25,10 @@ from typing import Any
 import yaml
 
 from darlei.errors import RunError, one_line
+from darlei.rl.result import TrainResult
 from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
-from darlei.store.records import STATUSES, AgentRecord
+from darlei.store.records import STATUSES, AgentRecord, result_fields
 
 LOST_REASON = ("its row was unreadable in the damaged store; kept by `darlei recover` from the "
                "store's indexes")
@@ -41,6 +45,8 @@ class TableRecovery:
     """Rows known (from the indexes) to exist that could not be read."""
     restored: tuple[str, ...] = ()
     """Ids of lost agents kept as failed agents (agents table only)."""
+    rebuilt: tuple[str, ...] = ()
+    """Ids of lost agents rebuilt as done from their result.json (agents table only)."""
 
 
 @dataclass(frozen=True)
@@ -58,9 +64,12 @@ class Recovery:
             text = f"{t.table}: {t.copied} rows copied"
             if t.lost:
                 text += f", {t.lost} unreadable"
+            if t.rebuilt:
+                text += (f" ({len(t.rebuilt)} rebuilt as done from their result.json: "
+                         f"{_ids(t.rebuilt)})")
             if t.restored:
                 text += (f" ({len(t.restored)} kept as failed agents from the indexes: "
-                         f"{', '.join(t.restored[:5])}{' ...' if len(t.restored) > 5 else ''})")
+                         f"{_ids(t.restored)})")
             parts.append(text)
         return (f"recovered {self.db} ({'; '.join(parts)}); the damaged file is kept as "
                 f"{self.damaged_copy}")
@@ -109,6 +118,10 @@ def recover(run_dir: Path, *, force: bool = False) -> Recovery:
     return Recovery(layout.db, kept, tables)
 
 
+def _ids(ids: tuple[str, ...]) -> str:
+    return f"{', '.join(ids[:5])}{' ...' if len(ids) > 5 else ''}"
+
+
 def _free_name(path: Path) -> Path:
     k = 1
     candidate = path
@@ -148,15 +161,16 @@ def _copy_table(src: sqlite3.Connection, dst: sqlite3.Connection, table: str,
     copied = [r for r in rows if (table != "agents" or r["status"] in STATUSES)
               and _insert(dst, table, {c: r[c] for c in ["rowid", *columns]})]
     restored: list[str] = []
+    rebuilt: list[str] = []
     if table == "agents" and lost:
         known = health.index_rowids(src, table)
         for rowid, record in _placeholders(copied, lost, known, _population(src), layout,
                                            set(columns)):
             values = {k: v for k, v in dataclasses.asdict(record).items() if k in columns}
             if _insert(dst, table, {"rowid": rowid, **values}):
-                restored.append(record.id)
+                (rebuilt if record.status == "done" else restored).append(record.id)
     return TableRecovery(table, len(copied), len(rows) - len(copied) + len(lost),
-                         tuple(restored))
+                         tuple(restored), tuple(rebuilt))
 
 
 def _population(src: sqlite3.Connection) -> int | None:
@@ -174,7 +188,8 @@ def _placeholders(good: list[sqlite3.Row], lost: list[int], known: dict[int, dic
     """Failed agents for the lost rows whose id and creation number the indexes still hold.
 
     Generations never decrease in creation order, so a lost agent's generation is that of the
-    readable agent created just before it (generation 0 inside the initial population).
+    readable agent created just before it (generation 0 inside the initial population). One
+    whose `result.json` reads is done (`_finished`); the others are failed.
     """
     by_created = sorted((r["created"], r["generation"]) for r in good
                         if r["created"] is not None and r["generation"] is not None)
@@ -195,7 +210,54 @@ def _placeholders(good: list[sqlite3.Row], lost: list[int], known: dict[int, dic
             id=agent_id, created=created, generation=generation, parent_id=parent,
             mutation=mutation, genome_json=genome_json, status="failed",
             order=order if isinstance(order, int) else None, failure=LOST_REASON)))
-    return out
+    return _finished(out, good, known, layout, columns)
+
+
+def _finished(placeholders: list[tuple[int, AgentRecord]], good: list[sqlite3.Row],
+              known: dict[int, dict[str, Any]], layout: RunLayout,
+              columns: set[str]) -> list[tuple[int, AgentRecord]]:
+    """The placeholders whose training left a readable `result.json` become done agents with
+    that result's fields, finished when the file was written (its mtime).
+
+    Their completion order is the one the store's index kept; one the index does not give (a
+    result the engine had not recorded, or an index that no longer reads) comes after every
+    order known, in the order the result files were written (then by creation number).
+    """
+    if "order" not in columns:
+        return placeholders
+    taken = [r["order"] for r in good if isinstance(r["order"], int)]
+    taken += [e["order"] for e in known.values() if isinstance(e.get("order"), int)]
+    nxt = max(taken, default=-1) + 1
+    done: dict[int, AgentRecord] = {}
+    for rowid, record in placeholders:
+        found = _result_file(layout, record.id)
+        if found is None:
+            continue
+        result, written = found
+        done[rowid] = dataclasses.replace(
+            record, status="done", failure=None, finished_at=written,
+            **{k: v for k, v in result_fields(result).items() if k in columns})
+    for rowid in sorted((r for r, rec in done.items() if rec.order is None),
+                        key=lambda r: (done[r].finished_at, done[r].created)):
+        done[rowid] = dataclasses.replace(done[rowid], order=nxt)
+        nxt += 1
+    return [(rowid, done.get(rowid, record)) for rowid, record in placeholders]
+
+
+def _result_file(layout: RunLayout, agent_id: str) -> tuple[TrainResult, float] | None:
+    """(the agent's training result, Unix time its file was written), or None where
+    `agents/<id>/result.json` is missing or does not read as a result."""
+    try:
+        path = layout.agent_dir(agent_id) / "result.json"
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            return None
+        result = TrainResult.from_dict(data)
+        if not isinstance(result.fitness, (int, float)) or isinstance(result.fitness, bool):
+            return None  # a hand-edited or damaged file: nothing to rank by
+        return result, path.stat().st_mtime
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError, RunError, TypeError):
+        return None
 
 
 def _genome_file(layout: RunLayout, agent_id: str) -> tuple[str, str | None, str | None]:
