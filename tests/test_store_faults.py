@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import imageio.v3 as iio
 import pytest
 
 from darlei import config as cfg
@@ -28,6 +29,7 @@ from darlei.store.db import Store
 from darlei.store.records import AgentRecord, result_fields
 from tests import disk_support
 from tests.kill_support import tiny_evolve
+from tests.render_support import needs_gl
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -276,3 +278,53 @@ def test_recover_orders_results_the_index_lost_by_their_files(tmp_path, capsys):
     done = sorted((r for r in after.values() if r.status == "done"), key=lambda r: r.order)
     assert [r.id for r in done] == ["a7", "a6", "a5", "a4", "a2", "a1", "a0"]
     assert [r.order for r in done] == list(range(7))
+
+
+# --- a picture or a film onto a full disk --------------------------------------------------
+
+@pytest.fixture(scope="module")
+def filmable_run(tmp_path_factory) -> Path:
+    """The analysis population's run, its agent g with a checkpoint (an untrained policy)."""
+    import dataclasses
+
+    from darlei.rl.checkpoint import save_checkpoint
+    from darlei.rl.networks import ActorCritic
+    from darlei.tasks.locomotion import LocomotionTask
+    from tests.analysis_population import write_run
+
+    run_dir = write_run(tmp_path_factory.mktemp("film") / "run")
+    config = cfg.preset("smoke")
+    with Store.open(run_dir, readonly=True) as store:
+        from darlei.morphology.genome import Genome
+        from darlei.morphology.mjcf import to_xml
+
+        xml = to_xml(Genome.from_json(store.agent("g").genome_json), config.morphology)
+    task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=1), seed=0)
+    net = ActorCritic(task.obs_dim, task.act_dim, config.ppo)
+    task.close()
+    (run_dir / "agents" / "g").mkdir(parents=True, exist_ok=True)
+    save_checkpoint(run_dir / "agents" / "g" / "checkpoint.pt", net, config, xml, env_steps=0,
+                    seed=0)
+    return run_dir
+
+
+@needs_gl
+@pytest.mark.parametrize("what", ["--video", "--out"])
+def test_render_onto_a_full_disk_leaves_nothing(filmable_run, disk, capsys, what):
+    target = disk / "pictures" / ("walk.mp4" if what == "--video" else "still.png")
+    target.parent.mkdir()
+    filler = leave_free(disk, 16 * 1024)
+    code, out, err = run(capsys, "render", str(filmable_run), "--agent", "g", what, str(target),
+                         "--seconds", "2", "--width", "320", "--height", "240")
+    line = one_line(err)
+    assert code == EXIT_RESOURCE, line
+    assert "no space left" in line.lower() and str(target) in line
+    assert list(target.parent.iterdir()) == []  # no partial file, no hidden one
+    assert out == ""
+    filler.unlink()  # with space, the same command writes a whole file
+    assert run(capsys, "render", str(filmable_run), "--agent", "g", what, str(target),
+               "--seconds", "1", "--width", "160", "--height", "120")[0] == 0
+    if what == "--video":
+        assert iio.imread(target, index=None).shape[0] == 30
+    else:
+        assert iio.imread(target).shape == (120, 160, 3)

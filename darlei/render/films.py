@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import imageio.v3 as iio
+import imageio_ffmpeg
 import mujoco
 import numpy as np
 
@@ -50,17 +51,29 @@ def film(model: mujoco.MjModel, qpos_frames: Callable[[], np.ndarray | None], *,
 
 
 def write_video(path: Path, frames: list[np.ndarray], fps: int) -> Path:
-    """Write an MP4 (H.264 through imageio-ffmpeg's bundled ffmpeg) of equal-sized frames."""
+    """Write an MP4 (H.264 through imageio-ffmpeg's bundled ffmpeg) of equal-sized frames.
+
+    ffmpeg's exit status is not seen through imageio, so the file is read back (its frames
+    counted, no decoding) before it is renamed into place (`files.write_whole`); a full disk
+    leaves no file and is an OSError ENOSPC.
+    """
+    from darlei.render.files import write_whole
+
     path = Path(path)
     if not frames:
         raise RenderError(f"no frames to write to {path}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        iio.imwrite(path, np.stack(frames), plugin="FFMPEG", fps=fps, codec="libx264",
-                    macro_block_size=8)
-    except (OSError, ValueError, RuntimeError) as e:
-        raise RenderError(f"cannot write video {path}: {e}") from None
-    return path
+
+    def write(tmp: Path) -> None:
+        iio.imwrite(tmp, np.stack(frames), plugin="FFMPEG", fps=fps, codec="libx264",
+                    macro_block_size=8, ffmpeg_log_level="quiet")
+        try:
+            written, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp))
+        except RuntimeError:  # its message is ffmpeg's whole log
+            raise RuntimeError("ffmpeg cannot read back the film it wrote") from None
+        if written != len(frames):
+            raise RuntimeError(f"ffmpeg wrote {written} of {len(frames)} frames")
+
+    return write_whole(path, write, "video")
 
 
 def film_checkpoint(checkpoint: Path, out: Path, *, seconds: float = 8.0, fps: int = 30,

@@ -180,16 +180,18 @@ def picture(xml: str, width: int = 640, height: int = 480, look: Look = STILL,
 
 
 def write_image(path: Path, image: np.ndarray, *, png_level: int = 6) -> Path:
-    """Write a PNG (or any format imageio knows by the suffix), creating the folder.
+    """Write a PNG (or any format imageio knows by the suffix) whole, creating the folder.
 
     `png_level` is the PNG compression level: 1 writes a 320x240 picture in ~3 ms instead of
-    ~9 ms, for a file ~20 % larger.
+    ~9 ms, for a file ~20 % larger. The image is encoded in memory, then written
+    (`files.write_whole`): a full disk leaves no file and is an OSError ENOSPC.
     """
+    from darlei.render.files import write_whole
+
     path = Path(path)
     extra = {"compress_level": png_level} if path.suffix.lower() == ".png" else {}
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        iio.imwrite(path, image, **extra)
+        data = iio.imwrite("<bytes>", image, extension=path.suffix.lower() or ".png", **extra)
     except (OSError, ValueError) as e:
         raise RenderError(f"cannot write image {path}: {e}") from None
-    return path
+    return write_whole(path, lambda tmp: tmp.write_bytes(data), "image")
