@@ -201,7 +201,7 @@ def test_run_dir_under_an_existing_file(tmp_path, capsys):
     blocker.write_text("a file")
     code, _, err = run(capsys, "evolve", "--run-dir", str(blocker / "run"), "--preset", "smoke",
                        "--json")
-    one_line_error(code, err, "is an existing file")
+    one_line_error(code, err, "lies under", "which is a file, not a directory")
     with pytest.raises(RunError, match="is an existing file"):
         Store.create(blocker, cfg.preset("smoke"))
     with pytest.raises(RunError, match="is an existing file"):

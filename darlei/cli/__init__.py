@@ -95,6 +95,8 @@ for _name in COMMAND_MODULES:
     importlib.import_module(_name).register(app, bench_app)
 
 _FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
+_PATH_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EISDIR,
+                errno.EEXIST, errno.ENAMETOOLONG}
 _SQLITE_FULL, _SQLITE_CORRUPT, _SQLITE_NOTADB, _SQLITE_IOERR = 13, 11, 26, 10
 _SQLITE_MACHINE = {  # primary result code -> what it means for the user
     3: "permission denied", 5: "the store is locked by another program",
@@ -156,6 +158,9 @@ def machine_error(error: BaseException, argv: list[str]) -> tuple[str, int] | No
         where = f" writing {target}" if target else ""
         return (f"no space left on the disk ({os.strerror(error.errno)}{where}); free space "
                 f"and {_next_step(argv, run_dir)}", EXIT_RESOURCE)
+    if isinstance(error, OSError) and error.errno in _PATH_ERRNOS:  # what the path checks missed
+        target = error.filename or run_dir
+        return f"{os.strerror(error.errno).lower()}: {target}", EXIT_ERROR
     if not isinstance(error, sqlite3.DatabaseError):
         return None
     code = _sqlite_code(error)

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, stage_bar
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError, RunError
 
 
@@ -37,6 +38,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         for path in [run_dir, *(compare or [])]:
             if not _is_run_dir(path):
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
+        check_outputs(Output(out if out is not None else run_dir / "report", "dir",
+                             "--out" if out is not None else "the report folder"))
         run = read_run(run_dir)
         out_dir = out if out is not None else default_out(run)
         pictures = Pictures()
@@ -76,6 +79,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
         if not run_dir and video is not None:
             raise ConfigError("--video films a trained agent: give a run directory and --agent ID")
+        check_outputs(out and Output(out, "file", "--out"), video and Output(video, "file", "--video"))
         from darlei.render import gl
 
         gl.backend()  # one line naming what was tried, before anything imports mujoco

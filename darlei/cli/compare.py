@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import RunError
 
 
@@ -25,5 +26,6 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         for path in run_dirs:
             if not (path.is_dir() and (path / "population.sqlite").is_file()):
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
+        check_outputs(Output(out, "dir", "--out"))
         index = build_comparison([read_run(p) for p in run_dirs], out)
         typer.echo(f"comparison: {index}")

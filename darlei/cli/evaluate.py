@@ -12,6 +12,7 @@ from typing import Annotated, Any
 import typer
 
 from darlei.cli.common import Interrupted
+from darlei.cli.paths import check_run_dir
 from darlei.formatting import duration, number
 
 
@@ -51,6 +52,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
             names = evaluation_tasks()
         budget = parse_steps(steps)
+        check_run_dir(run_dir)
         with _display(json_) as (say, on_progress):
             try:
                 keys = evaluate(run_dir, names, agents, budget, seeds, workers=workers,

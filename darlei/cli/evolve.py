@@ -19,6 +19,7 @@ from darlei.cli.common import (
     build_config,
     parse_ints,
 )
+from darlei.cli.paths import Output, check_outputs, check_run_dir
 from darlei.errors import ConfigError
 from darlei.formatting import number
 
@@ -145,8 +146,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.evolution.status import summarize
         from darlei.store.db import Store
 
-        if run_dir.exists() and not run_dir.is_dir():
-            raise ConfigError(f"--run-dir {run_dir} is a file, not a directory")
+        if resume:
+            check_run_dir(run_dir, "--run-dir")
+        else:
+            check_outputs(Output(run_dir, "dir", "--run-dir"))
         options: dict[str, object] = {
             "seed": seed, "task__backend": backend, "evolution__workers": workers,
             "evolution__gpus": parse_gpus(gpus), "evolution__workers_per_gpu": workers_per_gpu}

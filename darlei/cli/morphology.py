@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from darlei import seeding
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import DarleiError, GenomeError
 from darlei.io import write_text
 from darlei.morphology.genome import Genome, check_id
@@ -76,6 +77,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.morphology.validate import check_config
 
         run = build_config(preset, config, set_, seed=seed)
+        check_outputs(Output(out, "dir", "--out"))
         cfg = run.morphology
         check_config(cfg)  # before the progress bar, so a refusal is the only line printed
         check_id(candidate_id(prefix, 0), "--prefix: the id")
@@ -109,6 +111,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.morphology.validate import check_rules
 
         run = build_config(preset, config, set_, seed=seed)
+        check_outputs(Output(out, "dir", "--out"))
         parent = read_genome(genome_file)
         try:
             check_rules(parent, run.morphology)

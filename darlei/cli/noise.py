@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from darlei.cli.paths import check_run_dir
 from darlei.formatting import number
 
 
@@ -29,6 +30,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.store import retrains
         from darlei.store.db import Store
 
+        check_run_dir(run_dir)
         say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
         chosen = measure(run_dir, agents, seeds, workers=workers, on_event=say)
         with Store.open(run_dir, readonly=True) as store:

@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from darlei.cli.paths import check_run_dir
+
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("recover")
@@ -22,6 +24,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         """
         from darlei.store.recover import recover
 
+        check_run_dir(run_dir)
         done = recover(run_dir, force=force)
         typer.echo(done.summary())
         typer.echo(f"resume the run with `darlei evolve --resume --run-dir {run_dir}`")

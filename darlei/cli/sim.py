@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, parse_ints
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError
 
 ModelArg = typer.Argument(None, help="Genome JSON or MJCF file (default: the packaged quadruped).")
@@ -43,6 +44,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.tasks.body import quadruped_xml
 
         run = build_config(preset, config, set_)
+        check_outputs(out and Output(out, "file", "--out"))
         if model is None:
             name, xml = "quadruped", quadruped_xml()
         else:

@@ -15,6 +15,7 @@ from darlei.cli.common import (
     parse_ints,
     stage_bar,
 )
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError
 
 sweep_app = typer.Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
@@ -28,6 +29,7 @@ def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | Non
     from darlei.bench import sweep
 
     base = sweep.replace_steps(build_config(preset, config, sets), steps)
+    check_outputs(Output(out, "dir", "--out"))
     bodies = sweep.sweep_creatures(base, creatures, models or [])
     with stage_bar(f"sweep {kind}") as update:
         rows = sweep.run_sweep(kind, settings, bodies, base, out, progress=update)

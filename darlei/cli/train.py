@@ -17,6 +17,7 @@ from darlei.cli.common import (
     SetOption,
     build_config,
 )
+from darlei.cli.paths import Output, check_outputs
 from darlei.formatting import number
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
@@ -68,6 +69,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                            task__backend=backend)
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
+        check_outputs(Output(out_dir, "dir", "--out" if out is not None else "the output folder"))
         parent = _initial_policy(init) if init is not None else b""
         job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir),
                        parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
@@ -139,6 +141,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget."""
         from darlei.bench.train import print_report, run_bench
 
+        check_outputs(out and Output(out, "file", "--out"))
         report = run_bench(steps=steps, envs=envs, horizon=horizon, seed=seed, model=model,
                            progress=not json_, vec_env=vec_env)
         if out is not None:
