@@ -6,10 +6,23 @@ a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import reprlib
+from typing import Any
+
 
 def one_line(error: BaseException | str, default: str = "unknown error") -> str:
     """An error's message on one line: MuJoCo's parser and compiler messages span several."""
     return " ".join(str(error).split()) or default
+
+
+def shown(value: Any, limit: int = 80) -> str:
+    """A value's repr for a message, capped: a user's value may be megabytes of YAML, and the
+    message stays one short line (reprlib never walks past what it shows)."""
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 3, 8, 8, 8, 8
+    r.maxstring = r.maxother = r.maxlong = limit
+    text = r.repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class DarleiError(Exception):

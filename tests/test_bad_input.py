@@ -167,7 +167,7 @@ def test_an_evolution_past_memory_is_refused_before_anything_is_written(tmp_path
     run_dir = tmp_path / "run"
     code, _, err = run(capsys, "evolve", "--preset", "smoke", "--run-dir", str(run_dir),
                        "--json", "--set", "task.num_envs=30000000")
-    one_line_error(code, err, "task.num_envs", "2 workers x 30,000,000", "available")
+    one_line_error(code, err, "30,000,000 envs", "for 2 workers at once", "available")
     assert not run_dir.exists()
 
 

@@ -7,7 +7,15 @@ from typing import Annotated
 
 import typer
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, stage_bar
+from darlei.cli.common import (
+    MAX_PIXELS,
+    MAX_SECONDS,
+    ConfigOption,
+    PresetOption,
+    SetOption,
+    build_config,
+    stage_bar,
+)
 from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError, RunError
 
@@ -20,9 +28,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("report")
     def report(
         run_dir: Annotated[Path, typer.Argument(help="Run directory (holds population.sqlite).")],
-        videos: int = typer.Option(0, "--videos", min=0, help="Film the K best agents walking."),
-        best: int = typer.Option(10, "--best", min=1, help="Rows of the best-agents table."),
-        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of each video."),
+        videos: int = typer.Option(0, "--videos", min=0, max=1000,
+                                   help="Film the K best agents walking."),
+        best: int = typer.Option(10, "--best", min=1, max=100_000,
+                                 help="Rows of the best-agents table."),
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, max=MAX_SECONDS,
+                                      help="Length of each video."),
         no_thumbs: bool = typer.Option(False, "--no-thumbnails",
                                        help="Skip the creature pictures (faster)."),
         out: Annotated[Path | None, typer.Option(
@@ -64,9 +75,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         out: Annotated[Path | None, typer.Option("--out", help="PNG file to write.")] = None,
         video: Annotated[Path | None, typer.Option(
             "--video", help="MP4 of the trained agent walking (run directory and --agent).")] = None,
-        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of the video."),
-        width: int = typer.Option(640, "--width", min=16, help="Image width (pixels)."),
-        height: int = typer.Option(480, "--height", min=16, help="Image height (pixels)."),
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, max=MAX_SECONDS,
+                                      help="Length of the video."),
+        width: int = typer.Option(640, "--width", min=16, max=MAX_PIXELS,
+                                  help="Image width (pixels)."),
+        height: int = typer.Option(480, "--height", min=16, max=MAX_PIXELS,
+                                   help="Image height (pixels)."),
         preset: str = PresetOption,
         config: Path | None = ConfigOption,
         set_: list[str] | None = SetOption,

@@ -17,6 +17,15 @@ PRESET_HELP = (f"Preset to start from: {', '.join(cfg.PRESETS)} (default: "
 CONFIG_HELP = "YAML config file (as `darlei config` prints it); applied over the preset."
 SET_HELP = "Override one field, e.g. --set ppo.horizon=32 (repeatable)."
 
+MAX_SECONDS = 3600.0
+"""The longest video or measurement a command makes (--seconds): an hour."""
+MAX_SEEDS = 1000
+"""The most seeds per agent (and task) of `noise` and `evaluate`: each is a whole training."""
+MAX_WORKERS = 10_000
+"""The most concurrent trainings a command starts (--workers)."""
+MAX_PIXELS = 16_384
+"""The widest or tallest picture or video (--width, --height): MuJoCo's framebuffer limit."""
+
 PresetOption = typer.Option(cfg.DEFAULT_PRESET, "--preset", "-p", help=PRESET_HELP)
 ConfigOption = typer.Option(None, "--config", "-c", help=CONFIG_HELP, exists=False)
 SetOption = typer.Option(None, "--set", help=SET_HELP)
@@ -44,6 +53,14 @@ def build_config(preset: str | None, config_file: Path | None, sets: list[str] |
         if value is not None:
             config = cfg.set_path(config, path.replace("__", "."), value)
     return config
+
+
+def check_sizes(config: cfg.RunConfig, workers: int = 1) -> None:
+    """Refuse, before anything is allocated or written, a training too big for this machine's
+    memory or past any sane size (darlei/rl/footprint.py), with the estimate in the message."""
+    from darlei.rl.footprint import check_training
+
+    check_training(config.ppo, config.task.num_envs, workers=workers)
 
 
 def parse_ints(text: str, option: str, *, low: int | None = None, distinct: bool = False,

@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from darlei.cli.common import Interrupted
+from darlei.cli.common import MAX_SEEDS, MAX_WORKERS, Interrupted
 from darlei.cli.paths import check_run_dir
 from darlei.formatting import duration, number
 
@@ -29,9 +29,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--agents", help="best:K (the K fittest), last-generation, or comma-separated "
             "agent ids.")] = "best:3",
         seeds: Annotated[int, typer.Option(
-            "--seeds", help="Trainings per agent and task, each with a seed of its own.")] = 2,
+            "--seeds", min=1, max=MAX_SEEDS,
+            help="Trainings per agent and task, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
-            "--workers", "-w", help="Concurrent trainings.")] = 1,
+            "--workers", "-w", min=1, max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option(
             "--json", help="No live display; print the result as JSON.")] = False,
     ) -> None:

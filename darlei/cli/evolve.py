@@ -17,6 +17,7 @@ from darlei.cli.common import (
     PRESET_HELP,
     SET_HELP,
     build_config,
+    check_sizes,
     parse_ints,
 )
 from darlei.cli.paths import Output, check_outputs, check_run_dir
@@ -171,6 +172,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             run_config = None
         else:
             run_config = build_config(preset, config, set_, **options)
+            check_sizes(run_config, run_config.evolution.workers)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
         make_executor = pick_executor(executor, ray_address, gpus)

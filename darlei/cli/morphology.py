@@ -17,7 +17,9 @@ from darlei.errors import DarleiError, GenomeError
 from darlei.io import write_text
 from darlei.morphology.genome import Genome, check_id
 
-CountOption = typer.Option(10, "--count", "-n", min=1, help="Creatures to write.")
+MAX_COUNT = 100_000
+"""The most creatures one `sample` writes (each is two files, and candidates are 10x more)."""
+CountOption = typer.Option(10, "--count", "-n", min=1, max=MAX_COUNT, help="Creatures to write.")
 SeedOption = typer.Option(None, "--seed", "-s", min=0,
                           help="Root seed (default: the config's seed).")
 SampleOutOption = typer.Option(Path("creatures"), "--out", "-o",

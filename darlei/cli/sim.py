@@ -9,21 +9,36 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, parse_ints
+from darlei.cli.common import (
+    MAX_SECONDS,
+    ConfigOption,
+    PresetOption,
+    SetOption,
+    build_config,
+    parse_ints,
+)
 from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError
 
 ModelArg = typer.Argument(None, help="Genome JSON or MJCF file (default: the packaged quadruped).")
 EnvsOption = typer.Option("256,1024,4096", "--envs", help="Env counts to measure.")
-SecondsOption = typer.Option(5.0, "--seconds", help="Seconds per measurement.")
-PeerEnvsOption = typer.Option(16, "--peer-envs", help="Envs of the SyncVectorEnv peer.")
+SecondsOption = typer.Option(5.0, "--seconds", min=0.01, max=MAX_SECONDS,
+                             help="Seconds per measurement.")
+PeerEnvsOption = typer.Option(16, "--peer-envs", min=1, max=4096,
+                              help="Envs of the SyncVectorEnv peer.")
 JsonOption = typer.Option(False, "--json", help="Print the result as JSON.")
 OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
 
 def parse_counts(text: str) -> list[int]:
     """'256,1024,4096' -> [256, 1024, 4096]; ConfigError on anything else."""
-    return list(parse_ints(text, "--envs", low=1))
+    from darlei.rl.footprint import LIMITS
+
+    counts = list(parse_ints(text, "--envs", low=1))
+    if max(counts) > LIMITS["task.num_envs"]:
+        raise ConfigError(f"--envs values must be <= {LIMITS['task.num_envs']:,}, got "
+                          f"{max(counts):,}")
+    return counts
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

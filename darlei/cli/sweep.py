@@ -7,11 +7,13 @@ from typing import Annotated
 
 import typer
 
+from darlei import config as cfg
 from darlei.cli.common import (
     ConfigOption,
     PresetOption,
     SetOption,
     build_config,
+    check_sizes,
     parse_ints,
     stage_bar,
 )
@@ -30,6 +32,11 @@ def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | Non
 
     base = sweep.replace_steps(build_config(preset, config, sets), steps)
     check_outputs(Output(out, "dir", "--out"))
+    for s in settings:
+        config = base
+        for path, value in s.sets.items():
+            config = cfg.set_path(config, path, value)
+        check_sizes(config)
     bodies = sweep.sweep_creatures(base, creatures, models or [])
     with stage_bar(f"sweep {kind}") as update:
         rows = sweep.run_sweep(kind, settings, bodies, base, out, progress=update)
@@ -42,7 +49,7 @@ def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | Non
 
 
 StepsOption = typer.Option(None, "--steps", help="Env steps per training (train.total_steps).")
-CreaturesOption = typer.Option(3, "--creatures", min=0,
+CreaturesOption = typer.Option(3, "--creatures", min=0, max=10_000,
                                help="Creatures sampled from the seed (ignored with --model).")
 ModelsOption = typer.Option(None, "--model", help="Creature file (repeatable).")
 

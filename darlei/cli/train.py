@@ -16,6 +16,7 @@ from darlei.cli.common import (
     PresetOption,
     SetOption,
     build_config,
+    check_sizes,
 )
 from darlei.cli.paths import Output, check_outputs
 from darlei.formatting import number
@@ -67,6 +68,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         run = build_config(preset, config, set_, train__total_steps=steps,
                            task__num_envs=num_envs, seed=seed, train__device=device,
                            task__backend=backend)
+        check_sizes(run)
         name, xml = load_model_file(model, run.morphology)
         out_dir = out if out is not None else Path(f"train-{name}")
         check_outputs(Output(out_dir, "dir", "--out" if out is not None else "the output folder"))
@@ -92,7 +94,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("play")
     def play(
         checkpoint: Annotated[Path, typer.Argument(help="checkpoint.pt written by `darlei train`.")],
-        episodes: int = typer.Option(8, "--episodes", "-k", min=1, help="Episodes to run "
+        episodes: int = typer.Option(8, "--episodes", "-k", min=1, max=100_000,
+                                     help="Episodes to run "
                                      "(in parallel envs)."),
         json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
@@ -127,9 +130,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @bench_app.command("train")
     def bench_train(
         json_: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
-        steps: int = typer.Option(300_000, "--steps", help="Env steps per trainer."),
-        envs: int = typer.Option(256, "--envs", help="Parallel envs of both trainers."),
-        horizon: int = typer.Option(32, "--horizon", help="Rollout length of both trainers."),
+        steps: int = typer.Option(300_000, "--steps", min=1, max=10**9,
+                                  help="Env steps per trainer."),
+        envs: int = typer.Option(256, "--envs", min=1, max=16_384,
+                                 help="Parallel envs of both trainers."),
+        horizon: int = typer.Option(32, "--horizon", min=1, max=4096,
+                                    help="Rollout length of both trainers."),
         seed: int = typer.Option(0, "--seed", help="Seed of both trainers."),
         out: Annotated[Path | None, typer.Option(
             "--out", help="Also write the JSON report here.")] = None,

@@ -16,7 +16,7 @@ import typing
 from collections.abc import Iterable
 from typing import Any, NoReturn
 
-from darlei.errors import ConfigError
+from darlei.errors import ConfigError, shown
 
 
 def suggest(word: str, options: Iterable[str]) -> str:
@@ -53,9 +53,10 @@ def _type_error(value: Any, tp: Any) -> str | None:
 
 def _text(value: Any) -> str:
     """A value in a message as YAML would show it: lists in brackets, strings quoted."""
-    if isinstance(value, (tuple, list)):
-        return "[" + ", ".join(_text(v) for v in value) + "]"
-    return repr(value)
+    if isinstance(value, (tuple, list)):  # the first values only: a list may be huge
+        more = ", ..." if len(value) > 8 else ""
+        return "[" + ", ".join(_text(v) for v in value[:8]) + more + "]"
+    return shown(value)
 
 
 class Checks:
@@ -68,7 +69,7 @@ class Checks:
 
     def fail(self, name: str, rule: str, value: Any) -> NoReturn:
         """Raise '<section>.<name> must be <rule>, got <value>'."""
-        raise ConfigError(f"{self.prefix}{name} must be {rule}, got {_text(value)}")
+        raise ConfigError(f"{self.prefix}{name} must be {rule}, got {_text(value)[:80]}")
 
     def _types(self) -> None:
         for name, tp in field_types(type(self.obj)).items():
@@ -97,6 +98,15 @@ class Checks:
             if value < low:
                 self.fail(name, f">= {low:g}", value)
 
+    def at_most(self, high: float, *names: str) -> None:
+        """Each field is <= high: the sane bound of a count or duration, so an absurd value is
+        refused here rather than allocated, or run on until the user kills it."""
+        for name in names:
+            value = getattr(self.obj, name)
+            if value > high:
+                raise ConfigError(f"{self.prefix}{name} must be <= {high:,g}, got "
+                                  f"{_text(value)[:80]}")
+
     def positive(self, *names: str) -> None:
         """Each field is > 0."""
         for name in names:
@@ -119,7 +129,7 @@ class Checks:
             close = difflib.get_close_matches(value, options, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(f"{self.prefix}{name} must be one of {', '.join(options)}, got "
-                              f"{value!r}{hint}")
+                              f"{shown(value)}{hint}")
 
     def matches(self, name: str, pattern: str, rule: str) -> None:
         """The field (a string) matches the regular expression `pattern` in full."""

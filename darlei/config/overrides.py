@@ -19,7 +19,7 @@ import yaml
 
 from darlei.config.checks import field_types, suggest
 from darlei.config.schema import RunConfig
-from darlei.errors import ConfigError, one_line
+from darlei.errors import ConfigError, one_line, shown
 from darlei.io import write_text
 
 _TRUE = ("true", "yes", "on", "1")
@@ -50,12 +50,12 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             return value
         if isinstance(value, str) and value.lower() in _TRUE + _FALSE:
             return value.lower() in _TRUE
-        raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        raise ConfigError(f"{where}: expected true or false, got {shown(value)}")
     if tp is int:
         return _convert_int(value, where)
     if tp is float:
         if isinstance(value, bool):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
+            raise ConfigError(f"{where}: expected a number, got {shown(value)}")
         if isinstance(value, (int, float)):
             return float(value)
         if isinstance(value, str):
@@ -63,13 +63,13 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
                 return float(value)
             except ValueError:
                 pass
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
+        raise ConfigError(f"{where}: expected a number, got {shown(value)}")
     if tp is str:
         if isinstance(value, str):
             return value
         if isinstance(value, bool):  # YAML reads on/off (and yes/no) as booleans
             return "on" if value else "off"
-        raise ConfigError(f"{where}: expected a string, got {value!r}")
+        raise ConfigError(f"{where}: expected a string, got {shown(value)}")
     raise ConfigError(f"{where}: unsupported config type {tp!r}")
 
 
@@ -89,7 +89,7 @@ def _convert_int(value: Any, where: str) -> int:
             else:
                 if number.is_integer():
                     return int(number)
-    raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    raise ConfigError(f"{where}: expected an integer, got {shown(value)}")
 
 
 def _convert_tuple(value: Any, args: tuple[Any, ...], where: str) -> tuple[Any, ...]:
@@ -98,9 +98,9 @@ def _convert_tuple(value: Any, args: tuple[Any, ...], where: str) -> tuple[Any, 
         text = value.strip()
         if text.startswith("["):
             try:
-                value = yaml.safe_load(text)
+                value = safe_load(text)
             except yaml.YAMLError as e:
-                raise ConfigError(_yaml_error(f"{where}: {text!r}", e)) from None
+                raise ConfigError(_yaml_error(f"{where}: {shown(text)}", e)) from None
         else:
             value = [p.strip() for p in text.split(",")] if text else []
     if not isinstance(value, (list, tuple)):
@@ -120,7 +120,7 @@ def _from_dict(cls: type, data: dict[Any, Any], where: str = "") -> Any:
     for key, value in data.items():
         path = f"{where}.{key}" if where else str(key)
         if key not in names:
-            raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
+            raise ConfigError(f"unknown config key {shown(path)}{suggest(str(key), names)}")
         kwargs[key] = _convert(value, hints[key], path)
     return cls(**kwargs)
 
@@ -156,6 +156,29 @@ def dump_yaml(config: RunConfig, path: str | Path | None = None) -> str:
     return text
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader without aliases: `*name` repeats a node by reference, so a few
+    lines of nested aliases expand to billions of values (a "billion laughs" document) that
+    hang whatever walks them. A darlei config never needs one, so any alias is refused."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.composer.ComposerError(
+                None, None, f"aliases (*{str(event.anchor)[:40]}) are not allowed in a "
+                "darlei config: write the value out", event.start_mark)
+        return super().compose_node(parent, index)
+
+
+def safe_load(text: str) -> Any:
+    """yaml.safe_load without aliases (`_Loader`)."""
+    loader = _Loader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def _yaml_error(what: str, error: yaml.YAMLError) -> str:
     """'<what> is not valid YAML at line L, column C: <problem>', on one line."""
     mark = getattr(error, "problem_mark", None)
@@ -168,7 +191,7 @@ def _yaml_error(what: str, error: yaml.YAMLError) -> str:
 def load_yaml_dict(path: str | Path) -> dict[str, Any]:
     """The raw mapping of a YAML config file, with a one-line error when it cannot be read."""
     try:
-        data = yaml.safe_load(Path(path).read_text())
+        data = safe_load(Path(path).read_text())
     except OSError as e:
         raise ConfigError(f"cannot read config {path}: {e.strerror or e}") from None
     except UnicodeDecodeError:
@@ -204,7 +227,7 @@ def merge(config: Any, data: dict[str, Any], _prefix: str = "") -> Any:
     for key, value in data.items():
         path = f"{_prefix}{key}"
         if key not in names:
-            raise ConfigError(f"unknown config key {path!r}{suggest(str(key), names)}")
+            raise ConfigError(f"unknown config key {shown(path)}{suggest(str(key), names)}")
         inner = getattr(config, key)
         if dataclasses.is_dataclass(inner) and isinstance(value, dict):
             changes[key] = merge(inner, value, f"{path}.")
@@ -218,11 +241,11 @@ def _check_path(cls: type, path: str, prefix: str = "") -> None:
     head, _, rest = path.partition(".")
     names = [f.name for f in fields(cls)]
     if head not in names:
-        raise ConfigError(f"unknown config key {prefix + path!r}{suggest(head, names)}")
+        raise ConfigError(f"unknown config key {shown(prefix + path)}{suggest(head, names)}")
     if rest:
         tp = field_types(cls)[head]
         if not dataclasses.is_dataclass(tp):
-            raise ConfigError(f"config key {prefix + head!r} has no field {rest!r}")
+            raise ConfigError(f"config key {shown(prefix + head)} has no field {shown(rest)}")
         _check_path(tp, rest, f"{prefix}{head}.")  # type: ignore[arg-type]
 
 
@@ -240,10 +263,10 @@ def _nest(changes: dict[str, Any], path: str, value: Any) -> None:
 def parse_assignment(assignment: str) -> tuple[str, Any]:
     """'section.field=value' -> ('section.field', value parsed as YAML, or the raw text)."""
     if "=" not in assignment:
-        raise ConfigError(f"override {assignment!r} is not of the form section.field=value")
+        raise ConfigError(f"override {shown(assignment)} is not of the form section.field=value")
     path, raw = assignment.split("=", 1)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else raw
+        value = safe_load(raw) if raw.strip() else raw
     except yaml.YAMLError:
         value = raw
     return path.strip(), value

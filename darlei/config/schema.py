@@ -36,6 +36,8 @@ CPU_BFLOAT16_MODES = ("auto", "on", "off")
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
 SELECTIONS = ("aging_tournament", "fitness_sharing", "speciation", "novelty")
 """Parent-selection strategies of `evolution.selection` (darlei/evolution/strategies.py)."""
+MAX_STEPS = 10**12
+"""The most env steps a training may be given: ~12 days at 1M steps/s (the paper: 30M)."""
 INHERIT_MODES = ("none", "parent")
 """What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
 FITNESS_KEYS = ("mean_reward", "mean_return", "forward_speed", "eval_return", "eval_speed")
@@ -85,6 +87,10 @@ class MorphologyConfig:
         c = Checks(self, "morphology")
         c.at_least(1, "max_limbs", "grow_attempts", "candidate_factor")
         c.at_least(0, "mutation_attempts")
+        c.at_most(1000, "max_limbs")
+        c.at_most(1_000_000, "grow_attempts", "mutation_attempts")
+        c.at_most(10_000, "candidate_factor")
+        c.at_most(3600, "settle_time")
         c.each_at_least(1, "init_limbs")
         if self.init_limbs[0] > self.init_limbs[1]:
             c.fail("init_limbs", "[low, high] with low <= high", self.init_limbs)
@@ -217,6 +223,9 @@ class TaskConfig:
         c.one_of("filter_parent", FILTER_PARENT_MODES)
         c.at_least(1, "num_envs", "substeps", "episode_length")
         c.at_least(0, "nthread")
+        c.at_most(1000, "substeps")
+        c.at_most(10_000_000, "episode_length")
+        c.at_most(4096, "nthread", "terrain_instances")
         c.positive("timestep", "env_radius", "target_distance", "max_velocity")
         c.within(0, 1, "termination_fraction", "joint_limit_threshold", "max_unstable_fraction")
         c.within(-1, 1, "up_threshold", "heading_threshold")
@@ -326,6 +335,7 @@ class PPOConfig:
         if self.lr_max < self.lr_min:
             c.fail("lr_max", f">= ppo.lr_min ({self.lr_min:g})", self.lr_max)
         c.at_least(1, "mini_epochs", "minibatch_size", "horizon")
+        c.at_most(10_000, "mini_epochs")
 
 
 @dataclass(frozen=True)
@@ -357,6 +367,9 @@ class TrainConfig:
         c = Checks(self, "train")
         c.at_least(1, "total_steps", "fitness_window")
         c.at_least(0, "torch_threads", "eval_episodes", "inherited_steps")
+        c.at_most(MAX_STEPS, "total_steps", "fitness_window", "inherited_steps")
+        c.at_most(1_000_000, "eval_episodes")
+        c.at_most(4096, "torch_threads")
         c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
         c.one_of("fitness", FITNESS_KEYS)
         if self.fitness.startswith("eval_") and self.eval_episodes < 1:
@@ -418,16 +431,22 @@ class EvolutionConfig:
         c.at_least(1, "population", "tournaments_per_generation", "participants", "workers",
                    "workers_per_gpu")
         c.at_least(0, "generations", "max_retries", "job_timeout_s")
+        c.at_most(100_000, "population", "tournaments_per_generation", "generations")
+        c.at_most(10_000, "workers", "participants")
+        c.at_most(1000, "workers_per_gpu", "max_retries")
+        c.at_most(30 * 86_400, "job_timeout_s")
         c.each_at_least(0, "gpus")
         c.distinct("gpus")
         c.one_of("selection", SELECTIONS)
         c.positive("sharing_radius", "species_threshold")
         c.at_least(1, "finalist_seeds")
+        c.at_most(1000, "finalist_seeds")
         c.at_least(0, "finalist_margin")
         if self.finalist_seeds > 1 and self.selection != "aging_tournament":
             c.fail("finalist_seeds", "1 unless evolution.selection is aging_tournament (only a "
                    "tournament has a runner-up to be close to)", self.finalist_seeds)
         c.at_least(1, "min_species_size", "novelty_k")
+        c.at_most(100_000, "min_species_size", "novelty_k")
         c.within(0.0, 1.0, "novelty_weight")
         c.one_of("inherit", INHERIT_MODES)
 

@@ -525,9 +525,11 @@ def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:
         return
     from darlei.morphology.genome import Genome
     from darlei.morphology.mjcf import to_xml
+    from darlei.rl.footprint import check_training
     from darlei.sim.mujoco_cpu import check_memory
     from darlei.tasks.arena import build_arena
     from darlei.tasks.body import load_task_body
+    from darlei.tasks.observation import obs_dim
 
     largest = max((Genome.from_json(r.genome_json) for r in pool), key=lambda g: g.num_limbs)
     body = load_task_body(to_xml(largest, config.morphology), config.task)
@@ -535,6 +537,10 @@ def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:
                         config.task.collisions)
     check_memory(arena.model, arena.num_worlds, persistent=False,
                  batches=config.evolution.workers)
+    motors = largest.num_joints  # one motor per joint
+    check_training(config.ppo, config.task.num_envs,
+                   obs_dim(motors, len(body.feet), config.task.full_foot_wrench),
+                   motors, workers=config.evolution.workers)
 
 
 def _initial_records(config: cfg.RunConfig) -> list[AgentRecord]:

@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.config.schema import MAX_STEPS
 from darlei.errors import ConfigError, RunError
 from darlei.evolution.batch import Planned, Progress, run_batch, worker_config
 from darlei.evolution.choice import choose
@@ -57,6 +58,8 @@ def parse_steps(text: str | int) -> int:
         raise ConfigError(f"--steps must be a number of env steps, got {text!r}") from None
     if not value.is_integer() or value < 1:
         raise ConfigError(f"--steps must be a whole number of env steps >= 1, got {text!r}")
+    if value > MAX_STEPS:
+        raise ConfigError(f"--steps must be <= {MAX_STEPS:.0e} env steps, got {str(text)[:40]}")
     return int(value)
 
 

@@ -18,6 +18,7 @@ import torch
 
 from darlei.config import PPOConfig, TrainConfig
 from darlei.rl.behaviour import BehaviourMeter
+from darlei.rl.footprint import check_bounds, check_training
 from darlei.rl.networks import ActorCritic, neg_log_prob
 from darlei.rl.ppo import PPO
 from darlei.rl.storage import RolloutBuffer
@@ -98,6 +99,10 @@ class Runner:
         self.device = torch.device(task.device)
         self.seed = seed
         self.callbacks = callbacks
+        if self.device.type == "cpu":  # before the network and buffers are allocated
+            check_training(ppo_cfg, task.num_envs, task.obs_dim, task.act_dim)
+        else:
+            check_bounds(ppo_cfg, task.num_envs)
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNGs
             torch.manual_seed(derive_seed(seed, "ppo", "init"))
             self.net = ActorCritic(task.obs_dim, task.act_dim, ppo_cfg).to(self.device)

@@ -16,7 +16,6 @@ sensors (acceleration stage) lag one substep in both modes.
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import mujoco
@@ -25,6 +24,7 @@ import torch
 from mujoco import batch as mjbatch
 
 from darlei.errors import ConfigError
+from darlei.memory import available_memory
 
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
@@ -48,21 +48,6 @@ def world_bytes(model: mujoco.MjModel, persistent: bool) -> int:
         data = mujoco.MjData(n)
         per += int(data.nbuffer) + int(n.narena) // 64
     return per
-
-
-def available_memory() -> int | None:
-    """Bytes the machine can give a new allocation now: MemAvailable, else physical memory."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, AttributeError):
-        return None
 
 
 def _gb(n: float) -> str:
