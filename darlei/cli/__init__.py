@@ -94,6 +94,11 @@ COMMAND_MODULES = [
 for _name in COMMAND_MODULES:
     importlib.import_module(_name).register(app, bench_app)
 
+SIMULATING = {"sample", "mutate", "train", "play", "evolve", "noise", "evaluate", "sweep",
+              "bench"}
+"""Commands that import MuJoCo to simulate, which `import mujoco` fails on a MUJOCO_GL value it
+does not know; report and render leave pictures out or say it themselves."""
+
 _FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
 _PATH_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EISDIR,
                 errno.EEXIST, errno.ENAMETOOLONG}
@@ -221,6 +226,10 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: list[str]) -> int:
     """The command, with every error a user or the machine can cause as one line."""
     try:
+        if os.environ.get("MUJOCO_GL") and args[:1] and args[0] in SIMULATING:
+            from darlei.render.gl import check_environment
+
+            check_environment()
         code = app(args=args, prog_name="darlei", standalone_mode=False)
     except Interrupted as e:  # Ctrl-C that a command handled: it says what it kept
         print(f"darlei: {e}", file=sys.stderr)

@@ -132,6 +132,23 @@ def candidates(environ: Mapping[str, str] = os.environ) -> list[str]:
     return ["egl", "osmesa", *(["glfw"] if _has_display(environ) else [])]
 
 
+def mujoco_values(system: str | None = None) -> tuple[str, ...]:
+    """The MUJOCO_GL values `import mujoco` accepts on this system (it raises on any other)."""
+    system = system or platform.system()
+    extra = {"Linux": ("egl", "osmesa", "glx"), "Windows": ("wgl",), "Darwin": ("cgl",)}
+    return ("glfw", *extra.get(system, ()))
+
+
+def check_environment(environ: Mapping[str, str] = os.environ) -> None:
+    """RenderError, one line, when MUJOCO_GL holds a value that `import mujoco` refuses (with
+    a RuntimeError and a traceback): every command that simulates imports MuJoCo."""
+    user = environ.get("MUJOCO_GL", "").strip().lower()
+    if user in _OFF or user in _AUTO or user in mujoco_values():
+        return
+    raise RenderError(f"MUJOCO_GL={environ['MUJOCO_GL'][:40]!r} is not a value MuJoCo accepts: "
+                      f"use one of {', '.join(mujoco_values())} (or off), or unset it")
+
+
 def choose(environ: Mapping[str, str] = os.environ) -> str:
     """The backend to render with (see the module docstring); RenderError, one line, if none."""
     user = environ.get("MUJOCO_GL", "").strip().lower()
