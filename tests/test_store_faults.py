@@ -22,8 +22,8 @@ import pytest
 
 from darlei import config as cfg
 from darlei.cli import EXIT_RESOURCE, main
+from darlei.contracts.result import TrainResult
 from darlei.io import write_json
-from darlei.rl.result import TrainResult
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord, result_fields

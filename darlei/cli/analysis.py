@@ -7,7 +7,16 @@ from typing import Annotated
 
 import typer
 
-from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, stage_bar
+from darlei.cli.common import (
+    MAX_PIXELS,
+    MAX_SECONDS,
+    ConfigOption,
+    PresetOption,
+    SetOption,
+    build_config,
+    stage_bar,
+)
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError, RunError
 
 
@@ -19,9 +28,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("report")
     def report(
         run_dir: Annotated[Path, typer.Argument(help="Run directory (holds population.sqlite).")],
-        videos: int = typer.Option(0, "--videos", min=0, help="Film the K best agents walking."),
-        best: int = typer.Option(10, "--best", min=1, help="Rows of the best-agents table."),
-        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of each video."),
+        videos: int = typer.Option(0, "--videos", min=0, max=1000,
+                                   help="Film the K best agents walking."),
+        best: int = typer.Option(10, "--best", min=1, max=100_000,
+                                 help="Rows of the best-agents table."),
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, max=MAX_SECONDS,
+                                      help="Length of each video."),
         no_thumbs: bool = typer.Option(False, "--no-thumbnails",
                                        help="Skip the creature pictures (faster)."),
         out: Annotated[Path | None, typer.Option(
@@ -37,6 +49,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         for path in [run_dir, *(compare or [])]:
             if not _is_run_dir(path):
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
+        check_outputs(Output(out if out is not None else run_dir / "report", "dir",
+                             "--out" if out is not None else "the report folder"))
         run = read_run(run_dir)
         out_dir = out if out is not None else default_out(run)
         pictures = Pictures()
@@ -61,9 +75,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         out: Annotated[Path | None, typer.Option("--out", help="PNG file to write.")] = None,
         video: Annotated[Path | None, typer.Option(
             "--video", help="MP4 of the trained agent walking (run directory and --agent).")] = None,
-        seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of the video."),
-        width: int = typer.Option(640, "--width", min=16, help="Image width (pixels)."),
-        height: int = typer.Option(480, "--height", min=16, help="Image height (pixels)."),
+        seconds: float = typer.Option(8.0, "--seconds", min=0.5, max=MAX_SECONDS,
+                                      help="Length of the video."),
+        width: int = typer.Option(640, "--width", min=16, max=MAX_PIXELS,
+                                  help="Image width (pixels)."),
+        height: int = typer.Option(480, "--height", min=16, max=MAX_PIXELS,
+                                   help="Image height (pixels)."),
         preset: str = PresetOption,
         config: Path | None = ConfigOption,
         set_: list[str] | None = SetOption,
@@ -76,6 +93,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
         if not run_dir and video is not None:
             raise ConfigError("--video films a trained agent: give a run directory and --agent ID")
+        check_outputs(out and Output(out, "file", "--out"), video and Output(video, "file", "--video"))
         from darlei.render import gl
 
         gl.backend()  # one line naming what was tried, before anything imports mujoco

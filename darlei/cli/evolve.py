@@ -17,8 +17,10 @@ from darlei.cli.common import (
     PRESET_HELP,
     SET_HELP,
     build_config,
+    check_sizes,
     parse_ints,
 )
+from darlei.cli.paths import Output, check_outputs, check_run_dir
 from darlei.errors import ConfigError
 from darlei.formatting import number
 
@@ -142,8 +144,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.evolution.status import summarize
         from darlei.store.db import Store
 
-        if run_dir.exists() and not run_dir.is_dir():
-            raise ConfigError(f"--run-dir {run_dir} is a file, not a directory")
+        if resume:
+            check_run_dir(run_dir, "--run-dir")
+        else:
+            check_outputs(Output(run_dir, "dir", "--run-dir"))
         options: dict[str, object] = {
             "seed": seed, "task__backend": backend, "evolution__workers": workers,
             "evolution__gpus": parse_gpus(gpus), "evolution__workers_per_gpu": workers_per_gpu}
@@ -165,6 +169,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             run_config = None
         else:
             run_config = build_config(preset, config, set_, **options)
+            check_sizes(run_config, run_config.evolution.workers)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
         make_executor = pick_executor(executor, ray_address, gpus)

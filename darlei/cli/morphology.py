@@ -12,11 +12,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from darlei import seeding
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import DarleiError, GenomeError
 from darlei.io import write_text
 from darlei.morphology.genome import Genome, check_id
 
-CountOption = typer.Option(10, "--count", "-n", min=1, help="Creatures to write.")
+MAX_COUNT = 100_000
+"""The most creatures one `sample` writes (each is two files, and candidates are 10x more)."""
+CountOption = typer.Option(10, "--count", "-n", min=1, max=MAX_COUNT, help="Creatures to write.")
 SeedOption = typer.Option(None, "--seed", "-s", min=0,
                           help="Root seed (default: the config's seed).")
 SampleOutOption = typer.Option(Path("creatures"), "--out", "-o",
@@ -76,6 +79,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.morphology.validate import check_config
 
         run = build_config(preset, config, set_, seed=seed)
+        check_outputs(Output(out, "dir", "--out"))
         cfg = run.morphology
         check_config(cfg)  # before the progress bar, so a refusal is the only line printed
         check_id(candidate_id(prefix, 0), "--prefix: the id")
@@ -109,6 +113,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.morphology.validate import check_rules
 
         run = build_config(preset, config, set_, seed=seed)
+        check_outputs(Output(out, "dir", "--out"))
         parent = read_genome(genome_file)
         try:
             check_rules(parent, run.morphology)

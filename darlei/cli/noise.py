@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 
+from darlei.cli.common import MAX_SEEDS, MAX_WORKERS
+from darlei.cli.paths import check_run_dir
 from darlei.formatting import number
 
 
@@ -21,9 +23,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--initial", help="Choose among the initial population (generation 0) only: "
             "the bodies chance drew.")] = False,
         seeds: Annotated[int, typer.Option(
-            "--seeds", help="Retrainings per agent, each with a seed of its own.")] = 2,
+            "--seeds", min=1, max=MAX_SEEDS,
+            help="Retrainings per agent, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
-            "--workers", "-w", help="Concurrent trainings.")] = 1,
+            "--workers", "-w", min=1, max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
     ) -> None:
         """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
@@ -32,6 +35,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.store import retrains
         from darlei.store.db import Store
 
+        check_run_dir(run_dir)
         say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
         chosen = measure(run_dir, agents, seeds, workers=workers, initial=initial,
                          on_event=say)

@@ -7,14 +7,17 @@ from typing import Annotated
 
 import typer
 
+from darlei import config as cfg
 from darlei.cli.common import (
     ConfigOption,
     PresetOption,
     SetOption,
     build_config,
+    check_sizes,
     parse_ints,
     stage_bar,
 )
+from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError
 
 sweep_app = typer.Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
@@ -28,6 +31,12 @@ def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | Non
     from darlei.bench import sweep
 
     base = sweep.replace_steps(build_config(preset, config, sets), steps)
+    check_outputs(Output(out, "dir", "--out"))
+    for s in settings:
+        config = base
+        for path, value in s.sets.items():
+            config = cfg.set_path(config, path, value)
+        check_sizes(config)
     bodies = sweep.sweep_creatures(base, creatures, models or [])
     with stage_bar(f"sweep {kind}") as update:
         rows = sweep.run_sweep(kind, settings, bodies, base, out, progress=update)
@@ -40,7 +49,7 @@ def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | Non
 
 
 StepsOption = typer.Option(None, "--steps", help="Env steps per training (train.total_steps).")
-CreaturesOption = typer.Option(3, "--creatures", min=0,
+CreaturesOption = typer.Option(3, "--creatures", min=0, max=10_000,
                                help="Creatures sampled from the seed (ignored with --model).")
 ModelsOption = typer.Option(None, "--model", help="Creature file (repeatable).")
 

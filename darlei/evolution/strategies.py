@@ -98,6 +98,7 @@ class SpeciationConfig:
         c = Checks(self, "evolution.speciation")
         c.positive("threshold")
         c.at_least(1, "min_size")
+        c.at_most(100_000, "min_size")
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,7 @@ class NoveltyConfig:
         c = Checks(self, "evolution.novelty")
         c.within(0.0, 1.0, "weight")
         c.at_least(1, "k")
+        c.at_most(100_000, "k")
 
 
 @SELECTIONS.register("aging_tournament", "the paper's: the fittest of `participants` agents "

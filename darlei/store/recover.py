@@ -24,8 +24,8 @@ from typing import Any
 
 import yaml
 
+from darlei.contracts.result import TrainResult
 from darlei.errors import RunError, one_line
-from darlei.rl.result import TrainResult
 from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.records import STATUSES, AgentRecord, result_fields

@@ -50,6 +50,7 @@ class VariableConfig:
     def __post_init__(self) -> None:
         c = Checks(self, "task.world_options")
         c.at_least(1, "terrain_instances")
+        c.at_most(4096, "terrain_instances")
         c.at_least(-1, "terrain_seed")
         c.positive("terrain_length", "terrain_width")
         c.at_least(0, "terrain_start_flat", "edge_margin")
