@@ -7,6 +7,7 @@ import torch
 
 from darlei import config as cfg
 from darlei.rl.checkpoint import load_policy
+from darlei.rl.device import cpu_name
 from darlei.rl.runner import Callback, Runner
 from darlei.rl.train import TrainingInterrupted, train_on_task
 from tests.fake_task import PointMassTask
@@ -95,6 +96,7 @@ def test_train_on_task_writes_outputs_and_round_trips(tmp_path):
     summary = json.loads((tmp_path / "result.json").read_text())
     assert len(curve) == 4 and summary["env_steps"] == 256
     assert summary["fitness"] == pytest.approx(result.fitness)
+    assert summary["processor"] == result.processor == cpu_name() != ""  # the CPU kind ran it
     total = result.sim_fraction + result.learn_fraction + result.other_fraction
     assert total == pytest.approx(1.0)
     net, config, raw = load_policy(tmp_path / "checkpoint.pt", obs_dim=5, act_dim=2)

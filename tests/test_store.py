@@ -13,7 +13,7 @@ from darlei import config as cfg
 from darlei.errors import RunError
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import SCHEMA_VERSION, Store
-from darlei.store.records import AgentRecord
+from darlei.store.records import AgentRecord, hardware
 from tests.results import train_result
 
 RESULT = train_result()
@@ -65,13 +65,18 @@ def test_lifecycle_round_trip(store: Store, tmp_path: Path) -> None:
     store.mark_running("g0", "cpu:1")
     store.mark_pending("g0")  # lost with its worker
     store.mark_running("g0", "cpu:1")
-    assert store.mark_done("g0", train_result(fitness=2.0, precision="bfloat16"), 220.0) == 1
+    assert store.mark_done("g0", train_result(fitness=2.0, precision="bfloat16",
+                                              processor="AMD EPYC 7B13"), 220.0) == 1
     store.mark_running("g2", "cpu:0")
     store.mark_failed("g2", "SimulationError: blew up\nwith a second line")
     done = store.agent("g1")
     assert (done.status, done.order, done.fitness, done.train_wall_s) == ("done", 0, 1.5, 2.5)
     assert (done.env_steps, done.unstable_resets, done.sim_fraction) == (1000, 1, 0.5)
     assert (done.precision, store.agent("g0").precision) == ("float32", "bfloat16")
+    assert (done.processor, store.agent("g0").processor) == (None, "AMD EPYC 7B13")
+    assert hardware(store.agents()) == [
+        {"processor": "AMD EPYC 7B13", "precision": "bfloat16", "done": 1},
+        {"processor": "not recorded", "precision": "float32", "done": 1}]
     assert store.agent("g0").attempts == 2 and store.agent("g0").order == 1
     failed = store.agent("g2")
     assert failed.failure == "SimulationError: blew up with a second line"
@@ -112,15 +117,16 @@ def test_newer_schema_refused_and_missing_columns_added(store: Store, tmp_path: 
     db = tmp_path / "run" / "population.sqlite"
     conn = sqlite3.connect(db)
     conn.execute('ALTER TABLE agents DROP COLUMN "unstable_resets"')  # an older store
+    conn.execute('ALTER TABLE agents DROP COLUMN "processor"')  # one of before the CPU kind
     conn.commit()
     conn.close()
     old = Store.open(tmp_path / "run", readonly=True)
-    assert old.agent("g0").unstable_resets is None
+    assert old.agent("g0").unstable_resets is None and old.agent("g0").processor is None
     old.close()
     s = Store.open(tmp_path / "run")
     s.mark_running("g0", "cpu:0")
-    s.mark_done("g0", RESULT)
-    assert s.agent("g0").unstable_resets == 1
+    s.mark_done("g0", train_result(processor="Intel Xeon"))
+    assert s.agent("g0").unstable_resets == 1 and s.agent("g0").processor == "Intel Xeon"
     s.close()
     conn = sqlite3.connect(db)
     conn.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")

@@ -18,7 +18,7 @@ from darlei.analysis import evaluation, frames
 from darlei.analysis.noise import flip_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
-from darlei.store.records import AgentRecord
+from darlei.store.records import AgentRecord, hardware, hardware_line
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,7 @@ def _summary(run: RunData) -> str:
         ("env radius, collisions", f"{c.task.env_radius:g} m, {'on' if c.task.collisions else 'off'}"),
         ("best agent", "–" if best is None else f"{_link(best.id)} (fitness {best.fitness:.2f})"),
         ("training time, env steps (all agents)", f"{train_s / 3600:.2f} h, {steps:,}"),
+        ("trained on (chip, precision)", hardware_line(hardware(run.records)) or "–"),
     ]
     body = "".join(f"<tr><th>{_e(k)}</th><td>{v if k == 'best agent' else _e(v)}</td></tr>"
                    for k, v in rows)

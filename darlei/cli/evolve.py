@@ -260,6 +260,8 @@ def _print_summary(s: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from darlei.store.records import hardware_line
+
     console = Console()
     c = s["counts"]
     state = "running" if s["engine_running"] else "not running"
@@ -272,6 +274,8 @@ def _print_summary(s: dict[str, Any]) -> None:
         console.print(f"training {s['mean_train_s']:.1f} s per agent; wall clock "
                       f"{(s['wall_s'] or 0) / 60:.1f} min, {(per or 0) / 60:.2f} min per agent "
                       f"per worker ({s['workers']} workers)")
+    if s["hardware"]:
+        console.print(f"trained on: {hardware_line(s['hardware'])}")
     gens = Table(title="generations")
     for col in ("generation", "agents", "done", "failed", "best fitness"):
         gens.add_column(col, justify="right")

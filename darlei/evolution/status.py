@@ -17,7 +17,7 @@ from darlei.evolution import selection
 from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from darlei.store.records import AgentRecord, lineage_of
+from darlei.store.records import AgentRecord, hardware, lineage_of
 
 
 def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
@@ -38,7 +38,7 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
                              slots=slots) | {
         "run_dir": str(run_dir), "seed": config.seed, "engine_running": running,
         "slots_now": int(live["slots"]) if running and "slots" in live else None,
-        "nodes": nodes(records),
+        "nodes": nodes(records), "hardware": hardware(records),
     }
 
 

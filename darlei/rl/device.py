@@ -3,6 +3,10 @@ the update runs there."""
 
 from __future__ import annotations
 
+import functools
+import platform
+from pathlib import Path
+
 import torch
 
 from darlei.errors import ConfigError
@@ -39,3 +43,25 @@ def cpu_bfloat16(mode: str, device: torch.device) -> bool:
     if device.type != "cpu" or mode == "off":
         return False
     return mode == "on" or native_bfloat16()
+
+
+def processor(device: torch.device) -> str:
+    """The kind of chip a training computes on, as its maker names it (e.g. 'AMD EPYC 7B13',
+    'NVIDIA H100 80GB HBM3'): float32 results differ between CPU kinds, so a run's fitness is
+    reproducible only on the same kind (TrainResult.processor records it)."""
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    return cpu_name()
+
+
+@functools.cache
+def cpu_name() -> str:
+    """This machine's CPU model (/proc/cpuinfo on Linux, else what the platform says)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("model name", "Model", "Hardware") and value.strip():
+                return " ".join(value.split())
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown CPU"

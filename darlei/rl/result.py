@@ -59,6 +59,10 @@ class TrainResult:
     precision: str = "float32"
     """What the update's trunk computed in: float32, bfloat16 (ppo.cpu_bfloat16 on the CPU) or
     float16 (ppo.mixed_precision on CUDA); what 'auto' resolved to on the training's machine."""
+    processor: str | None = None
+    """The chip it trained on (darlei/rl/device.py `processor`: the CPU model, or the GPU's
+    name): float32 sums differ between CPU kinds, so the same seed gives the same fitness only
+    on the same kind and precision. None: not recorded (results of before)."""
     behaviour: str | None = None
     """The behaviour descriptor as JSON text (darlei/rl/behaviour.py): foot contact frequencies
     over the fitness window, then the torso displacement per episode; None if not measured."""

@@ -20,7 +20,7 @@ from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
 from darlei.rl.descriptor import descriptor_json
-from darlei.rl.device import resolve_device
+from darlei.rl.device import processor, resolve_device
 from darlei.rl.job import TrainJob
 from darlei.rl.result import TrainResult
 from darlei.rl.runner import Callback, InitialState, Runner
@@ -74,7 +74,8 @@ def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
         eval_return=measures["eval_return"],
         eval_episode_length=ev.get("mean_episode_length", math.nan),
         eval_speed=measures["eval_speed"],
-        precision=runner.ppo.precision, behaviour=descriptor_json(runner.behaviour.descriptor()))
+        precision=runner.ppo.precision, processor=processor(runner.ppo.device),
+        behaviour=descriptor_json(runner.behaviour.descriptor()))
 
 
 def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None, *,

@@ -6,7 +6,7 @@ never touches SQL, so figures can be tested on populations built by hand.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,6 +87,10 @@ class AgentRecord:
     precision: str | None = None
     """What the PPO update's trunk computed in (TrainResult.precision: float32, bfloat16 or
     float16); None in runs stored before it was recorded (float32 then)."""
+    processor: str | None = None
+    """The chip it trained on (TrainResult.processor: CPU model or GPU name); the same seed
+    gives the same fitness only on the same kind and precision. None in runs stored before it
+    was recorded."""
     behaviour: str | None = None
     """Behaviour descriptor, JSON text of 11 numbers (darlei/rl/behaviour.py): the foot contact
     frequencies, most used first, padded to 10, then the torso displacement per episode (m)."""
@@ -100,7 +104,8 @@ RESULT_FIELDS = {
     "unstable_resets": "unstable_resets", "mean_reward": "mean_reward",
     "inherited_from": "inherited_from",
     "eval_return": "eval_return", "eval_episode_length": "eval_episode_length",
-    "eval_speed": "eval_speed", "precision": "precision", "behaviour": "behaviour",
+    "eval_speed": "eval_speed", "precision": "precision", "processor": "processor",
+    "behaviour": "behaviour",
 }
 """TrainResult field -> AgentRecord field: what a finished training adds to its agent."""
 
@@ -130,3 +135,19 @@ def lineage_of(index: Mapping[str, AgentRecord], agent_id: str) -> list[str]:
         parent = index[parent].parent_id
     chain.reverse()
     return chain
+
+
+def hardware(records: Sequence[AgentRecord]) -> list[dict[str, Any]]:
+    """Agents done per chip and precision they trained on: a run's fitness is reproducible
+    only on the same CPU kind (or GPU) and precision, so a run that mixes them says so."""
+    out: dict[tuple[str, str], int] = {}
+    for r in records:
+        if r.status == "done":
+            key = (r.processor or "not recorded", r.precision or "float32")
+            out[key] = out.get(key, 0) + 1
+    return [{"processor": p, "precision": q, "done": n} for (p, q), n in sorted(out.items())]
+
+
+def hardware_line(rows: Sequence[Mapping[str, Any]]) -> str:
+    """'AMD EPYC, float32 (12 agents); ...' for `status` and the report."""
+    return "; ".join(f"{h['processor']}, {h['precision']} ({h['done']} agents)" for h in rows)
