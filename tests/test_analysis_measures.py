@@ -46,5 +46,5 @@ def test_report_shows_the_noise_of_retrained_agents(tmp_path) -> None:
     run = read_run(tmp_path)
     assert [r.status for r in run.retrains] == ["failed", "done", "done"]
     html = build_report(run, out_dir=tmp_path / "report", thumbnails=False).read_text()
-    assert "Tournament flip rate among them" in html
+    assert "Tournament flip rate among them" in html and "a lottery gives" in html
     assert "2.500, 3.500" in html and "3.000" in html  # g2: run 3.0, retrains, mean 3.0

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
-from darlei.analysis.noise import Spread, flip_rate, spreads
+from darlei.analysis.noise import Spread, flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.cli import main
 from darlei.errors import ConfigError
 from darlei.evolution.noise import choose, seeds_for
@@ -31,6 +33,23 @@ def test_choose_best_and_by_id() -> None:
 def test_seeds_are_per_agent_and_stable() -> None:
     assert seeds_for(0, "a1", 2) == seeds_for(0, "a1", 3)[:2]
     assert set(seeds_for(0, "a1", 2)).isdisjoint(seeds_for(0, "a2", 2))
+
+
+def test_lottery_baseline_is_that_of_a_simulated_lottery() -> None:
+    # participants drawn with replacement: not 1 - 1/4 = 0.75
+    assert [round(fresh_lottery(n, 4), 2) for n in (3, 4, 10)] == [0.56, 0.61, 0.70]
+    assert fresh_lottery(2, 2) == 0.25 and math.isnan(fresh_lottery(1))
+    assert fresh_lottery(10_000, 4) == pytest.approx(0.75, abs=1e-3)
+    gen = np.random.default_rng(11)  # agents whose every training is pure luck
+    for n, m in ((4, 3), (3, 2), (10, 5)):
+        rates = [flip_rate([Spread(str(i), gen.normal(), tuple(gen.normal(size=m - 1)))
+                            for i in range(n)], 4, trials=4000, seed=s) for s in range(60)]
+        shape = [Spread(str(i), 0.0, (0.0,) * (m - 1)) for i in range(n)]
+        assert lottery_rate(shape) == pytest.approx(np.mean(rates), abs=0.02)
+        assert lottery_rate(shape) < fresh_lottery(n)  # a redraw may be the run's training
+    many = [Spread(str(i), 0.0, (0.0,) * 199) for i in range(4)]
+    assert lottery_rate(many) == pytest.approx(fresh_lottery(4), abs=0.015)
+    assert lottery_rate(many) == lottery_rate(many) and math.isnan(lottery_rate(many[:1]))
 
 
 def test_flip_rate_zero_without_noise_and_high_for_a_lottery() -> None:

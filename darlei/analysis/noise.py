@@ -8,7 +8,14 @@ From the trainings of each agent (the run's own one and those of `darlei noise`,
   engine does, uniformly with replacement), and give every participant the fitness of one of
   its trainings drawn at random; the flip rate is how often that tournament's winner differs
   from the winner by the fitness the run recorded. 0 means the run's choice never depends on
-  which training happened; near 1 - 1/participants means it is a lottery.
+  which training happened.
+- the lottery baseline: the flip rate the same measurement gives when fitness is pure luck
+  (every training of every agent an independent draw of one distribution), by a seeded
+  simulation with the agents, trainings per agent and tournament size at hand. Not
+  1 - 1/participants: participants are drawn with replacement, so a tournament often holds
+  fewer distinct agents (with fresh trainings, 0.55, 0.61 and 0.69 for 3, 4 and 10 agents in
+  4-way tournaments, `fresh_lottery`); and an agent's redrawn training is its run's one again
+  with probability 1/trainings, which lowers it further.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 
@@ -79,3 +87,38 @@ def flip_rate(agents: Sequence[Spread], participants: int = 4, trials: int = FLI
     return float(np.mean(picks[rows, first] != picks[rows, second]))
 
 
+
+
+def lottery_rate(agents: Sequence[Spread], participants: int = 4, trials: int = FLIP_TRIALS,
+                 seed: int = 0) -> float:
+    """The flip rate of a lottery for these agents: `flip_rate`'s measurement where, in each
+    trial, every training of every agent is a new independent draw of one distribution (the
+    agents keep their number of trainings)."""
+    if len(agents) < 2:
+        return math.nan
+    gen = rng(seed, "flip-lottery")
+    sizes = np.array([len(a.all) for a in agents])
+    luck = gen.random((trials, len(agents), int(sizes.max())))
+    picks = gen.integers(0, len(agents), size=(trials, participants))
+    which = (gen.random((trials, len(agents))) * sizes).astype(int)  # the redrawn training
+    rows = np.arange(trials)[:, None]
+    run = luck[:, :, 0]
+    redrawn = np.take_along_axis(luck, which[:, :, None], axis=2)[:, :, 0]
+    first = np.argmax(run[rows, picks], axis=1)
+    second = np.argmax(redrawn[rows, picks], axis=1)
+    at = np.arange(trials)
+    return float(np.mean(picks[at, first] != picks[at, second]))
+
+
+def fresh_lottery(agents: int, participants: int = 4) -> float:
+    """The lottery flip rate when the redrawn trainings are all new ones (many per agent),
+    exactly: 1 - E[1/D], D the distinct agents among `participants` drawn with replacement
+    (the winner of a lottery is any one of them alike)."""
+    if agents < 2:
+        return math.nan
+    n, k = agents, participants
+
+    def onto(d: int) -> int:  # ways k draws cover exactly d given agents
+        return sum((-1) ** j * comb(d, j) * (d - j) ** k for j in range(d + 1))
+
+    return 1.0 - sum(comb(n, d) * onto(d) / d for d in range(1, min(n, k) + 1)) / n ** k

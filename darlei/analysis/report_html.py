@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from darlei import config as cfg
 from darlei.analysis import evaluation, frames
-from darlei.analysis.noise import flip_rate, spreads
+from darlei.analysis.noise import flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
 from darlei.store.records import AgentRecord, hardware, hardware_line
@@ -204,13 +204,18 @@ def _noise(d: PageData) -> str:
         f"<td class=num>{', '.join(_fmt(f, 3) for f in a.retrains)}</td>"
         f"<td class=num>{_fmt(a.mean, 3)}</td><td class=num>{_fmt(a.sd, 3)}</td></tr>"
         for a in agents)
-    flips = flip_rate(agents, d.run.config.evolution.participants)
+    k = d.run.config.evolution.participants
+    flips, luck = flip_rate(agents, k), lottery_rate(agents, k)
     return ("<table><tr><th>agent</th><th>fitness in the run</th><th>retrained (other seeds)"
             "</th><th>mean</th><th>sd</th></tr>" + rows + "</table>"
-            f"<p>Tournament flip rate among them: <b>{_fmt(flips)}</b>: how often a "
-            f"{d.run.config.evolution.participants}-way tournament of these agents would pick "
-            "another winner had each been trained with another seed (0: never; near "
-            f"{1 - 1 / d.run.config.evolution.participants:.2f}: a lottery).</p>")
+            f"<p>Tournament flip rate among them: <b>{_fmt(flips)}</b>; a lottery gives "
+            f"<b>{_fmt(luck)}</b>. The rate is how often a {k}-way tournament of these agents "
+            "(drawn with replacement, as the engine does) would pick another winner had each "
+            "been trained with another seed; 0: never. The lottery is the same measurement "
+            "with every training's fitness pure luck, for these agents and their number of "
+            f"trainings ({_fmt(fresh_lottery(len(agents), k))} with fresh trainings only). "
+            "Agents chosen as the fittest were picked for their luck too, so a rate above the "
+            "lottery means their ranking in the run did not survive retraining.</p>")
 
 
 def _mean_sd(mean: float, sd: float, lead: bool) -> str:

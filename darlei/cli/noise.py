@@ -24,7 +24,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
     ) -> None:
         """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
-        from darlei.analysis.noise import flip_rate, spreads
+        from darlei.analysis.noise import flip_rate, lottery_rate, spreads
         from darlei.evolution.noise import measure
         from darlei.store import retrains
         from darlei.store.db import Store
@@ -34,16 +34,19 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         with Store.open(run_dir, readonly=True) as store:
             spread = [s for s in spreads(store.agents(), retrains.read(store))
                       if s.agent_id in chosen]
-        flips = flip_rate(spread)
+            k = store.config().evolution.participants
+        flips, luck = flip_rate(spread, k), lottery_rate(spread, k)
         if json_:
             typer.echo(json.dumps({
                 "agents": [{"id": s.agent_id, "run_fitness": s.run_fitness,
                             "retrains": list(s.retrains), "mean": s.mean, "sd": s.sd}
-                           for s in spread], "flip_rate": flips}))
+                           for s in spread], "flip_rate": flips, "lottery_flip_rate": luck,
+                "participants": k}))
             return
         for s in spread:
             others = ", ".join(number(f) for f in s.retrains)
             typer.echo(f"{s.agent_id:>8}  run {number(s.run_fitness)}  retrains {others}  "
                        f"mean {number(s.mean)} ± {number(s.sd)}")
-        typer.echo(f"tournament flip rate among them: {number(flips, 2)} (how often a "
-                   "4-way tournament's winner changes with another training of each)")
+        typer.echo(f"tournament flip rate among them: {number(flips, 2)} (how often a {k}-way "
+                   "tournament's winner changes with another training of each); a lottery "
+                   f"(fitness pure luck, these agents and trainings): {number(luck, 2)}")
