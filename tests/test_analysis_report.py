@@ -102,6 +102,25 @@ def test_a_report_without_pictures_has_every_figure_and_table_and_says_why(run_d
     assert 'href="videos/g.mp4"' in text
 
 
+def test_a_report_without_films_says_why_and_names_the_chips(tmp_path):
+    run = read_run(write_run(tmp_path / "run"))
+    text = build_report(run, out_dir=tmp_path / "r", thumbnails=False).read_text()
+    best = text.split("<h2>Best agents</h2>")[1].split("<h2>")[0]
+    assert "No videos in this report" in best and "--videos K" in best
+    assert "not filmed" in best and 'href="videos/' not in best
+    assert "trained on (chip, precision)" in text and "not recorded, float32" in text
+    # a film present: no such note
+    with_film = build_report(read_run(_with_film(tmp_path / "run")), out_dir=tmp_path / "f",
+                             thumbnails=False).read_text()
+    assert "No videos in this report" not in with_film and 'href="videos/g.mp4"' in with_film
+
+
+def _with_film(run: Path) -> Path:
+    stills = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(4)]
+    write_video(run / "agents" / "g" / "video.mp4", stills, fps=4)
+    return run
+
+
 def _chromium() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -164,7 +164,8 @@ def _best(d: PageData) -> str:
                            for i in frames.lineage(recs, r.id))
         video = (f'<a href="{_e(d.videos[r.id])}">video</a>' if r.id in d.videos else
                  f'<span title="{_e(d.video_errors[r.id])}">failed</span>'
-                 if r.id in d.video_errors else "–")
+                 if r.id in d.video_errors else
+                 '<span title="not filmed: darlei report --videos K films the K best">–</span>')
         rows.append(
             f"<tr><td class=num>{rank}</td><td>{_thumb(d, r.id)}</td><td>{_link(r.id)}</td>"
             f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.forward_speed)}</td>"
@@ -176,7 +177,18 @@ def _best(d: PageData) -> str:
     head = ("<tr><th>#</th><th>picture</th><th>agent</th><th>fitness</th><th>speed (m/s)</th>"
             "<th>generation</th><th>mutation cycles</th><th>improvement (%)</th>"
             "<th>lineage (fitness)</th><th>video</th></tr>")
-    return f"<table>{head}{''.join(rows)}</table>"
+    return f"<table>{head}{''.join(rows)}</table>{_no_videos(d)}"
+
+
+def _no_videos(d: PageData) -> str:
+    """Why the video column is empty: films are made only when asked (they take seconds each)
+    or could not be made (the note at the top then says why)."""
+    if d.videos or d.video_errors or d.pictures_note is not None:
+        return ""
+    return ("<p>No videos in this report: <code>darlei report</code> films none unless asked, "
+            "since each film replays a trained policy (seconds each). <code>darlei report "
+            "RUN_DIR --videos K</code> films the K best agents; <code>darlei render RUN_DIR "
+            "--agent ID --video FILE.mp4</code> films one.</p>")
 
 
 def _measures(recs: list[AgentRecord]) -> str:

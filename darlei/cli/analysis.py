@@ -50,6 +50,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                                  compare=[read_run(c) for c in compare or []], pictures=pictures)
         if pictures.unavailable:
             typer.echo(f"darlei: pictures left out: {pictures.unavailable}", err=True)
+        elif videos == 0:
+            typer.echo("no videos (--videos K films the K best agents walking)", err=True)
         typer.echo(f"report: {index}")
 
     @app.command("render")
