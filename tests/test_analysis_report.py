@@ -48,13 +48,18 @@ def test_the_store_holds_the_known_lineage(run_dir):
     assert [s.surviving_ancestors for s in frames.generation_stats(recs)] == [3, 2, 2]
 
 
-def test_a_running_engine_is_seen(run_dir):
+def test_a_running_engine_is_seen(run_dir, capsys):
+    from darlei.cli import main
     from darlei.store.artifacts import EngineLock, RunLayout
 
     assert not read_run(run_dir).engine_running
-    with EngineLock(RunLayout(run_dir)):
+    assert EngineLock(RunLayout(run_dir)).holder() is None
+    with EngineLock(RunLayout(run_dir), "darlei noise"):
         run = read_run(run_dir)
-        assert run.engine_running and status_line(run).startswith("running")
+        assert run.engine_running and status_line(run).startswith("running (darlei noise")
+        assert main(["status", str(run_dir)]) == 0  # names the command, not "engine running"
+        out = " ".join(capsys.readouterr().out.split())
+        assert "darlei noise (pid" in out and "engine running" not in out
 
 
 @needs_gl

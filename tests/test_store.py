@@ -137,7 +137,7 @@ def test_newer_schema_refused_and_missing_columns_added(store: Store, tmp_path: 
 
 
 def _hold_lock(run_dir: str, ready: mp.Event, stop: mp.Event) -> None:
-    with EngineLock(RunLayout(run_dir)):
+    with EngineLock(RunLayout(run_dir), "darlei noise"):
         ready.set()
         stop.wait(30)
 
@@ -149,8 +149,10 @@ def test_second_engine_refused_and_lock_released_on_kill(tmp_path: Path) -> None
     proc.start()
     try:
         assert ready.wait(30)
-        with pytest.raises(RunError, match="another engine is running"):
+        held_by = f"darlei noise \\(pid {proc.pid}\\)"
+        with pytest.raises(RunError, match=f"another engine is running on .*: {held_by} holds"):
             EngineLock(RunLayout(tmp_path)).acquire()
+        assert EngineLock(RunLayout(tmp_path)).holder() == f"darlei noise (pid {proc.pid})"
     finally:
         proc.kill()
         proc.join(10)

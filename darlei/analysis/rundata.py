@@ -32,6 +32,8 @@ class RunData:
     """Retrainings of chosen agents with other seeds (`darlei noise`), if any."""
     evaluations: list[Evaluation] = field(default_factory=list)
     """Trainings of chosen agents on evaluation tasks (`darlei evaluate`), if any."""
+    held_by: str | None = None
+    """The command holding the run's lock ('darlei noise (pid 4242)'), when one does."""
 
 
 def read_run(run_dir: Path) -> RunData:
@@ -40,8 +42,10 @@ def read_run(run_dir: Path) -> RunData:
 
     layout = RunLayout(run_dir)
     with Store.open(layout.run_dir, readonly=True) as store:
+        holder = EngineLock(layout).holder()
         return RunData(layout, store.config(), store.agents(), store.created_at(),
-                       EngineLock(layout).held(), retrains.read(store), evaluations.read(store))
+                       holder is not None, retrains.read(store), evaluations.read(store),
+                       held_by=holder)
 
 
 def status_line(run: RunData) -> str:
@@ -51,7 +55,7 @@ def status_line(run: RunData) -> str:
     total = run.config.evolution.population + (run.config.evolution.tournaments_per_generation
                                                * run.config.evolution.generations)
     if run.engine_running:
-        state = "running"
+        state = f"running ({run.held_by})" if run.held_by else "running"
     elif counts["done"] + counts["failed"] >= total and not (counts["pending"] or counts["running"]):
         state = "finished"
     else:

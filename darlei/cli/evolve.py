@@ -264,8 +264,8 @@ def _print_summary(s: dict[str, Any]) -> None:
 
     console = Console()
     c = s["counts"]
-    state = "running" if s["engine_running"] else "not running"
-    console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, engine {state}): "
+    state = f"{s['held_by']} running" if s["held_by"] else "no engine running"
+    console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, {state}): "
                   f"{c['done']} done, {c['failed']} failed, {c['running']} running, "
                   f"{c['pending']} pending of {s['total']} agents; generation "
                   f"{s['generation']} of {s['generations']}")

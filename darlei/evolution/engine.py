@@ -486,7 +486,7 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
         _check(config)
         pool = _initial_records(config)
         _check_memory(config, pool)
-    with EngineLock(layout):
+    with EngineLock(layout, "darlei evolve"):
         if resume:
             store = Store.open(run_dir)
             config = execution_config(store.config(), **(execution or {}))

@@ -117,7 +117,7 @@ def evaluate(run_dir: Path, tasks: Sequence[str], spec: str, steps: int, seeds: 
     tasks = check_tasks(tasks)
     say = on_event or (lambda line: None)
     layout = Store.require(run_dir, new=False)
-    with EngineLock(layout), Store.open(run_dir) as store:
+    with EngineLock(layout, "darlei evaluate"), Store.open(run_dir) as store:
         config = store.config()
         chosen = choose(store.agents(), spec)
         executor = (make_executor or (lambda w: LocalExecutor(w)))(workers)

@@ -42,7 +42,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     say = on_event or (lambda line: None)
     layout = Store.require(run_dir, new=False)
-    with EngineLock(layout), Store.open(run_dir) as store:
+    with EngineLock(layout, "darlei noise"), Store.open(run_dir) as store:
         config = store.config()
         chosen = choose(store.agents(), spec)
         pairs = [(r.id, s) for r in chosen for s in seeds_for(config.seed, r.id, seeds)]

@@ -32,11 +32,13 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
         counts = store.counts()
         created_at = store.created_at()
         live = store.live()
-    running = EngineLock(RunLayout(run_dir)).held()
+    holder = EngineLock(RunLayout(run_dir)).holder()
+    running = holder is not None
     slots = int(live["max_slots"]) if "max_slots" in live else None
     return summarize_records(records, counts, config.evolution, created_at, top=top,
                              slots=slots) | {
         "run_dir": str(run_dir), "seed": config.seed, "engine_running": running,
+        "held_by": holder,
         "slots_now": int(live["slots"]) if running and "slots" in live else None,
         "nodes": nodes(records), "hardware": hardware(records),
     }

@@ -75,9 +75,12 @@ class EngineLock:
     worker processes (Python opens files non-inheritable), so workers cannot keep it alive.
     """
 
-    def __init__(self, layout: RunLayout) -> None:
+    def __init__(self, layout: RunLayout, command: str | None = None) -> None:
         self.layout = layout
         self.path = layout.lock
+        self.command = command
+        """What holds the lock ('darlei evolve', 'darlei noise', ...), written into the file
+        beside the pid so that `darlei status` can say which command is running."""
         self._fd: int | None = None
 
     def acquire(self) -> None:
@@ -87,10 +90,11 @@ class EngineLock:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise RunError(f"another engine is running on {self.path.parent} "
-                           f"(it holds {self.path.name})") from None
+            raise RunError(f"another engine is running on {self.path.parent}: "
+                           f"{self.holder() or 'a darlei command'} holds {self.path.name}"
+                           ) from None
         os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        os.write(fd, f"{os.getpid()} {self.command or ''}".rstrip().encode() + b"\n")
         self._fd = fd
 
     def held(self) -> bool:
@@ -106,6 +110,18 @@ class EngineLock:
         finally:
             os.close(fd)  # closing drops the probe's own shared lock
         return False
+
+    def holder(self) -> str | None:
+        """Which command holds the lock now ('darlei noise (pid 4242)'); None when none does.
+        A lock file of before the command was written names 'a darlei command'."""
+        if not self.held():
+            return None
+        try:
+            pid, _, command = self.path.read_text(errors="replace").strip().partition(" ")
+        except OSError:
+            return "a darlei command"
+        name = " ".join(command.split())[:60] or "a darlei command"
+        return f"{name} (pid {pid})" if pid.isdigit() else name
 
     def release(self) -> None:
         if self._fd is not None:
