@@ -131,6 +131,20 @@ def test_the_run_s_own_command_line_resumes(stored_run, capsys, args):
     assert "another engine is running" in err and "--resume:" not in err
 
 
+def test_resume_is_a_plain_flag(tmp_path, capsys):
+    run = str(tmp_path / "none")
+    assert main(["evolve", "--run-dir", run, "--resume", "true"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "darlei: error: --resume is a flag and takes no value: give --resume alone, "
+        "without true")
+    assert main(["evolve", "--run-dir", run, "--workers", "1", "1"]) == 2  # not a flag
+    assert "is a flag" not in capsys.readouterr().err
+    assert main(["evolve", "--help"]) == 0
+    help_text = capsys.readouterr().out
+    assert "--resume" in help_text and "<bool>" not in help_text.split("--help")[0]
+    assert not (tmp_path / "none").exists()
+
+
 def test_resume_without_a_run_is_refused(tmp_path, capsys):
     assert main(evolve(tmp_path / "none", *SMOKE, "--resume")) == 2
     assert "no run in" in capsys.readouterr().err

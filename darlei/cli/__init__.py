@@ -176,10 +176,19 @@ def machine_error(error: BaseException, argv: list[str]) -> tuple[str, int] | No
     return None  # SQL that SQLite refuses (SQLITE_ERROR and the like) is a bug
 
 
-def _usage_line(error: typer.TyperException) -> str:
+_BOOL_WORDS = {"true", "false", "yes", "no", "on", "off", "1", "0"}
+
+
+def _usage_line(error: typer.TyperException, args: list[str]) -> str:
     ctx = getattr(error, "ctx", None)
     hint = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
-    return one_line(error.format_message()) + hint
+    message = one_line(error.format_message())
+    if "unexpected extra argument" in message and ctx is not None:  # `--resume true`
+        flags = {o for p in ctx.command.params if getattr(p, "is_flag", False) for o in p.opts}
+        for flag, value in zip(args, args[1:], strict=False):
+            if flag in flags and value.lower() in _BOOL_WORDS and f"({value})" in message:
+                return f"{flag} is a flag and takes no value: give {flag} alone, without {value}"
+    return message + hint
 
 
 def _in_import(frame: object) -> bool:
@@ -227,7 +236,7 @@ def _run(args: list[str]) -> int:
         if type(e).__name__ == "NoArgsIsHelpError":
             e.show()
         else:
-            print(f"darlei: error: {_usage_line(e)}", file=sys.stderr)
+            print(f"darlei: error: {_usage_line(e, args)}", file=sys.stderr)
         return e.exit_code
     except (KeyboardInterrupt, typer.Abort):
         code = EXIT_INTERRUPTED

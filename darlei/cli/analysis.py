@@ -22,7 +22,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         videos: int = typer.Option(0, "--videos", min=0, help="Film the K best agents walking."),
         best: int = typer.Option(10, "--best", min=1, help="Rows of the best-agents table."),
         seconds: float = typer.Option(8.0, "--seconds", min=0.5, help="Length of each video."),
-        no_thumbs: bool = typer.Option(False, "--no-thumbnails",
+        no_thumbs: bool = typer.Option(False, "--no-thumbnails", metavar="",
                                        help="Skip the creature pictures (faster)."),
         out: Annotated[Path | None, typer.Option(
             "--out", help="Report folder (default: RUN_DIR/report).")] = None,

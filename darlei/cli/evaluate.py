@@ -32,7 +32,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         workers: Annotated[int, typer.Option(
             "--workers", "-w", help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option(
-            "--json", help="No live display; print the result as JSON.")] = False,
+            "--json", metavar="", help="No live display; print the result as JSON.")] = False,
     ) -> None:
         """Train agents from scratch on evaluation tasks (resumable): fitness and learning speed."""
         from darlei.analysis.evaluation import load, transfer

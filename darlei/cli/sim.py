@@ -16,7 +16,7 @@ ModelArg = typer.Argument(None, help="Genome JSON or MJCF file (default: the pac
 EnvsOption = typer.Option("256,1024,4096", "--envs", help="Env counts to measure.")
 SecondsOption = typer.Option(5.0, "--seconds", help="Seconds per measurement.")
 PeerEnvsOption = typer.Option(16, "--peer-envs", help="Envs of the SyncVectorEnv peer.")
-JsonOption = typer.Option(False, "--json", help="Print the result as JSON.")
+JsonOption = typer.Option(False, "--json", metavar="", help="Print the result as JSON.")
 OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
 

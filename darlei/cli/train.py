@@ -50,7 +50,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         preset: str = PresetOption,
         config: Path | None = ConfigOption,
         set_: list[str] | None = SetOption,
-        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
         backend: str | None = BackendOption,
         init: Annotated[Path | None, typer.Option(
@@ -92,7 +93,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         checkpoint: Annotated[Path, typer.Argument(help="checkpoint.pt written by `darlei train`.")],
         episodes: int = typer.Option(8, "--episodes", "-k", min=1, help="Episodes to run "
                                      "(in parallel envs)."),
-        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
     ) -> None:
         """Run a checkpoint's deterministic policy; print mean return, length and speed."""
@@ -124,7 +126,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
     @bench_app.command("train")
     def bench_train(
-        json_: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the report as JSON on stdout."),
         steps: int = typer.Option(300_000, "--steps", help="Env steps per trainer."),
         envs: int = typer.Option(256, "--envs", help="Parallel envs of both trainers."),
         horizon: int = typer.Option(32, "--horizon", help="Rollout length of both trainers."),
