@@ -123,8 +123,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--workers", "-w", help="Concurrent trainings (evolution.workers).")] = None,
         seed: Annotated[int | None, typer.Option("--seed", help="Run seed (seed).")] = None,
         resume: Annotated[bool, typer.Option(
-            "--resume", metavar="", help="Finish the run already in --run-dir with its stored config; the "
-            "other options may repeat the run's own values, and may change only evolution."
+            "--resume", metavar="", help="Finish the run already in --run-dir with its stored "
+            "config; the other options may repeat the run's own values, and may change only evolution."
             "workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
         gpus: Annotated[str | None, typer.Option(
             "--gpus", help="GPUs to place workers on, e.g. 0,1 (evolution.gpus).")] = None,
@@ -138,7 +138,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--ray-address", help="Ray cluster to join, e.g. HEAD:6379 or auto (--executor "
             "ray; default: start a local Ray instance).")] = None,
         json_: Annotated[bool, typer.Option(
-            "--json", metavar="", help="No live display; print the final summary as JSON.")] = False,
+            "--json", metavar="",
+            help="No live display; print the final summary as JSON.")] = False,
     ) -> None:
         """Evolve a population: tournaments over an aging window, each child trained by PPO."""
         from darlei.evolution.engine import EXECUTION_FIELDS, evolve
@@ -186,7 +187,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     def status_cmd(
         run_dir: Annotated[Path, typer.Argument(help="Run directory of `darlei evolve`.")],
         top: Annotated[int, typer.Option("--top", "-n", min=1, help="Best agents shown.")] = 5,
-        json_: Annotated[bool, typer.Option("--json", metavar="", help="Print the summary as JSON.")] = False,
+        json_: Annotated[bool, typer.Option(
+            "--json", metavar="", help="Print the summary as JSON.")] = False,
     ) -> None:
         """Summarize a run (running or finished): counts, generation, best agents, lineage."""
         from darlei.evolution.status import summarize

@@ -21,7 +21,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--seeds", help="Retrainings per agent, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
             "--workers", "-w", help="Concurrent trainings.")] = 1,
-        json_: Annotated[bool, typer.Option("--json", metavar="", help="Print the result as JSON.")] = False,
+        json_: Annotated[bool, typer.Option(
+            "--json", metavar="", help="Print the result as JSON.")] = False,
     ) -> None:
         """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
         from darlei.analysis.noise import flip_rate, lottery_rate, spreads
