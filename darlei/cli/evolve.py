@@ -124,8 +124,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         seed: Annotated[int | None, typer.Option("--seed", help="Run seed (seed).")] = None,
         resume: Annotated[bool, typer.Option(
             "--resume", metavar="", help="Finish the run already in --run-dir with its stored "
-            "config; the other options may repeat the run's own values, and may change only evolution."
-            "workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
+            "config; the other options may repeat the run's own values, and may change only "
+            "evolution.workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
         gpus: Annotated[str | None, typer.Option(
             "--gpus", help="GPUs to place workers on, e.g. 0,1 (evolution.gpus).")] = None,
         workers_per_gpu: Annotated[int | None, typer.Option(
