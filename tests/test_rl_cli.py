@@ -1,6 +1,8 @@
 """`darlei train` / `darlei play` error paths: one-line messages and exit status 2."""
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -55,6 +57,18 @@ def test_play_bad_checkpoints(capsys, tmp_path):
     torch.save({"weights": torch.zeros(1)}, other)
     code, err = _run(capsys, "play", str(other))
     assert code == 2 and "not a darlei checkpoint" in err
+
+
+def test_train_json_prints_the_json_alone(tmp_path):
+    """--json: no progress bar on either stream, only the result on stdout (a real process)."""
+    quad = Path(__file__).resolve().parent.parent / "darlei" / "assets" / "quadruped.xml"
+    done = subprocess.run(
+        [sys.executable, "-m", "darlei", "train", str(quad), "--preset", "smoke", "--steps",
+         "256", "--num-envs", "8", "--out", str(tmp_path / "q"), "--json"],
+        capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["env_steps"] == 256 and done.stdout.count("\n") == 1
+    assert "━" not in done.stderr + done.stdout and "steps/s" not in done.stderr
 
 
 @pytest.mark.slow

@@ -75,10 +75,11 @@ class Interrupted(Exception):  # noqa: N818 - a Ctrl-C, not an error
 @contextlib.contextmanager
 def stage_bar(description: str) -> Iterator[Callable[[str, int, int], None]]:
     """A transient rich bar driven by progress(stage, done, total) callbacks (report, sweeps)."""
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  transient=True) as bar:
+                  transient=True, console=Console(stderr=True)) as bar:  # stdout: results
         task = bar.add_task(description, total=None)
 
         def update(stage: str, done: int, total: int) -> None:

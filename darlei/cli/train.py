@@ -73,7 +73,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         job = TrainJob(config=run, seed=run.seed, xml=xml, name=name, out_dir=str(out_dir),
                        parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
         try:
-            result = train(job, progress=True)
+            result = train(job, progress=not json_)  # --json: the JSON alone
         except TrainingInterrupted as e:
             raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
                               f"checkpoint saved to {e.checkpoint}") from None
