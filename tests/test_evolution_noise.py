@@ -10,7 +10,9 @@ import pytest
 
 from darlei.analysis.noise import Spread, flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.cli import main
+from darlei.cli.common import batch_display
 from darlei.errors import ConfigError
+from darlei.evolution.batch import Progress
 from darlei.evolution.noise import choose, seeds_for
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
@@ -76,6 +78,25 @@ def test_spreads_from_rows() -> None:
     assert s.sd == pytest.approx(1.0)
 
 
+def test_noise_and_evaluate_show_progress_with_an_eta_without_a_terminal(capsys) -> None:
+    with batch_display(False, "noise") as (say, on_progress):
+        say("a1 seed 5: fitness 1.0")
+        on_progress(Progress(0, 2, 1, 0, 1000, 1.0, None))  # speed not measured yet: no line
+        on_progress(Progress(0, 2, 1, 100, 1000, 2.0, 50.0))  # measured: a line at once
+        on_progress(Progress(1, 2, 1, 500, 1000, 30.0, 16.7))  # within the minute: none
+        on_progress(Progress(1, 2, 1, 900, 1000, 65.0, 13.8))  # a minute later
+    err = capsys.readouterr().err
+    lines = [line.strip() for line in err.splitlines() if "progress:" in line]
+    assert lines == ["progress: 100 of 1,000 env steps, trainings 0/2  running 1  50 steps/s, "
+                     "ETA 18 s", "progress: 900 of 1,000 env steps, trainings 1/2  running 1  "
+                     "14 steps/s, ETA 7 s"]
+    assert "a1 seed 5: fitness 1.0" in err and len(lines[0]) > 80  # whole, not cut at 80
+    with batch_display(True, "noise") as (say, on_progress):  # --json: nothing
+        say("x")
+        on_progress(Progress(0, 1, 1, 10, 100, 2.0, 5.0))
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.slow
 def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     run = tmp_path / "run"
@@ -89,4 +110,7 @@ def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     assert main(["noise", str(run), "--agents", "best:2", "--seeds", "1", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out) == first  # nothing trained again
+    assert main(["noise", str(run), "--agents", "best:1", "--seeds", "2"]) == 0
+    err = capsys.readouterr().err  # one more training: its progress line with the ETA
+    assert "progress:" in err and "ETA" in err and "0 done, 1 to train" not in err
     assert main(["noise", str(run), "--agents", "best:0"]) == 2

@@ -159,8 +159,9 @@ def _num(x: float | None, digits: int) -> str:
 
 def print_report(report: dict[str, Any]) -> None:
     """A short human-readable table of the report."""
-    from rich.console import Console
     from rich.table import Table
+
+    from darlei import terminal
 
     o, p = report["ours"], report["sb3"]
     table = Table(title=f"PPO on {report['creature']}: {report['env_steps']} env steps, "
@@ -172,7 +173,7 @@ def print_report(report: dict[str, Any]) -> None:
                   f"{o['sim_fraction']:.0%}")
     table.add_row(f"SB3 ({p['vec_env']})", f"{p['env_steps_per_s']:,.0f}", f"{p['fitness']:.3f}",
                   f"{p['forward_speed']:.3f}", _num(p['mean_return'], 1), f"{p['sim_fraction']:.0%}")
-    console = Console()
+    console = terminal.console()
     console.print(table)
     parts = report["parts"]
     console.print(f"the parts alone (µs per env step): simulation "

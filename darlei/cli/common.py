@@ -1,11 +1,13 @@
 """Pieces shared by the command modules: the config options, building a RunConfig from them,
-the parser of comma-separated integer lists, and a progress bar for staged work."""
+the parser of comma-separated integer lists, a progress bar for staged work, and the live
+display of a batch of trainings."""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -75,14 +77,59 @@ class Interrupted(Exception):  # noqa: N818 - a Ctrl-C, not an error
 @contextlib.contextmanager
 def stage_bar(description: str) -> Iterator[Callable[[str, int, int], None]]:
     """A transient rich bar driven by progress(stage, done, total) callbacks (report, sweeps)."""
-    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+    from darlei import terminal
+
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  transient=True, console=Console(stderr=True)) as bar:  # stdout: results
+                  transient=True, console=terminal.console(stderr=True)) as bar:
         task = bar.add_task(description, total=None)
 
         def update(stage: str, done: int, total: int) -> None:
             bar.update(task, description=f"{description}: {stage}", completed=done, total=total)
 
         yield update
+
+
+@contextlib.contextmanager
+def batch_display(quiet: bool, name: str
+                  ) -> Iterator[tuple[Callable[[str], None], Callable[[Any], None]]]:
+    """say(line) and on_progress(batch.Progress) for `darlei noise` and `darlei evaluate`: a
+    bar of env steps with an ETA on a terminal, each finished training printed above it;
+    without a terminal plain lines, and a progress line with the ETA as soon as the speed is
+    measured, then once a minute; nothing with --json."""
+    if quiet:
+        yield (lambda line: None), (lambda p: None)
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from darlei import terminal
+    from darlei.formatting import duration
+
+    console = terminal.console(stderr=True)
+    live = console.is_terminal
+    bar = Progress(TextColumn("[bold]env steps"), BarColumn(), TextColumn("{task.fields[info]}"),
+                   TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"), console=console,
+                   disable=not live)
+    task = bar.add_task(name, total=None, info="", eta="-")
+    last = {"line": 0.0}
+
+    def say(line: str) -> None:
+        bar.console.print(f"  {line}", highlight=False)
+
+    def on_progress(p: Any) -> None:
+        rate = f"{p.steps_per_s:,.0f} steps/s" if p.steps_per_s else "- steps/s"
+        info = f"trainings {p.done}/{p.total}  running {p.running}  {rate}"
+        bar.update(task, total=p.steps_total, completed=p.steps_done, info=info,
+                   eta=duration(p.eta_s))
+        first = not last["line"] and p.steps_per_s is not None  # as soon as it is measured
+        if not live and (first or p.elapsed_s - last["line"] >= 60.0):
+            last["line"] = max(p.elapsed_s, 1e-9)
+            console.print(f"  progress: {p.steps_done:,} of {p.steps_total:,} env steps, "
+                          f"{info}, ETA {duration(p.eta_s)}", highlight=False)
+
+    bar.start()
+    try:
+        yield say, on_progress
+    finally:  # on Ctrl-C too: the CLI then says what was kept
+        bar.stop()

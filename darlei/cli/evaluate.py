@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from darlei.cli.common import Interrupted
-from darlei.formatting import duration, number
+from darlei.cli.common import Interrupted, batch_display
+from darlei.formatting import number
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -51,7 +49,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
             names = evaluation_tasks()
         budget = parse_steps(steps)
-        with _display(json_) as (say, on_progress):
+        with batch_display(json_, "evaluate") as (say, on_progress):
             try:
                 keys = evaluate(run_dir, names, agents, budget, seeds, workers=workers,
                                 on_event=say, on_progress=on_progress)
@@ -67,45 +65,6 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             typer.echo(json.dumps(_as_json(table)))
         else:
             _print(table)
-
-
-@contextlib.contextmanager
-def _display(quiet: bool) -> Iterator[tuple[Callable[[str], None], Callable[[Any], None]]]:
-    """say(line) and on_progress(Progress): a bar of env steps with an ETA on a terminal, each
-    finished training printed above it; without a terminal plain lines, and a progress line
-    once a minute; nothing with --json."""
-    if quiet:
-        yield (lambda line: None), (lambda p: None)
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    console = Console(stderr=True)
-    live = console.is_terminal
-    bar = Progress(TextColumn("[bold]env steps"), BarColumn(), TextColumn("{task.fields[info]}"),
-                   TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"), console=console,
-                   disable=not live)
-    task = bar.add_task("evaluate", total=None, info="", eta="-")
-    last = {"line": 0.0}
-
-    def say(line: str) -> None:
-        bar.console.print(f"  {line}", highlight=False)
-
-    def on_progress(p: Any) -> None:
-        rate = f"{p.steps_per_s:,.0f} steps/s" if p.steps_per_s else "- steps/s"
-        info = f"trainings {p.done}/{p.total}  running {p.running}  {rate}"
-        bar.update(task, total=p.steps_total, completed=p.steps_done, info=info,
-                   eta=duration(p.eta_s))
-        if not live and p.elapsed_s - last["line"] >= 60.0:
-            last["line"] = p.elapsed_s
-            console.print(f"  progress: {p.steps_done:,} of {p.steps_total:,} env steps, "
-                          f"{info}, ETA {duration(p.eta_s)}", highlight=False)
-
-    bar.start()
-    try:
-        yield say, on_progress
-    finally:  # on Ctrl-C too: the CLI then says what was kept
-        bar.stop()
 
 
 def _as_json(table: Any) -> dict[str, Any]:

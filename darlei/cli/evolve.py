@@ -209,13 +209,13 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
     """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
     each finished agent printed above it. Without a terminal (a log file) the same events are
     plain lines, with a progress line once a minute."""
-    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from darlei import terminal
     from darlei.evolution.engine import Snapshot, evolve, local_executor
     from darlei.formatting import duration
 
-    console = Console(stderr=True)
+    console = terminal.console(stderr=True)
     live = console.is_terminal
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
@@ -259,12 +259,12 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
 
 
 def _print_summary(s: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
+    from darlei import terminal
     from darlei.store.records import hardware_line
 
-    console = Console()
+    console = terminal.console()
     c = s["counts"]
     state = f"{s['held_by']} running" if s["held_by"] else "no engine running"
     console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, {state}): "

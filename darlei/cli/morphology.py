@@ -7,10 +7,9 @@ import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from darlei import seeding
+from darlei import seeding, terminal
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
 from darlei.errors import DarleiError, GenomeError
 from darlei.io import write_text
@@ -79,7 +78,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         cfg = run.morphology
         check_config(cfg)  # before the progress bar, so a refusal is the only line printed
         check_id(candidate_id(prefix, 0), "--prefix: the id")
-        console = Console(stderr=True)
+        console = terminal.console(stderr=True)
         start = time.perf_counter()
         with Progress(TextColumn("[bold]sampling"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=console, transient=True) as bar:

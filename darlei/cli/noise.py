@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from darlei.cli.common import batch_display
 from darlei.formatting import number
 
 
@@ -30,8 +31,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.store import retrains
         from darlei.store.db import Store
 
-        say = (lambda line: None) if json_ else (lambda line: typer.echo(f"  {line}", err=True))
-        chosen = measure(run_dir, agents, seeds, workers=workers, on_event=say)
+        with batch_display(json_, "noise") as (say, on_progress):
+            chosen = measure(run_dir, agents, seeds, workers=workers, on_event=say,
+                             on_progress=on_progress)
         with Store.open(run_dir, readonly=True) as store:
             spread = [s for s in spreads(store.agents(), retrains.read(store))
                       if s.agent_id in chosen]

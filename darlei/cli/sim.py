@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from darlei import terminal
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config, parse_ints
 from darlei.errors import ConfigError
 
@@ -53,7 +53,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             import gymnasium  # noqa: F401
         except ImportError:
             raise ConfigError("bench sim needs gymnasium: pip install 'darlei[bench]'") from None
-        console = Console(stderr=True)
+        console = terminal.console(stderr=True)
         with console.status("measuring") as status:
             result = bench_sim(xml, run.task, parse_counts(envs), seconds=seconds,
                                peer_envs=peer_envs, seed=run.seed,
@@ -72,4 +72,4 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             table.add_column(h, justify="right")
         for r in rows[1:]:
             table.add_row(*r)
-        Console().print(table)
+        terminal.console().print(table)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from darlei.errors import ConfigError, RunError
-from darlei.evolution.batch import Planned, run_batch, worker_config
+from darlei.evolution.batch import Planned, Progress, run_batch, worker_config
 from darlei.evolution.choice import choose
 from darlei.evolution.executors import Executor, LocalExecutor, Outcome
 from darlei.rl.job import TrainJob
@@ -30,7 +30,8 @@ def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
 
 def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
             make_executor: Callable[[int], Executor] | None = None,
-            on_event: Callable[[str], None] | None = None) -> list[str]:
+            on_event: Callable[[str], None] | None = None,
+            on_progress: Callable[[Progress], None] | None = None) -> list[str]:
     """Retrain the agents of `spec` with `seeds` seeds each (resuming); their ids.
 
     Holds the run's engine lock: the evolution and the measurement never write at once. The
@@ -70,7 +71,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
                 say(f"{item.label} failed: {o.error}")
 
         with executor:
-            run_batch(executor, planned, store_outcome)
+            run_batch(executor, planned, store_outcome, on_progress)
         finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
     if not finished & set(genomes):
         raise RunError("no retraining finished, so there is no spread to show")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from darlei import terminal
 from darlei.rl.runner import Callback, Runner
 
 
@@ -20,7 +20,7 @@ class ProgressBar(Callback):
             TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[sps]:>7} steps/s  return {task.fields[ret]:>8}  "
                        "speed {task.fields[speed]:>6} m/s"),
-            TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+            TimeElapsedColumn(), console=terminal.console(stderr=True), transient=False)
         self.task_id = self.progress.add_task(description, total=total_steps, sps="-", ret="-",
                                               speed="-")
 
