@@ -103,9 +103,12 @@ def test_tiny_evolution_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "best agents" in capsys.readouterr().out
     with pytest.raises(RunError, match="already holds a run"):
         evolve(run, tiny(3))
-    # resuming a finished run changes nothing and trains nothing
-    evolve(run, resume=True)
+    # resuming a finished run changes nothing, trains nothing, and says so
+    snap = evolve(run, resume=True)
+    assert snap.event == "the run was already finished (5 agents): nothing left to train"
     assert lineage_key(check_run(run)) == lineage_key(records)
+    assert main(["evolve", "--run-dir", str(run), "--resume"]) == 0
+    assert "the run was already finished (5 agents)" in capsys.readouterr().err
 
 
 def test_refusals(tmp_path: Path) -> None:

@@ -168,12 +168,14 @@ class Engine:
         for r in lost:  # their trainings died with the last engine: lost, not failed
             self.store.mark_pending(r.id, lost=True)
         self._emit(f"resumed ({len(lost)} lost trainings re-queued)" if resumed else "started")
+        trained = False
         while True:
             while self.executor.free_slots() > 0:
                 rec = self._next_pending() or self._make_child()
                 if rec is None:
                     break
                 self._submit(rec)
+            trained = trained or bool(self.in_flight)
             if not self.in_flight:
                 if self.executor.free_slots() > 0:
                     break  # a free slot found nothing to run or to make: the run is done
@@ -183,6 +185,9 @@ class Engine:
             for outcome in self.executor.wait(1.0):
                 self._record(outcome)
             self._warn_if_slow(self._emit())
+        if resumed and not trained:
+            return self._emit(f"the run was already finished ({self.store.count()} agents): "
+                              "nothing left to train")
         return self._emit("finished")
 
     def _next_pending(self) -> AgentRecord | None:
