@@ -157,6 +157,10 @@ def test_cli_writes_the_page_and_refuses_a_directory_that_is_no_run(runs, tmp_pa
     assert main(["compare", str(runs[0]), str(tmp_path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err == f"darlei: error: {tmp_path} is not a run directory (no population.sqlite)\n"
+    assert main(["compare", str(runs[0]), "--out", str(tmp_path / "one")]) == 0
+    assert "note: one run given: compare sets two or more side by side" in capsys.readouterr().err
+    page = (tmp_path / "one" / "index.html").read_text()
+    assert "Only one run is shown" in page and "configs are identical" not in page
 
 
 @pytest.mark.slow

@@ -36,6 +36,10 @@ def _runs(runs: Sequence[ComparedRun]) -> str:
 
 def _differences(runs: Sequence[ComparedRun], diffs: Sequence[tuple[str, tuple[Any, ...]]]
                  ) -> str:
+    if len(runs) < 2:
+        return ("<p>Only one run is shown, so there is no other config to compare with: "
+                "<code>darlei compare</code> sets two or more runs side by side "
+                "(<code>darlei report RUN_DIR</code> shows one run in full).</p>")
     if not diffs:
         return "<p>The runs' configs are identical.</p>"
     head = "<tr><th>config field</th>" + "".join(f"<th>{_e(c.label)}</th>" for c in runs) + "</tr>"

@@ -26,4 +26,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             if not (path.is_dir() and (path / "population.sqlite").is_file()):
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
         index = build_comparison([read_run(p) for p in run_dirs], out)
+        if len(run_dirs) == 1:
+            typer.echo("note: one run given: compare sets two or more side by side "
+                       "(`darlei report RUN_DIR` shows one run in full)", err=True)
         typer.echo(f"comparison: {index}")
