@@ -42,6 +42,11 @@ def job(payload: dict[str, Any], device: str | None, report: Any) -> dict[str, A
         raise ValueError("something broke")
     if kind == "disk_full":
         raise OSError(errno.ENOSPC, "No space left on device", "/x/checkpoint.pt")
+    if kind == "report_forever":
+        for k in range(1, 10_000):
+            report(k, 10_000, 1.0)
+            time.sleep(0.2)
+        return {}
     if kind == "suicide":
         os.kill(os.getpid(), signal.SIGKILL)
     raise AssertionError(kind)
@@ -156,3 +161,33 @@ def test_a_full_disk_is_the_machines_fault_not_the_attempts() -> None:
         (out,) = collect(ex, 1)
         assert not out.ok and out.machine_errno == errno.ENOSPC
         assert "writing /x/checkpoint.pt" in out.error
+
+
+ORPHAN = """
+import multiprocessing as mp, os, sys, time
+from darlei.evolution.worker import worker_main
+if __name__ == "__main__":
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=worker_main, args=(child, {}, sys.argv[1], os.getpid()))
+    proc.start()
+    child.close()
+    parent.send(({"kind": "report_forever"}, None))
+    parent.recv()  # the job runs and reports
+    parent.close()  # the engine's end is gone, as when it is killed
+    proc.join(30)
+    print(proc.exitcode)
+"""
+
+
+def test_a_worker_whose_engine_is_gone_exits_without_a_traceback(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    script = tmp_path / "orphan.py"
+    script.write_text(ORPHAN)
+    done = subprocess.run([sys.executable, str(script), "tests.test_evolution_executor:job"],
+                          capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONPATH": os.getcwd()}, check=False)
+    assert done.stdout.strip() == "3", done.stderr  # ORPHANED, at its next report
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr

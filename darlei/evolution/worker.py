@@ -77,12 +77,26 @@ def load_target(target: str) -> JobFn:
     return getattr(importlib.import_module(module), name)
 
 
+ORPHANED = 3
+"""Exit status of a worker whose engine is gone."""
+
+
 def _watch_parent(parent_pid: int) -> None:
     """Exit when the engine is gone (e.g. SIGKILL-ed), so no orphan keeps training."""
     while True:
         if os.getppid() != parent_pid:
-            os._exit(3)
+            os._exit(ORPHANED)
         time.sleep(0.5)
+
+
+def _send(conn: Connection, message: Any) -> None:
+    """Send to the engine; if it is gone (its end of the pipe closed, a killed engine), exit at
+    once and quietly: the job's result has no one to go to, and a BrokenPipeError traceback
+    of an orphan would land in the terminal after the engine's own last line."""
+    try:
+        conn.send(message)
+    except (BrokenPipeError, ConnectionResetError):
+        os._exit(ORPHANED)
 
 
 def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: int) -> None:
@@ -97,17 +111,17 @@ def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: 
         now = time.time()
         if now - last[0] >= 1.0 or env_steps >= total:  # at most one message a second
             last[0] = now
-            conn.send(JobProgress(int(env_steps), int(total), float(sps), now))
+            _send(conn, JobProgress(int(env_steps), int(total), float(sps), now))
 
     while True:
         try:
             message = conn.recv()
-        except EOFError:
+        except (EOFError, ConnectionResetError):
             return
         if message is None:
             return
         work, device = message
-        conn.send(run_guarded(fn, work, device, report))
+        _send(conn, run_guarded(fn, work, device, report))
 
 
 def run_guarded(fn: JobFn, work: Any, device: str | None, report: ReportFn) -> Reply:
