@@ -1,9 +1,12 @@
-"""torch's intra-op thread count, set for a block and restored after (it is per process)."""
+"""torch's intra-op thread count, set for a block and restored after (it is per process); and
+what a background thread's full disk prints."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import threading
 from collections.abc import Iterator
 
 
@@ -26,3 +29,24 @@ def torch_threads(n: int) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def quiet_full_disk_in_threads() -> None:
+    """A background thread that dies of a full disk (TensorBoard's event writer) prints no
+    traceback: the thread that owns it meets the same error at its next write and stops the
+    command with the one-line exit-75 message, which the traceback would precede. Other errors
+    of threads print as before. Called once per process, by the CLI and each worker."""
+    default = threading.excepthook
+    if getattr(default, "darlei_quiet", False):
+        return
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if isinstance(args.exc_value, OSError) and args.exc_value.errno in _FULL:
+            return
+        default(args)
+
+    hook.darlei_quiet = True  # type: ignore[attr-defined]
+    threading.excepthook = hook

@@ -60,6 +60,7 @@ import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
 from darlei.cli.common import Interrupted  # noqa: E402
 from darlei.errors import DarleiError, one_line  # noqa: E402
+from darlei.threads import quiet_full_disk_in_threads  # noqa: E402
 
 EXIT_ERROR = 2
 EXIT_RESOURCE = 75
@@ -214,6 +215,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `darlei` script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
+    quiet_full_disk_in_threads()  # a full disk is the one exit-75 line, not a thread's trace
     signal.signal(signal.SIGINT, _interrupt)
     try:
         code = _run(args)

@@ -101,7 +101,10 @@ def _send(conn: Connection, message: Any) -> None:
 
 def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: int) -> None:
     """Serve jobs from `conn` until it sends None or closes; one Reply per job."""
+    from darlei.threads import quiet_full_disk_in_threads
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the engine's to handle
+    quiet_full_disk_in_threads()  # the job meets it too and replies with the errno
     os.environ.update(env)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     fn = load_target(target)
