@@ -1,11 +1,19 @@
 """Checkpoints: round trip with normalizer statistics; truncated, foreign and mismatched files."""
 
+import re
+
 import pytest
 import torch
 
 from darlei import config as cfg
 from darlei.errors import CheckpointError
-from darlei.rl.checkpoint import load_policy, read_checkpoint, save_checkpoint
+from darlei.rl.checkpoint import (
+    describe,
+    load_policy,
+    read_checkpoint,
+    save_checkpoint,
+    state_mismatch,
+)
 from darlei.rl.networks import ActorCritic
 
 
@@ -77,9 +85,24 @@ def test_mismatched_dims_and_network(tmp_path):
     data = torch.load(path, weights_only=True)
     data["config"]["ppo"]["hidden_sizes"] = [64, 16]
     torch.save(data, path)
-    with pytest.raises(CheckpointError, match="does not match its network"):
-        load_policy(path)
+    with pytest.raises(CheckpointError, match="does not match the network") as e:
+        load_policy(path)  # says which parameters differ, not torch's first line
+    assert "Error(s)" not in str(e.value)
+    assert "trunk.0.weight is 64x7 in the file, 64x7" not in str(e.value)
+    assert re.search(r"is \d+x\d+ in the file, \d+x\d+ in the network", str(e.value))
     data["version"] = 99
     torch.save(data, path)
     with pytest.raises(CheckpointError, match="version 99"):
         read_checkpoint(path)
+
+
+def test_state_mismatch_names_what_differs():
+    want = {"a": torch.zeros(2, 3), "b": torch.zeros(1), "s": torch.zeros(())}
+    assert state_mismatch(want, dict(want)) is None
+    got = {"a": torch.zeros(2, 4), "c": torch.zeros(()), "s": torch.zeros(())}
+    assert state_mismatch(want, got) == ("missing b; not in the network: c; a is 2x4 in the "
+                                         "file, 2x3 in the network")
+    many = {f"k{i}": torch.zeros(1) for i in range(5)}
+    assert state_mismatch(many, {}) == "missing k0, k1, k2 and 2 more"
+    assert describe(KeyError("config")) == "no 'config' in it"
+    assert describe(RuntimeError()) == "RuntimeError"  # not "unknown error"

@@ -224,10 +224,12 @@ def test_other_networks_are_refused() -> None:
     parent = parent_net(len(lay.obs), len(lay.actions))
     wide = cfg.override(CONFIG, ["ppo.hidden_sizes=[32]"]).ppo
     other = ActorCritic(len(lay.obs), len(lay.actions), wide)
-    with pytest.raises(CheckpointError, match="hidden_sizes"):
+    with pytest.raises(CheckpointError, match="hidden_sizes") as e:
         inherit_state(other.state_dict(), parent.state_dict(), lay, lay)
-    with pytest.raises(CheckpointError, match="not a darlei checkpoint|unreadable"):
+    assert "only in the" in str(e.value)  # it names the layers that differ
+    with pytest.raises(CheckpointError, match="not a darlei checkpoint|unreadable") as e:
         warm_start(b"PK\x03\x04 junk", xml, False)
+    assert "unknown error" not in str(e.value)
 
 
 def test_job_carries_the_parent_as_data(tmp_path: Path) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 import torch
 
 from darlei import config as cfg
-from darlei.errors import CheckpointError, ConfigError
+from darlei.errors import CheckpointError, ConfigError, one_line
 from darlei.io import write_atomic
 from darlei.rl.networks import ActorCritic
 
@@ -59,8 +59,8 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError, ValueError, OSError,
             zipfile.BadZipFile) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"checkpoint {path} is truncated or corrupt ({first[:120]})") from None
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupt "
+                              f"({describe(e)[:120]})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a darlei checkpoint (foreign file)")
     if data.get("version") != VERSION:
@@ -117,9 +117,43 @@ def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None =
     except ConfigError as e:
         raise CheckpointError(f"checkpoint {path} holds a config this darlei cannot read: {e}") from None
     net = ActorCritic(int(data["obs_dim"]), int(data["act_dim"]), config.ppo)
+    why = state_mismatch(net.state_dict(), data["model"])
+    if why is not None:
+        raise CheckpointError(f"checkpoint {path} does not match the network its config "
+                              f"builds (ppo.hidden_sizes?): {why}")
     try:
         net.load_state_dict(data["model"])
     except (RuntimeError, KeyError, TypeError) as e:
-        first = str(e).strip().splitlines()[0]
-        raise CheckpointError(f"checkpoint {path} does not match its network: {first[:160]}") from None
+        raise CheckpointError(f"checkpoint {path} does not match its network: "
+                              f"{describe(e)[:160]}") from None
     return net.to(device), config, data
+
+
+def state_mismatch(want: dict[str, torch.Tensor], got: dict[str, torch.Tensor],
+                   shown: int = 3) -> str | None:
+    """What differs between the state dict a network has (`want`) and one read from a file
+    (`got`): the parameters missing from the file, those it has in excess, and the shapes
+    that differ, a few of each by name; None when they fit."""
+    groups = (
+        ("missing ", [k for k in want if k not in got]),
+        ("not in the network: ", [k for k in got if k not in want]),
+        ("", [f"{k} is {_shape(got[k])} in the file, {_shape(want[k])} in the network"
+              for k in want if k in got and tuple(got[k].shape) != tuple(want[k].shape)]),
+    )
+    parts = [prefix + ", ".join(names[:shown])
+             + (f" and {len(names) - shown} more" if len(names) > shown else "")
+             for prefix, names in groups if names]
+    return "; ".join(parts) if parts else None
+
+
+def _shape(t: torch.Tensor) -> str:
+    return "x".join(str(n) for n in t.shape) or "a scalar"
+
+
+def describe(e: BaseException) -> str:
+    """An exception as one line that says something even when its message is empty or is only
+    a key (torch and pickle raise both)."""
+    if isinstance(e, KeyError) and e.args:
+        return f"no {e.args[0]!r} in it"
+    text = one_line(e, "")
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__

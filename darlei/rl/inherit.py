@@ -100,7 +100,11 @@ def inherit_state(fresh: Mapping[str, torch.Tensor], parent: Mapping[str, torch.
     CheckpointError when the two networks differ in anything but the body's sizes.
     """
     if set(fresh) != set(parent):
-        raise CheckpointError("the parent's policy has other layers than the child's "
+        missing = sorted(set(fresh) - set(parent))
+        extra = sorted(set(parent) - set(fresh))
+        names = ", ".join([f"{k} only in the child's" for k in missing[:3]]
+                          + [f"{k} only in the parent's" for k in extra[:3]])
+        raise CheckpointError(f"the parent's policy has other layers than the child's: {names} "
                               "(ppo.hidden_sizes differ?)")
     out = {k: v.detach().clone() for k, v in fresh.items()}
     obs_c, obs_p = matches(parent_layout.obs, child_layout.obs)
@@ -139,13 +143,13 @@ def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPol
     """The policy in a checkpoint's bytes (`darlei.rl.checkpoint` format); CheckpointError,
     naming the bytes as `what`, if they are not one."""
     from darlei import config as cfg
-    from darlei.rl.checkpoint import FORMAT
+    from darlei.rl.checkpoint import FORMAT, describe
 
     try:
         ck = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, KeyError, pickle.UnpicklingError, ValueError, OSError,
             zipfile.BadZipFile) as e:
-        raise CheckpointError(f"{what} is unreadable ({one_line(e)[:120]})") from None
+        raise CheckpointError(f"{what} is unreadable ({describe(e)[:120]})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT or not isinstance(ck.get("model"),
                                                                                  dict):
         raise CheckpointError(f"{what} is not a darlei checkpoint")
@@ -154,7 +158,7 @@ def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPol
         return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), task.full_foot_wrench,
                                                       world_obs_size(task)))
     except (KeyError, TypeError, ConfigError, ModelError) as e:
-        raise CheckpointError(f"{what} is unusable ({one_line(e)[:120]})") from None
+        raise CheckpointError(f"{what} is unusable ({describe(e)[:120]})") from None
 
 
 def warm_start(data: bytes, child_xml: str, full_foot_wrench: bool,
