@@ -131,6 +131,23 @@ def test_the_run_s_own_command_line_resumes(stored_run, capsys, args):
     assert "another engine is running" in err and "--resume:" not in err
 
 
+def test_a_ray_run_resumed_without_an_executor_is_refused(stored_run, capsys):
+    from darlei.store.records import AgentRecord
+
+    with Store.open(stored_run) as store:
+        store.add([AgentRecord(id="g0", created=0, generation=0, parent_id=None, mutation=None,
+                               genome_json="{}", status="pending")])
+        store.mark_running("g0", "ray:10.0.0.5/1f2e")
+    assert main(evolve(stored_run, "--resume")) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("darlei: error: this run trained on Ray (e.g. on ray:10.0.0.5/1f2e): "
+                          "resume it with --executor ray") and "--executor local" in err
+    assert not RunLayout(stored_run).lock.exists()  # refused before the engine started
+    with EngineLock(RunLayout(stored_run)):  # named, local is accepted: the engine is reached
+        assert main(evolve(stored_run, "--resume", "--executor", "local")) == 2
+    assert "another engine is running" in capsys.readouterr().err
+
+
 def test_resume_is_a_plain_flag(tmp_path, capsys):
     run = str(tmp_path / "none")
     assert main(["evolve", "--run-dir", run, "--resume", "true"]) == 2

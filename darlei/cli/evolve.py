@@ -81,6 +81,18 @@ EXECUTORS = ("local", "ray")
 """The values of `darlei evolve --executor`."""
 
 
+def stored_executor(records: Collection[Any]) -> str:
+    """The executor a resumed run goes on with when --executor is not given: local, unless
+    the run trained on Ray, which is refused (a local resume would carry on silently on this
+    machine's cores, a cluster's run on one machine)."""
+    ray = next((r.worker for r in records if (r.worker or "").startswith("ray:")), None)
+    if ray is None:
+        return "local"
+    raise ConfigError(f"this run trained on Ray (e.g. on {ray}): resume it with --executor ray "
+                      "(and --ray-address ADDR for its cluster), or with --executor local to go "
+                      "on with worker processes on this machine")
+
+
 def pick_executor(executor: str, ray_address: str | None,
                   gpus: str | None) -> Callable[[cfg.RunConfig], Any]:
     """The `make_executor` of `evolve` for the command line's --executor and --ray-address.
@@ -131,9 +143,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         workers_per_gpu: Annotated[int | None, typer.Option(
             "--workers-per-gpu", help="Workers per GPU (evolution.workers_per_gpu).")] = None,
         backend: Annotated[str | None, typer.Option("--backend", help=BACKEND_HELP)] = None,
-        executor: Annotated[str, typer.Option(
+        executor: Annotated[str | None, typer.Option(
             "--executor", help="Where trainings run: local (worker processes here) or ray (a "
-            "Ray cluster; see docs/cluster.md).")] = "local",
+            "Ray cluster; see docs/cluster.md). Default local; a resumed run that trained on "
+            "Ray needs it named.")] = None,
         ray_address: Annotated[str | None, typer.Option(
             "--ray-address", help="Ray cluster to join, e.g. HEAD:6379 or auto (--executor "
             "ray; default: start a local Ray instance).")] = None,
@@ -155,6 +168,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if resume:  # every check before the engine touches the run
             with Store.open(run_dir, readonly=True) as store:
                 stored = store.config()
+                executor = executor or stored_executor(store.agents())
             base = stored if preset is None and config is None else None
             given = build_config(preset, config, set_, base=base, **options)
             conflict = resume_conflict(stored, given,
@@ -168,6 +182,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                 _check_gpus(execution.get("gpus", stored.evolution.gpus))
             run_config = None
         else:
+            executor = executor or "local"
             run_config = build_config(preset, config, set_, **options)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
