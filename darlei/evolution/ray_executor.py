@@ -62,9 +62,16 @@ def require_ray() -> Any:
     return ray
 
 
+HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+"""HTTP/2's client preface and an empty SETTINGS frame: a gRPC server (Ray's GCS) answers with
+a SETTINGS frame of its own."""
+
+
 def check_address(address: str | None, timeout_s: float = 5.0) -> None:
-    """RunError now if nothing listens at a 'HOST:PORT' address: Ray itself retries such an
-    address for minutes. 'auto', 'local' and 'ray://' client addresses are left to Ray."""
+    """RunError now, within about 2 x `timeout_s`, unless Ray's GCS could be at a 'HOST:PORT'
+    address: nothing listens there, or what listens does not answer as a gRPC server (an HTTP
+    server, a database, a silent port). Ray itself retries such an address for minutes.
+    'auto', 'local' and 'ray://' client addresses are left to Ray."""
     if address is None or address in ("auto", "local") or "://" in address:
         return
     host, _, port = address.rpartition(":")
@@ -72,10 +79,25 @@ def check_address(address: str | None, timeout_s: float = 5.0) -> None:
         raise RunError(f"--ray-address {address!r} must be HOST:PORT (the head's GCS port, "
                        "6379 by default), auto, or ray://HOST:PORT")
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+        conn = socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s)
     except OSError as e:
         raise RunError(f"no Ray cluster answers at {address} ({e.strerror or e}): start its "
                        "head with `ray start --head` or check the address") from None
+    with conn:
+        try:
+            conn.sendall(HTTP2_HELLO)
+            answer = conn.recv(9)
+        except OSError as e:  # a timeout included: it listens and says nothing
+            answer = b""
+            why = (f"it did not answer a gRPC greeting within {timeout_s:g} s"
+                   if isinstance(e, TimeoutError) else f"a gRPC greeting failed: {e.strerror or e}")
+        else:
+            why = ("it closed the connection at a gRPC greeting" if not answer
+                   else "it answered a gRPC greeting in another protocol")
+    if len(answer) < 4 or answer[3] != 0x04:  # not an HTTP/2 SETTINGS frame
+        raise RunError(f"something listens at {address} but it is not a Ray cluster ({why}): "
+                       "give the head's GCS port (6379 by default; `ray status` on the head "
+                       "shows the address)")
 
 
 def connect(address: str | None) -> bool:
