@@ -52,6 +52,10 @@ from darlei.store.records import AgentRecord
 SLOW_RUN_S = 86_400.0
 """An estimate longer than this (a day) is worth a warning with the ways to go faster."""
 
+STALL_S = 600.0
+"""A training that reports no progress for this long is named as stalled (a frozen or stopped
+worker, a node that stopped answering): each update reports, seconds apart."""
+
 FINALIST_JOB = "{agent}/finalist/{seed}"
 """The executor name of an extra training of a close tournament's winner (finalist_seeds)."""
 MAX_DRAWS = 100
@@ -142,7 +146,7 @@ class Engine:
     """Runs (or resumes) the evolution of one run directory; see the module docstring."""
 
     def __init__(self, run_dir: Path, config: cfg.RunConfig, store: Store, executor: Executor,
-                 on_progress: ProgressFn | None = None) -> None:
+                 on_progress: ProgressFn | None = None, stall_s: float = STALL_S) -> None:
         self.layout = RunLayout(run_dir)
         self.config = config
         self.store = store
@@ -155,6 +159,9 @@ class Engine:
         self.started = time.time()
         self.event = ""
         self.warned_slow = False
+        self.stall_s = stall_s
+        self._stalled: dict[str, float] = {}
+        """Running jobs warned of as stalled -> the time of their last sign of life then."""
         self._slots_seen = -1
         self._slots_max = 0
         ev = config.evolution
@@ -184,6 +191,7 @@ class Engine:
                 continue
             for outcome in self.executor.wait(1.0):
                 self._record(outcome)
+            self._warn_if_stalled()
             self._warn_if_slow(self._emit())
         if resumed and not trained:
             return self._emit(f"the run was already finished ({self.store.count()} agents): "
@@ -425,6 +433,24 @@ class Engine:
             self.on_progress(snap)
         return snap
 
+    def _warn_if_stalled(self) -> None:
+        """Once per stall, name a training that has reported nothing for `stall_s`: with
+        evolution.job_timeout_s = 0 the engine would otherwise wait for it without a word."""
+        now, live = time.time(), self.executor.progress()
+        for name, handle in self.in_flight.items():
+            seen = live[name].at if name in live and live[name].at else handle.started_at
+            if self._stalled.get(name) == seen or now - seen < self.stall_s:
+                continue
+            self._stalled[name] = seen
+            timeout = self.config.evolution.job_timeout_s
+            then = (f"it is retried once it runs past evolution.job_timeout_s={timeout:g} s"
+                    if timeout > 0 else "the run waits for it: set evolution.job_timeout_s "
+                    "(allowed with --resume) to retry such trainings")
+            self._emit(f"warning: {name} on {handle.worker} has reported no progress for "
+                       f"{duration(now - seen)} (a frozen or stopped worker?); {then}")
+        for name in [n for n in self._stalled if n not in self.in_flight]:
+            del self._stalled[name]
+
     def _warn_if_slow(self, snap: Snapshot) -> None:
         """Once, when the measured estimate runs past a day: say so, and how to go faster."""
         if self.warned_slow or snap.eta_s is None or time.time() - self.started < 30:
@@ -474,7 +500,8 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
            execution: dict[str, object] | None = None,
            make_executor: Callable[[cfg.RunConfig], Executor] = local_executor,
            on_progress: ProgressFn | None = None,
-           on_start: Callable[[cfg.RunConfig], None] | None = None) -> Snapshot:
+           on_start: Callable[[cfg.RunConfig], None] | None = None,
+           stall_s: float = STALL_S) -> Snapshot:
     """Run a new evolution of `config` in `run_dir`, or resume the one there.
 
     A resumed run keeps its stored config; `execution` may change only EXECUTION_FIELDS.
@@ -505,7 +532,8 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
             if on_start is not None:
                 on_start(config)
             with make_executor(config) as executor:
-                return Engine(run_dir, config, store, executor, on_progress).run(resumed=resume)
+                return Engine(run_dir, config, store, executor, on_progress,
+                              stall_s).run(resumed=resume)
         finally:
             store.close()
 
