@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
-from darlei.analysis.noise import Spread, flip_rate, spreads
+from darlei.analysis.noise import Spread, flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.cli import main
+from darlei.cli.common import batch_display
 from darlei.errors import ConfigError
+from darlei.execution.batch import Progress
 from darlei.experiments.noise import choose, seeds_for
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
@@ -43,6 +47,23 @@ def test_seeds_are_per_agent_and_stable() -> None:
     assert set(seeds_for(0, "a1", 2)).isdisjoint(seeds_for(0, "a2", 2))
 
 
+def test_lottery_baseline_is_that_of_a_simulated_lottery() -> None:
+    # participants drawn with replacement: not 1 - 1/4 = 0.75
+    assert [round(fresh_lottery(n, 4), 2) for n in (3, 4, 10)] == [0.56, 0.61, 0.70]
+    assert fresh_lottery(2, 2) == 0.25 and math.isnan(fresh_lottery(1))
+    assert fresh_lottery(10_000, 4) == pytest.approx(0.75, abs=1e-3)
+    gen = np.random.default_rng(11)  # agents whose every training is pure luck
+    for n, m in ((4, 3), (3, 2), (10, 5)):
+        rates = [flip_rate([Spread(str(i), gen.normal(), tuple(gen.normal(size=m - 1)))
+                            for i in range(n)], 4, trials=4000, seed=s) for s in range(60)]
+        shape = [Spread(str(i), 0.0, (0.0,) * (m - 1)) for i in range(n)]
+        assert lottery_rate(shape) == pytest.approx(np.mean(rates), abs=0.02)
+        assert lottery_rate(shape) < fresh_lottery(n)  # a redraw may be the run's training
+    many = [Spread(str(i), 0.0, (0.0,) * 199) for i in range(4)]
+    assert lottery_rate(many) == pytest.approx(fresh_lottery(4), abs=0.015)
+    assert lottery_rate(many) == lottery_rate(many) and math.isnan(lottery_rate(many[:1]))
+
+
 def test_flip_rate_zero_without_noise_and_high_for_a_lottery() -> None:
     clear = [Spread("a", 3.0, (3.0, 3.0)), Spread("b", 2.0, (2.0, 2.0)),
              Spread("c", 1.0, (1.0, 1.0))]
@@ -67,6 +88,25 @@ def test_spreads_from_rows() -> None:
     assert s.sd == pytest.approx(1.0)
 
 
+def test_noise_and_evaluate_show_progress_with_an_eta_without_a_terminal(capsys) -> None:
+    with batch_display(False, "noise") as (say, on_progress):
+        say("a1 seed 5: fitness 1.0")
+        on_progress(Progress(0, 2, 1, 0, 1000, 1.0, None))  # speed not measured yet: no line
+        on_progress(Progress(0, 2, 1, 100, 1000, 2.0, 50.0))  # measured: a line at once
+        on_progress(Progress(1, 2, 1, 500, 1000, 30.0, 16.7))  # within the minute: none
+        on_progress(Progress(1, 2, 1, 900, 1000, 65.0, 13.8))  # a minute later
+    err = capsys.readouterr().err
+    lines = [line.strip() for line in err.splitlines() if "progress:" in line]
+    assert lines == ["progress: 100 of 1,000 env steps, trainings 0/2  running 1  50 steps/s, "
+                     "ETA 18 s", "progress: 900 of 1,000 env steps, trainings 1/2  running 1  "
+                     "14 steps/s, ETA 7 s"]
+    assert "a1 seed 5: fitness 1.0" in err and len(lines[0]) > 80  # whole, not cut at 80
+    with batch_display(True, "noise") as (say, on_progress):  # --json: nothing
+        say("x")
+        on_progress(Progress(0, 1, 1, 10, 100, 2.0, 5.0))
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.slow
 def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     run = tmp_path / "run"
@@ -80,6 +120,9 @@ def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     assert main(["noise", str(run), "--agents", "best:2", "--seeds", "1", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out) == first  # nothing trained again
+    assert main(["noise", str(run), "--agents", "best:1", "--seeds", "2"]) == 0
+    err = capsys.readouterr().err  # one more training: its progress line with the ETA
+    assert "progress:" in err and "ETA" in err and "0 done, 1 to train" not in err
     assert main(["noise", str(run), "--agents", "best:0"]) == 2
     capsys.readouterr()
     # --initial: a run without children has the same best initial agents, nothing to train

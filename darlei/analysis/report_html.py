@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 
 from darlei import config as cfg
 from darlei.analysis import evaluation, frames
-from darlei.analysis.noise import flip_rate, spreads
+from darlei.analysis.noise import flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
-from darlei.store.records import AgentRecord
+from darlei.store.records import AgentRecord, hardware, hardware_line
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,7 @@ def _summary(run: RunData) -> str:
         ("env radius, collisions", f"{c.task.env_radius:g} m, {'on' if c.task.collisions else 'off'}"),
         ("best agent", "–" if best is None else f"{_link(best.id)} (fitness {best.fitness:.2f})"),
         ("training time, env steps (all agents)", f"{train_s / 3600:.2f} h, {steps:,}"),
+        ("trained on (chip, precision)", hardware_line(hardware(run.records)) or "–"),
     ]
     body = "".join(f"<tr><th>{_e(k)}</th><td>{v if k == 'best agent' else _e(v)}</td></tr>"
                    for k, v in rows)
@@ -163,7 +164,8 @@ def _best(d: PageData) -> str:
                            for i in frames.lineage(recs, r.id))
         video = (f'<a href="{_e(d.videos[r.id])}">video</a>' if r.id in d.videos else
                  f'<span title="{_e(d.video_errors[r.id])}">failed</span>'
-                 if r.id in d.video_errors else "–")
+                 if r.id in d.video_errors else
+                 '<span title="not filmed: darlei report --videos K films the K best">–</span>')
         rows.append(
             f"<tr><td class=num>{rank}</td><td>{_thumb(d, r.id)}</td><td>{_link(r.id)}</td>"
             f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.forward_speed)}</td>"
@@ -175,7 +177,18 @@ def _best(d: PageData) -> str:
     head = ("<tr><th>#</th><th>picture</th><th>agent</th><th>fitness</th><th>speed (m/s)</th>"
             "<th>generation</th><th>mutation cycles</th><th>improvement (%)</th>"
             "<th>lineage (fitness)</th><th>video</th></tr>")
-    return f"<table>{head}{''.join(rows)}</table>"
+    return f"<table>{head}{''.join(rows)}</table>{_no_videos(d)}"
+
+
+def _no_videos(d: PageData) -> str:
+    """Why the video column is empty: films are made only when asked (they take seconds each)
+    or could not be made (the note at the top then says why)."""
+    if d.videos or d.video_errors or d.pictures_note is not None:
+        return ""
+    return ("<p>No videos in this report: <code>darlei report</code> films none unless asked, "
+            "since each film replays a trained policy (seconds each). <code>darlei report "
+            "RUN_DIR --videos K</code> films the K best agents; <code>darlei render RUN_DIR "
+            "--agent ID --video FILE.mp4</code> films one.</p>")
 
 
 def _measures(recs: list[AgentRecord]) -> str:
@@ -203,13 +216,18 @@ def _noise(d: PageData) -> str:
         f"<td class=num>{', '.join(_fmt(f, 3) for f in a.retrains)}</td>"
         f"<td class=num>{_fmt(a.mean, 3)}</td><td class=num>{_fmt(a.sd, 3)}</td></tr>"
         for a in agents)
-    flips = flip_rate(agents, d.run.config.evolution.participants)
+    k = d.run.config.evolution.participants
+    flips, luck = flip_rate(agents, k), lottery_rate(agents, k)
     return ("<table><tr><th>agent</th><th>fitness in the run</th><th>retrained (other seeds)"
             "</th><th>mean</th><th>sd</th></tr>" + rows + "</table>"
-            f"<p>Tournament flip rate among them: <b>{_fmt(flips)}</b>: how often a "
-            f"{d.run.config.evolution.participants}-way tournament of these agents would pick "
-            "another winner had each been trained with another seed (0: never; near "
-            f"{1 - 1 / d.run.config.evolution.participants:.2f}: a lottery).</p>")
+            f"<p>Tournament flip rate among them: <b>{_fmt(flips)}</b>; a lottery gives "
+            f"<b>{_fmt(luck)}</b>. The rate is how often a {k}-way tournament of these agents "
+            "(drawn with replacement, as the engine does) would pick another winner had each "
+            "been trained with another seed; 0: never. The lottery is the same measurement "
+            "with every training's fitness pure luck, for these agents and their number of "
+            f"trainings ({_fmt(fresh_lottery(len(agents), k))} with fresh trainings only). "
+            "Agents chosen as the fittest were picked for their luck too, so a rate above the "
+            "lottery means their ranking in the run did not survive retraining.</p>")
 
 
 def _mean_sd(mean: float, sd: float, lead: bool) -> str:

@@ -34,7 +34,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                                  help="Rows of the best-agents table."),
         seconds: float = typer.Option(8.0, "--seconds", min=0.5, max=MAX_SECONDS,
                                       help="Length of each video."),
-        no_thumbs: bool = typer.Option(False, "--no-thumbnails",
+        no_thumbs: bool = typer.Option(False, "--no-thumbnails", metavar="",
                                        help="Skip the creature pictures (faster)."),
         out: Annotated[Path | None, typer.Option(
             "--out", help="Report folder (default: RUN_DIR/report).")] = None,
@@ -64,6 +64,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                                  compare=[read_run(c) for c in compare or []], pictures=pictures)
         if pictures.unavailable:
             typer.echo(f"darlei: pictures left out: {pictures.unavailable}", err=True)
+        elif videos == 0:
+            typer.echo("no videos (--videos K films the K best agents walking)", err=True)
         typer.echo(f"report: {index}")
 
     @app.command("render")

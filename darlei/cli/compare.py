@@ -28,4 +28,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                 raise RunError(f"{path} is not a run directory (no population.sqlite)")
         check_outputs(Output(out, "dir", "--out"))
         index = build_comparison([read_run(p) for p in run_dirs], out)
+        if len(run_dirs) == 1:
+            typer.echo("note: one run given: compare sets two or more side by side "
+                       "(`darlei report RUN_DIR` shows one run in full)", err=True)
         typer.echo(f"comparison: {index}")

@@ -81,6 +81,18 @@ def _check_gpus(gpus: tuple[int, ...]) -> None:
 
 
 
+def stored_executor(records: Collection[Any]) -> str:
+    """The executor a resumed run goes on with when --executor is not given: local, unless
+    the run trained on Ray, which is refused (a local resume would carry on silently on this
+    machine's cores, a cluster's run on one machine)."""
+    ray = next((r.worker for r in records if (r.worker or "").startswith("ray:")), None)
+    if ray is None:
+        return "local"
+    raise ConfigError(f"this run trained on Ray (e.g. on {ray}): resume it with --executor ray "
+                      "(and --ray-address ADDR for its cluster), or with --executor local to go "
+                      "on with worker processes on this machine")
+
+
 def pick_executor(executor: str, ray_address: str | None,
                   gpus: str | None) -> Callable[[cfg.RunConfig], Any]:
     """The `make_executor` of `evolve` for the command line's --executor and --ray-address.
@@ -122,22 +134,24 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--workers", "-w", help="Concurrent trainings (evolution.workers).")] = None,
         seed: Annotated[int | None, typer.Option("--seed", help="Run seed (seed).")] = None,
         resume: Annotated[bool, typer.Option(
-            "--resume", help="Finish the run already in --run-dir with its stored config; the "
-            "other options may repeat the run's own values, and may change only evolution."
-            "workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
+            "--resume", metavar="", help="Finish the run already in --run-dir with its stored "
+            "config; the other options may repeat the run's own values, and may change only "
+            "evolution.workers, gpus, workers_per_gpu, max_retries and job_timeout_s.")] = False,
         gpus: Annotated[str | None, typer.Option(
             "--gpus", help="GPUs to place workers on, e.g. 0,1 (evolution.gpus).")] = None,
         workers_per_gpu: Annotated[int | None, typer.Option(
             "--workers-per-gpu", help="Workers per GPU (evolution.workers_per_gpu).")] = None,
         backend: Annotated[str | None, typer.Option("--backend", help=BACKEND_HELP)] = None,
-        executor: Annotated[str, typer.Option(
+        executor: Annotated[str | None, typer.Option(
             "--executor", help="Where trainings run: local (worker processes here) or ray (a "
-            "Ray cluster; see docs/cluster.md).")] = "local",
+            "Ray cluster; see docs/cluster.md). Default local; a resumed run that trained on "
+            "Ray needs it named.")] = None,
         ray_address: Annotated[str | None, typer.Option(
             "--ray-address", help="Ray cluster to join, e.g. HEAD:6379 or auto (--executor "
             "ray; default: start a local Ray instance).")] = None,
         json_: Annotated[bool, typer.Option(
-            "--json", help="No live display; print the final summary as JSON.")] = False,
+            "--json", metavar="",
+            help="No live display; print the final summary as JSON.")] = False,
     ) -> None:
         """Evolve a population: tournaments over an aging window, each child trained by PPO."""
         from darlei.evolution.engine import EXECUTION_FIELDS, evolve
@@ -155,6 +169,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         if resume:  # every check before the engine touches the run
             with Store.open(run_dir, readonly=True) as store:
                 stored = store.config()
+                executor = executor or stored_executor(store.agents())
             base = stored if preset is None and config is None else None
             given = build_config(preset, config, set_, base=base, **options)
             conflict = resume_conflict(stored, given,
@@ -168,6 +183,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
                 _check_gpus(execution.get("gpus", stored.evolution.gpus))
             run_config = None
         else:
+            executor = executor or "local"
             run_config = build_config(preset, config, set_, **options)
             check_sizes(run_config, run_config.evolution.workers)
             if executor == "local":
@@ -188,7 +204,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     def status_cmd(
         run_dir: Annotated[Path, typer.Argument(help="Run directory of `darlei evolve`.")],
         top: Annotated[int, typer.Option("--top", "-n", min=1, help="Best agents shown.")] = 5,
-        json_: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+        json_: Annotated[bool, typer.Option(
+            "--json", metavar="", help="Print the summary as JSON.")] = False,
     ) -> None:
         """Summarize a run (running or finished): counts, generation, best agents, lineage."""
         from darlei.evolution.status import summarize
@@ -209,13 +226,13 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
     """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
     each finished agent printed above it. Without a terminal (a log file) the same events are
     plain lines, with a progress line once a minute."""
-    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from darlei import terminal
     from darlei.evolution.engine import Snapshot, evolve, local_executor
     from darlei.formatting import duration
 
-    console = Console(stderr=True)
+    console = terminal.console(stderr=True)
     live = console.is_terminal
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
@@ -259,13 +276,15 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
 
 
 def _print_summary(s: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    from darlei import terminal
+    from darlei.store.records import hardware_line
+
+    console = terminal.console()
     c = s["counts"]
-    state = "running" if s["engine_running"] else "not running"
-    console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, engine {state}): "
+    state = f"{s['held_by']} running" if s["held_by"] else "no engine running"
+    console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, {state}): "
                   f"{c['done']} done, {c['failed']} failed, {c['running']} running, "
                   f"{c['pending']} pending of {s['total']} agents; generation "
                   f"{s['generation']} of {s['generations']}")
@@ -274,6 +293,8 @@ def _print_summary(s: dict[str, Any]) -> None:
         console.print(f"training {s['mean_train_s']:.1f} s per agent; wall clock "
                       f"{(s['wall_s'] or 0) / 60:.1f} min, {(per or 0) / 60:.2f} min per agent "
                       f"per worker ({s['workers']} workers)")
+    if s["hardware"]:
+        console.print(f"trained on: {hardware_line(s['hardware'])}")
     gens = Table(title="generations")
     for col in ("generation", "agents", "done", "failed", "best fitness"):
         gens.add_column(col, justify="right")

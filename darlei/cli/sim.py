@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from darlei import terminal
 from darlei.cli.common import (
     MAX_SECONDS,
     ConfigOption,
@@ -26,7 +26,7 @@ SecondsOption = typer.Option(5.0, "--seconds", min=0.01, max=MAX_SECONDS,
                              help="Seconds per measurement.")
 PeerEnvsOption = typer.Option(16, "--peer-envs", min=1, max=4096,
                               help="Envs of the SyncVectorEnv peer.")
-JsonOption = typer.Option(False, "--json", help="Print the result as JSON.")
+JsonOption = typer.Option(False, "--json", metavar="", help="Print the result as JSON.")
 OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
 
@@ -70,7 +70,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             import gymnasium  # noqa: F401
         except ImportError:
             raise ConfigError("bench sim needs gymnasium: pip install 'darlei[bench]'") from None
-        console = Console(stderr=True)
+        console = terminal.console(stderr=True)
         with console.status("measuring") as status:
             result = bench_sim(xml, run.task, parse_counts(envs), seconds=seconds,
                                peer_envs=peer_envs, seed=run.seed,
@@ -89,4 +89,4 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             table.add_column(h, justify="right")
         for r in rows[1:]:
             table.add_row(*r)
-        Console().print(table)
+        terminal.console().print(table)

@@ -51,7 +51,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         preset: str = PresetOption,
         config: Path | None = ConfigOption,
         set_: list[str] | None = SetOption,
-        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
         backend: str | None = BackendOption,
         init: Annotated[Path | None, typer.Option(
@@ -75,7 +76,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         job = make_job(run, run.seed, xml, name=name, out_dir=str(out_dir),
                        parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
         try:
-            result = train(job, progress=True)
+            result = train(job, progress=not json_)  # --json: the JSON alone
         except TrainingInterrupted as e:
             raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
                               f"checkpoint saved to {e.checkpoint}") from None
@@ -96,7 +97,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         episodes: int = typer.Option(8, "--episodes", "-k", min=1, max=100_000,
                                      help="Episodes to run "
                                      "(in parallel envs)."),
-        json_: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the result as JSON on stdout."),
         device: str | None = DeviceOption,
     ) -> None:
         """Run a checkpoint's deterministic policy; print mean return, length and speed."""
@@ -130,7 +132,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
     @bench_app.command("train")
     def bench_train(
-        json_: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+        json_: bool = typer.Option(False, "--json", metavar="",
+                                   help="Print the report as JSON on stdout."),
         steps: int = typer.Option(300_000, "--steps", min=1, max=10**9,
                                   help="Env steps per trainer."),
         envs: int = typer.Option(256, "--envs", min=1, max=16_384,

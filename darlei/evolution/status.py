@@ -17,7 +17,7 @@ from darlei.evolution import selection
 from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from darlei.store.records import AgentRecord, lineage_of
+from darlei.store.records import AgentRecord, hardware, lineage_of
 
 
 def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
@@ -32,13 +32,15 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
         counts = store.counts()
         created_at = store.created_at()
         live = store.live()
-    running = EngineLock(RunLayout(run_dir)).held()
+    holder = EngineLock(RunLayout(run_dir)).holder()
+    running = holder is not None
     slots = int(live["max_slots"]) if "max_slots" in live else None
     return summarize_records(records, counts, config.evolution, created_at, top=top,
                              slots=slots) | {
         "run_dir": str(run_dir), "seed": config.seed, "engine_running": running,
+        "held_by": holder,
         "slots_now": int(live["slots"]) if running and "slots" in live else None,
-        "nodes": nodes(records),
+        "nodes": nodes(records), "hardware": hardware(records),
     }
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
-from darlei.execution.batch import Planned, run_batch, worker_config
+from darlei.execution.batch import Planned, Progress, run_batch, worker_config
 from darlei.execution.executors import Executor, LocalExecutor, Outcome
 from darlei.experiments.choice import choose
 from darlei.morphology.mjcf import genome_xml
@@ -31,7 +31,8 @@ def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
 
 def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: bool = False,
             make_executor: Callable[[int], Executor] | None = None,
-            on_event: Callable[[str], None] | None = None) -> list[str]:
+            on_event: Callable[[str], None] | None = None,
+            on_progress: Callable[[Progress], None] | None = None) -> list[str]:
     """Retrain the agents of `spec` (among the initial population with `initial`) with `seeds`
     seeds each (resuming); their ids.
 
@@ -44,7 +45,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: 
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     say = on_event or (lambda line: None)
     layout = Store.require(run_dir, new=False)
-    with EngineLock(layout), Store.open(run_dir) as store:
+    with EngineLock(layout, "darlei noise"), Store.open(run_dir) as store:
         config = store.config()
         chosen = choose(store.agents(), spec, initial=initial)
         pairs = [(r.id, s) for r in chosen for s in seeds_for(config.seed, r.id, seeds)]
@@ -71,7 +72,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: 
                 say(f"{item.label} failed: {o.error}")
 
         with executor:
-            run_batch(executor, planned, store_outcome)
+            run_batch(executor, planned, store_outcome, on_progress)
         finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
     if not finished & set(genomes):
         raise RunError("no retraining finished, so there is no spread to show")

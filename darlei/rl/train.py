@@ -24,7 +24,7 @@ from darlei.errors import ConfigError
 from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
-from darlei.rl.device import resolve_device
+from darlei.rl.device import processor, resolve_device
 from darlei.rl.fitness import fitness_of, needs_eval
 from darlei.rl.runner import Callback, InitialState, Runner
 from darlei.seeding import derive_seed
@@ -82,7 +82,8 @@ def make_result(runner: Runner, task: Task, checkpoint: str | None = None,
         mean_reward=measures["mean_reward"], fitness_key=fitness_key,
         eval_return=measures["eval_return"], eval_episode_length=measures["eval_episode_length"],
         eval_speed=measures["eval_speed"],
-        precision=runner.ppo.precision, behaviour=descriptor_json(runner.behaviour.descriptor()))
+        precision=runner.ppo.precision, processor=processor(runner.ppo.device),
+        behaviour=descriptor_json(runner.behaviour.descriptor()))
 
 
 def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None, *,

@@ -81,9 +81,12 @@ class EngineLock:
     non-inheritable), so workers cannot keep them alive.
     """
 
-    def __init__(self, layout: RunLayout) -> None:
+    def __init__(self, layout: RunLayout, command: str | None = None) -> None:
         self.layout = layout
         self.path = layout.lock
+        self.command = command
+        """What holds the lock ('darlei evolve', 'darlei noise', ...), written into the file
+        beside the pid so that `darlei status` can say which command is running."""
         self._fds: list[int] = []
 
     def acquire(self) -> None:
@@ -95,15 +98,15 @@ class EngineLock:
             self.release()
             raise
         os.ftruncate(self._fds[-1], 0)
-        os.write(self._fds[-1], f"{os.getpid()}\n".encode())
+        os.write(self._fds[-1], f"{os.getpid()} {self.command or ''}".rstrip().encode() + b"\n")
 
     def _lock(self, fd: int) -> None:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise RunError(f"another engine is running on {self.layout.run_dir} (it holds the "
-                           "run directory's lock)") from None
+            raise RunError(f"another engine is running on {self.layout.run_dir}: "
+                           f"{self.holder() or 'a darlei command'} holds its lock") from None
         self._fds.append(fd)
 
     def held(self) -> bool:
@@ -121,6 +124,18 @@ class EngineLock:
             finally:
                 os.close(fd)  # closing drops the probe's own shared lock
         return False
+
+    def holder(self) -> str | None:
+        """Which command holds the lock now ('darlei noise (pid 4242)'); None when none does.
+        A lock file of before the command was written names 'a darlei command'."""
+        if not self.held():
+            return None
+        try:
+            pid, _, command = self.path.read_text(errors="replace").strip().partition(" ")
+        except OSError:
+            return "a darlei command"
+        name = " ".join(command.split())[:60] or "a darlei command"
+        return f"{name} (pid {pid})" if pid.isdigit() else name
 
     def release(self) -> None:
         while self._fds:
