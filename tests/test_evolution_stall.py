@@ -12,12 +12,11 @@ import signal
 from pathlib import Path
 from typing import Any
 
-from darlei.execution.executors import LocalExecutor
+from darlei import config as cfg
 from darlei.contracts.job import TrainJob
 from darlei.contracts.result import TrainResult
-
-from darlei import config as cfg
 from darlei.evolution.engine import Snapshot, evolve
+from darlei.execution.executors import LocalExecutor
 from darlei.store.db import Store
 from tests.results import train_result
 
