@@ -234,6 +234,25 @@ def test_render_returns_one_frame_per_env():
         plain.close()
 
 
+@needs_gl
+def test_render_shows_the_creature_in_a_terrain_world():
+    """A terrain's extent scales MuJoCo's clipping planes (the default preset's variable world,
+    ~800 m wide, put the near one 8 m out, beyond the creature): the frames hold them at
+    2 cm and 200 m whatever the world's size."""
+    env = make_vec_env(1, world="variable", config=SMOKE, overrides=["task.terrain_instances=2"],
+                       render_mode="rgb_array", width=96, height=64)
+    try:
+        env.reset(seed=0)
+        frame = env.render()[0].astype(int)
+        model = env._frames.model
+        assert model.stat.extent > 50
+        assert model.vis.map.znear * model.stat.extent <= 0.02 + 1e-9
+        assert model.vis.map.zfar * model.stat.extent <= 200 + 1e-6
+        assert (frame[..., 0] - frame[..., 2] > 100).mean() > 0.02  # the orange quadruped
+    finally:
+        env.close()
+
+
 def test_gymnasium_make_vec_builds_it_by_id():
     xml = quadruped_xml()
     env = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", body=xml,

@@ -25,6 +25,12 @@ class EnvFrames:
         reach = float(task.origins.abs().max()) + 3.0 * task.cfg.episode_length * task.dt
         self.model, self.data = compile_picture(source, width, height, FILM, floor_reach=reach)
         task.world.after_compile(self.model)  # the terrain's samples
+        # a world's terrain makes the model's extent hundreds of metres, and MuJoCo's clipping
+        # planes scale with it (the near one then lies beyond the creature): keep them at
+        # 2 cm and 200 m at most
+        vis, extent = self.model.vis.map, float(self.model.stat.extent)
+        vis.znear = min(vis.znear, 0.02 / extent)
+        vis.zfar = min(vis.zfar, 200.0 / extent)
         self._task = task
         if self.model.nq * task.num_envs != task.physics.qpos.numel():
             raise RenderError(f"the picture model has nq {self.model.nq}, the task's envs "
