@@ -74,15 +74,15 @@ def test_every_kind_of_body_gives_the_same_creature(tmp_path):
 
 
 def test_a_world_adds_its_observation():
-    env = make_vec_env(2, world="incline", config=SMOKE)
+    over = ["task.terrain_instances=2"]
+    env = make_vec_env(2, world="variable", config=SMOKE, overrides=over)
     try:
-        task_cfg = cfg.override(SMOKE, ["task.world=incline"]).task
-        extra = world_obs_size(task_cfg)
-        assert env.config.task.world == "incline"
+        extra = world_obs_size(cfg.override(SMOKE, [*over, "task.world=variable"]).task)
+        assert env.config.task.world == "variable" and extra > 0  # its height map
         assert env.single_observation_space.shape == (44 + extra,)
         env.reset(seed=0)
         obs, *_ = env.step(env.action_space.sample())
-        assert np.isfinite(obs).all()
+        assert obs.shape == (2, 44 + extra) and np.isfinite(obs).all()
     finally:
         env.close()
 
