@@ -63,7 +63,6 @@ class LocomotionVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / task.dt)}
-        self._none = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -87,7 +86,7 @@ class LocomotionVectorEnv(VectorEnv):
         done = term | trunc
         progress, unstable = _np(info["progress"]), _np(info["unstable"])
         if not done.any():
-            going = ~self._none
+            going = np.ones(self.num_envs, dtype=bool)
             return _np(obs), _np(reward), term, trunc, {
                 "progress": progress, "_progress": going, "unstable": unstable,
                 "_unstable": going}
