@@ -117,5 +117,5 @@ SELECTIONS = Registry("selection strategy", "evolution.selection",
 """Parent-selection strategies: build(pool, rng, evolution_config) -> the parent's record."""
 FITNESS = Registry("fitness measure", "train.fitness", "darlei.rl.fitness")
 """Fitness measures: build(measures, options) -> float, from a training's measured figures."""
-EXECUTORS = Registry("executor", "--executor", "darlei.execution.executors")
+EXECUTORS = Registry("executor", "--executor", "darlei.execution.catalog")
 """Executors: build(run_config, options) -> Executor (darlei/execution/executors.py)."""

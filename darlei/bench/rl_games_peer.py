@@ -54,6 +54,13 @@ class StepRecorder:
     def unstable_resets(self) -> int:
         return self.task.unstable_resets
 
+    @property
+    def dt(self) -> float:
+        return self.task.dt
+
+    def foot_force_columns(self) -> tuple[slice, float] | None:
+        return self.task.foot_force_columns()
+
     def reset(self) -> torch.Tensor:
         return self.task.reset()
 

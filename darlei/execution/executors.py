@@ -26,7 +26,6 @@ from typing import Any
 from darlei import config as cfg
 from darlei.errors import RunError
 from darlei.execution.worker import TRAIN_JOB, JobProgress, Reply, worker_main
-from darlei.registry import EXECUTORS, Entry
 
 
 @dataclass(frozen=True)
@@ -316,22 +315,8 @@ def _exit(code: int | None) -> str:
     return f"exit code {code}"
 
 
-# -- the registry ----------------------------------------------------------------------------
-
 def local_executor(config: cfg.RunConfig) -> Executor:
     """The default executor of a config: local worker processes (GPU placement if gpus)."""
     ev = config.evolution
     return LocalExecutor(ev.workers, gpus=ev.gpus, workers_per_gpu=ev.workers_per_gpu,
                          job_timeout_s=ev.job_timeout_s)
-
-
-def _ray(config: cfg.RunConfig, address: str | None = None) -> Executor:
-    from darlei.execution.ray_executor import ray_executor  # lazy: Ray is an extra
-
-    return ray_executor(config, address=address)
-
-
-EXECUTORS.add(Entry("local", local_executor, "worker processes on this machine (GPUs with "
-                    "evolution.gpus)"))
-EXECUTORS.add(Entry("ray", _ray, "Ray tasks on a local instance or a cluster (--ray-address)",
-                    info={"address": True}))
