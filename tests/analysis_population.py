@@ -22,6 +22,7 @@ from pathlib import Path
 
 from darlei.morphology.genome import Genome, Hinge, Limb
 from darlei.store.records import AgentRecord
+from tests.results import finished
 
 X = (Hinge("x", (-30, 30), 150.0),)
 
@@ -80,9 +81,9 @@ def population() -> list[AgentRecord]:
             id=i, created=created, generation=gen, parent_id=parent,
             mutation=None if parent is None else "grow_limb",
             genome_json=genome(i, parent, limbs), status=status,
-            order=done if status == "done" else None, fitness=fit,
-            mean_return=None if fit is None else fit * 10, env_steps=16384 if fit else None,
-            train_wall_s=2.0 + created if status == "done" else None,
+            order=done if status == "done" else None,
+            result=None if fit is None else finished(fit, mean_return=fit * 10, env_steps=16384,
+                                                     wall_s=2.0 + created),
             failure="simulation unstable" if status == "failed" else None, attempts=1,
             created_at=1000.0 + created, finished_at=1010.0 + created))
         done += status == "done"
@@ -116,7 +117,7 @@ def write_run(run: Path) -> Path:
         for r in hand:
             store.mark_running(r.id, "cpu:0")
             if r.status == "done":
-                store.mark_done(r.id, train_result(fitness=r.fitness, wall_s=r.train_wall_s,
+                store.mark_done(r.id, train_result(fitness=r.fitness, wall_s=r.measured("wall_s"),
                                                   env_steps=r.env_steps, forward_speed=0.5))
             else:
                 store.mark_failed(r.id, "simulation unstable in 60% of the steps")

@@ -14,3 +14,11 @@ def train_result(**fields: object) -> TrainResult:
     base.update(fields)
     return TrainResult(**base)  # type: ignore[arg-type]
 
+
+
+def finished(fitness: float | None = None, **fields: object) -> TrainResult | None:
+    """The `result` of a hand-made AgentRecord: None for an agent without a finished training
+    (no fitness and nothing else given), else a train_result with these figures."""
+    if fitness is None and not fields:
+        return None
+    return train_result(fitness=float("nan") if fitness is None else fitness, **fields)

@@ -11,12 +11,13 @@ from darlei.analysis.rundata import read_run
 from darlei.store import retrains
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
-from tests.results import train_result
+from tests.results import finished, train_result
 
 
 def agent(i: int, **fields: object) -> AgentRecord:
+    """A done agent whose result has `fields` (fitness, forward_speed, ...)."""
     return AgentRecord(id=f"a{i}", created=i, generation=0, parent_id=None, mutation=None,
-                       genome_json="{}", status="done", order=i, **fields)
+                       genome_json="{}", status="done", order=i, result=finished(**fields))
 
 
 def test_rank_correlations_of_the_measures() -> None:

@@ -35,7 +35,7 @@ from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.evaluations import EvalKey
 from darlei.store.records import AgentRecord
-from tests.results import train_result
+from tests.results import finished, train_result
 
 TARGET = f"{__name__}:fake_train"
 
@@ -63,7 +63,7 @@ def agent(i: int, fitness: float | None, status: str = "done", generation: int =
           name: str | None = None) -> AgentRecord:
     return AgentRecord(id=name or f"a{i}", created=i, generation=generation, parent_id=None,
                        mutation=None, genome_json=json.dumps({"id": name or f"a{i}"}),
-                       status=status, fitness=fitness)
+                       status=status, result=finished(fitness))
 
 
 def make_run(path: Path, records: list[AgentRecord], seed: int = 7) -> Path:

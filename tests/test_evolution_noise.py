@@ -16,11 +16,13 @@ from darlei.execution.batch import Progress
 from darlei.experiments.noise import choose, seeds_for
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
+from tests.results import finished
 
 
 def rec(i: int, fitness: float | None, status: str = "done", generation: int = 0) -> AgentRecord:
     return AgentRecord(id=f"a{i}", created=i, generation=generation, parent_id=None,
-                       mutation=None, genome_json="{}", status=status, fitness=fitness)
+                       mutation=None, genome_json="{}", status=status,
+                       result=finished(fitness))
 
 
 def test_choose_best_and_by_id() -> None:

@@ -9,12 +9,14 @@ from darlei.config import EvolutionConfig
 from darlei.evolution import selection
 from darlei.seeding import rng
 from darlei.store.records import AgentRecord
+from tests.results import finished
 
 
 def rec(i: int, order: int | None, fitness: float | None = None, status: str = "done"
         ) -> AgentRecord:
     return AgentRecord(id=f"a{i}", created=i, generation=0, parent_id=None, mutation=None,
-                       genome_json="{}", status=status, order=order, fitness=fitness)
+                       genome_json="{}", status=status, order=order,
+                       result=finished(fitness))
 
 
 @pytest.mark.parametrize(("q", "p", "t", "g"), [

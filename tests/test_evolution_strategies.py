@@ -30,7 +30,7 @@ from darlei.seeding import rng
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from tests.kill_support import kill_after, resume_command, tiny_evolve
-from tests.results import train_result
+from tests.results import finished, train_result
 from tests.test_evolution_engine import check_run, lineage_key, tiny
 
 SELECTIONS = REGISTERED.names()
@@ -59,8 +59,9 @@ G = [
 def _records(fitness: list[float], genomes: list[Genome] = G,
              behaviour: list[str | None] | None = None) -> tuple[AgentRecord, ...]:
     return tuple(AgentRecord(id=g.id, created=i, generation=0, parent_id=None, mutation=None,
-                             genome_json=g.to_json(), status="done", order=i, fitness=f,
-                             behaviour=None if behaviour is None else behaviour[i])
+                             genome_json=g.to_json(), status="done", order=i,
+                             result=finished(f, behaviour=None if behaviour is None
+                                             else behaviour[i]))
                  for i, (g, f) in enumerate(zip(genomes, fitness, strict=True)))
 
 
@@ -279,7 +280,7 @@ def test_smoke_evolution_with_each_strategy(tmp_path: Path, name: str) -> None:
     assert (snap.done, snap.failed) == (5, 0)
     records = check_run(run)
     for r in records:  # every trained agent stored its behaviour descriptor
-        values = json.loads(r.behaviour)
+        values = json.loads(r.measured("behaviour"))
         assert len(values) == 11 and all(0.0 <= v <= 1.0 for v in values[:10])
 
 

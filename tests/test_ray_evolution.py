@@ -144,7 +144,7 @@ def test_invariants_when_the_cluster_holds_fewer_than_workers(spy_dir: Path,
     records = check_run(evolve_dir(run, config, through_ray))
     assert len(records) == 7 and max(r.generation for r in records) == 2
     # a child's warm start went out as the parent checkpoint's bytes, never as a path
-    assert all(r.inherited_from == r.parent_id for r in records if r.parent_id)
+    assert all(r.measured("inherited_from") == r.parent_id for r in records if r.parent_id)
     with Store.open(run, readonly=True) as store:
         assert store.live().get("slots") == str(int(ray.cluster_resources()["CPU"]))
     assert_engine_wrote_the_run_dir(run, spy_dir, len(records))

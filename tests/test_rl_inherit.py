@@ -332,7 +332,7 @@ def test_inheriting_evolution_completes_and_resumes_after_sigkill(tmp_path: Path
     expected = records(ref)
     assert [r.status for r in expected] == ["done"] * 7
     for r in expected:
-        assert r.inherited_from == r.parent_id  # None for the initial population
+        assert r.measured("inherited_from") == r.parent_id  # None for the initial population
         assert r.env_steps == (2048 if r.parent_id is None else 1024)
     run = tmp_path / "run"
     counts = kill_after([*new, "--run-dir", str(run), *extra], run, 3)
@@ -340,4 +340,4 @@ def test_inheriting_evolution_completes_and_resumes_after_sigkill(tmp_path: Path
     subprocess.run(resume_command(run), check=True, capture_output=True, timeout=600)
     got = records(run)
     assert lineage_key(got) == lineage_key(expected)
-    assert [r.inherited_from for r in got] == [r.inherited_from for r in expected]
+    assert [r.measured("inherited_from") for r in got] == [r.measured("inherited_from") for r in expected]

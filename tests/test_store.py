@@ -70,10 +70,14 @@ def test_lifecycle_round_trip(store: Store, tmp_path: Path) -> None:
     store.mark_running("g2", "cpu:0")
     store.mark_failed("g2", "SimulationError: blew up\nwith a second line")
     done = store.agent("g1")
-    assert (done.status, done.order, done.fitness, done.train_wall_s) == ("done", 0, 1.5, 2.5)
-    assert (done.env_steps, done.unstable_resets, done.sim_fraction) == (1000, 1, 0.5)
-    assert (done.precision, store.agent("g0").precision) == ("float32", "bfloat16")
-    assert (done.processor, store.agent("g0").processor) == (None, "AMD EPYC 7B13")
+    assert (done.status, done.order, done.fitness, done.measured("wall_s")) == ("done", 0, 1.5,
+                                                                                 2.5)
+    assert (done.env_steps, done.measured("unstable_resets"),
+            done.measured("sim_fraction")) == (1000, 1, 0.5)
+    assert (done.measured("precision"), store.agent("g0").measured("precision")) == (
+        "float32", "bfloat16")
+    assert (done.measured("processor"), store.agent("g0").measured("processor")) == (
+        None, "AMD EPYC 7B13")
     assert hardware(store.agents()) == [
         {"processor": "AMD EPYC 7B13", "precision": "bfloat16", "done": 1},
         {"processor": "not recorded", "precision": "float32", "done": 1}]
@@ -121,12 +125,14 @@ def test_newer_schema_refused_and_missing_columns_added(store: Store, tmp_path: 
     conn.commit()
     conn.close()
     old = Store.open(tmp_path / "run", readonly=True)
-    assert old.agent("g0").unstable_resets is None and old.agent("g0").processor is None
+    assert old.agent("g0").result is None  # pending: no training finished
     old.close()
     s = Store.open(tmp_path / "run")
     s.mark_running("g0", "cpu:0")
     s.mark_done("g0", train_result(processor="Intel Xeon"))
-    assert s.agent("g0").unstable_resets == 1 and s.agent("g0").processor == "Intel Xeon"
+    got = s.agent("g0").result
+    assert got.unstable_resets == 1 and got.processor == "Intel Xeon"
+    assert got == train_result(processor="Intel Xeon")  # the one mapping round-trips
     s.close()
     conn = sqlite3.connect(db)
     conn.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")

@@ -23,6 +23,7 @@ from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from darlei.store.recover import LOST_REASON
 from tests import disk_support
+from tests.results import finished
 
 N = 300
 GENOME = '{{"id": "g{:04d}", "padding": "' + "x" * 1500 + '"}}'
@@ -47,7 +48,7 @@ def agent(i: int) -> AgentRecord:
     return AgentRecord(id=f"g{i:04d}", created=i, generation=0 if i < 4 else 1 + i // 50,
                        parent_id=None, mutation=None, genome_json=GENOME.format(i),
                        status="done" if done else "pending", order=i // 3 if done else None,
-                       fitness=float(i) if done else None, created_at=1.0 + i)
+                       result=finished(float(i)) if done else None, created_at=1.0 + i)
 
 
 def make_run(path: Path) -> list[AgentRecord]:

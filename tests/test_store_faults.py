@@ -8,6 +8,7 @@ command that takes it is still refused (before, a second engine started beside t
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import signal
@@ -26,7 +27,7 @@ from darlei.contracts.result import TrainResult
 from darlei.io import write_json
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
-from darlei.store.records import AgentRecord, result_fields
+from darlei.store.records import AgentRecord
 from tests import disk_support
 from tests.kill_support import tiny_evolve
 from tests.render_support import needs_gl
@@ -252,8 +253,7 @@ def test_recover_rebuilds_done_agents_from_their_result_files(tmp_path, capsys):
     for old, new in zip(before, after, strict=True):
         assert new.status == "done" and new.failure is None
         assert new.order == old.order and new.finished_at == old.finished_at
-        assert result_fields(read_result(run_dir, old.id)) == {
-            k: getattr(new, k) for k in result_fields(read_result(run_dir, old.id))}
+        assert new.result == dataclasses.replace(read_result(run_dir, old.id), curve=())
         assert new.fitness == old.fitness
 
 

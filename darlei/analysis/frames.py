@@ -179,7 +179,7 @@ def measure_agreement(records: Sequence[AgentRecord]
     """(measures present, their Spearman rank correlations, agents compared) over the done
     agents: how far choosing by one measure would choose the same bodies as by another."""
     done = [r for r in records if r.status == "done"]
-    cols = {m: [getattr(r, m) for r in done] for m in MEASURES}
+    cols = {m: [r.fitness if m == "fitness" else r.measured(m) for r in done] for m in MEASURES}
     present = tuple(m for m, v in cols.items()
                     if len(v) >= 3 and all(x is not None and math.isfinite(x) for x in v)
                     and len(set(v)) > 1)

@@ -110,7 +110,7 @@ def _summary(run: RunData) -> str:
     c = run.config
     done = [r for r in run.records if r.status == "done" and r.fitness is not None]
     best = max(done, key=lambda r: r.fitness) if done else None
-    train_s = sum(r.train_wall_s or 0.0 for r in run.records)
+    train_s = sum(r.measured("wall_s") or 0.0 for r in run.records)
     steps = sum(r.env_steps or 0 for r in run.records)
     created = (time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(run.created_at))
                if run.created_at else "–")
@@ -168,7 +168,7 @@ def _best(d: PageData) -> str:
                  '<span title="not filmed: darlei report --videos K films the K best">–</span>')
         rows.append(
             f"<tr><td class=num>{rank}</td><td>{_thumb(d, r.id)}</td><td>{_link(r.id)}</td>"
-            f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.forward_speed)}</td>"
+            f"<td class=num>{_fmt(r.fitness)}</td><td class=num>{_fmt(r.measured('forward_speed'))}</td>"
             f"<td class=num>{r.generation}</td><td class=num>{cycles[r.id]}</td>"
             f"<td class=num>{_fmt(imp[r.id], 1)}</td><td class=lineage>{chain}</td>"
             f"<td>{video}</td></tr>")

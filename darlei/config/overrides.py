@@ -168,15 +168,16 @@ def _knobs(ext: Extension, chosen: str, current: Any, knobs: dict[str, Any], whe
             from None
 
 
-def _migrate(cls: type, data: dict[Any, Any]) -> dict[Any, Any]:
-    """A section mapping written by an earlier version with its extension knobs moved to
-    `<entry>: {knob: value}` (schema.LEGACY_KNOBS)."""
+def _migrate(cls: type, data: dict[Any, Any], current: str | None = None) -> dict[Any, Any]:
+    """A section mapping written by an earlier version (or a command line of one) with its
+    extension knobs moved to `<entry>: {knob: value}` (schema.LEGACY_KNOBS), for the entry the
+    mapping names, else `current` (the config's), else the default."""
     legacy = LEGACY_KNOBS.get(cls)
     if not legacy or not isinstance(data, dict) or not any(k in data for k in legacy):
         return data
     ext = EXTENSIONS[cls]
     out = {k: v for k, v in data.items() if k not in legacy}
-    chosen = out.get(ext.name_field, _default(cls, ext.name_field))
+    chosen = out.get(ext.name_field, current or _default(cls, ext.name_field))
     try:
         entry = ext.registry.get(chosen)
     except ConfigError:
@@ -298,10 +299,11 @@ def merge(config: Any, data: dict[str, Any], _prefix: str = "") -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"{_prefix.rstrip('.') or 'a config'}: expected a mapping, got "
                           f"{type(data).__name__}")
-    data = _migrate(type(config), data)
+    ext = EXTENSIONS.get(type(config))
+    data = _migrate(type(config), data,
+                    getattr(config, ext.name_field) if ext is not None else None)
     names = _names(type(config))
     hints = field_types(type(config))
-    ext = EXTENSIONS.get(type(config))
     changes: dict[str, Any] = {}
     knobs: dict[str, Any] = {}
     for key, value in data.items():
@@ -333,6 +335,8 @@ def _check_path(cls: type, path: str, prefix: str = "") -> None:
     head, _, rest = path.partition(".")
     names = _names(cls)
     ext = EXTENSIONS.get(cls)
+    if not rest and head in LEGACY_KNOBS.get(cls, {}):
+        return  # an earlier version's spelling (task.terrain_length): moved by merge
     if ext is not None and head in ext.registry:
         entry = ext.registry.get(head)
         if entry.config is None:

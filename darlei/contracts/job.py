@@ -84,7 +84,7 @@ class TrainJob:
 
 def make_job(run: cfg.RunConfig, seed: int, xml: str, **fields: Any) -> TrainJob:
     """The job of training `xml` with `seed` under the run config `run`: the run's terrain seed
-    (task.terrain_seed = -1 means the run's `seed`) is resolved into the task first, then the
+    (a world's terrain_seed of -1 means the run's `seed`) is resolved into the task first, then the
     config's seed becomes the training's, so every creature of a run meets the same terrain
     whatever its own seed (RunConfig.training_task)."""
     config = dataclasses.replace(run, task=run.training_task(), seed=int(seed))

@@ -60,8 +60,8 @@ def nodes(records: Sequence[AgentRecord]) -> list[dict[str, Any]]:
         e = out.setdefault(node_of(r.worker), {"node": node_of(r.worker), "done": 0,
                                                 "failed": 0, "train_s": []})
         e[r.status] += 1
-        if r.status == "done" and r.train_wall_s is not None:
-            e["train_s"].append(r.train_wall_s)
+        if r.status == "done" and r.measured("wall_s") is not None:
+            e["train_s"].append(r.measured("wall_s"))
     return [{"node": e["node"], "done": e["done"], "failed": e["failed"],
              "mean_train_s": sum(e["train_s"]) / len(e["train_s"]) if e["train_s"] else None}
             for e in sorted(out.values(), key=lambda e: e["node"])]
@@ -87,7 +87,7 @@ def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int],
             entry[r.status] += 1
         if r in done and (entry["best_fitness"] is None or r.fitness > entry["best_fitness"]):
             entry["best_fitness"] = r.fitness
-    walls = [r.train_wall_s for r in done if r.train_wall_s is not None]
+    walls = [r.measured("wall_s") for r in done if r.measured("wall_s") is not None]
     finished = [r.finished_at for r in records
                 if r.status in ("done", "failed") and r.finished_at is not None]
     span = (max(finished) - created_at) if finished else None
@@ -103,8 +103,8 @@ def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int],
         "wall_s": span,
         "wall_per_agent_per_worker_s": (span * workers / n_fin) if span and n_fin else None,
         "per_generation": [per_gen[k] for k in sorted(per_gen)],
-        "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.forward_speed,
-                  "mean_return": r.mean_return, "generation": r.generation,
+        "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.measured("forward_speed"),
+                  "mean_return": r.measured("mean_return"), "generation": r.generation,
                   "mutation": r.mutation, "lineage": lineage_of(by_id, r.id)[::-1]} for r in best],
         "failures": [{"id": r.id, "failure": r.failure} for r in records
                      if r.status == "failed"],

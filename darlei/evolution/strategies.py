@@ -283,8 +283,9 @@ def novelty(pool: Pool, rng: np.random.Generator, ev: EvolutionConfig) -> AgentR
     """Tournament on (1 - w) rank(fitness) + w rank(novelty); the archive is every done agent
     older than the window that has a descriptor."""
     win = pool.window
-    desc = [parse_descriptor(r.behaviour) for r in win]
-    archive = [d for d in (parse_descriptor(r.behaviour) for r in pool.older) if d is not None]
+    desc = [parse_descriptor(r.measured("behaviour")) for r in win]
+    archive = [d for d in (parse_descriptor(r.measured("behaviour")) for r in pool.older)
+               if d is not None]
     nov = novelty_scores(desc, archive, ev.selection_options.k)
     rf, rn = ranks([fitness_of(r) for r in win]), ranks(nov)
     w = ev.selection_options.weight

@@ -4,8 +4,9 @@ Schema (version 1):
 
 - `meta(key, value)`: `schema_version`, `config` (the run's full RunConfig as YAML), `seed`,
   `created_at` (Unix time), `darlei_version`.
-- `agents`: one row per `AgentRecord`, one column per field (the names of the dataclass fields,
-  so adding a field to the record adds a column: `open` adds columns a store lacks).
+- `agents`: one row per `AgentRecord`, one column per bookkeeping field and one per field of its
+  `TrainResult` (records.RESULT_COLUMNS, the curve aside), so adding a field to either adds a
+  column: `open` adds the columns a store lacks.
 
 The file is in WAL mode, so `darlei status` and the analysis read a running run while the
 engine writes; every change is one transaction, so a killed engine leaves the store as it was
@@ -33,11 +34,20 @@ from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError, one_line
 from darlei.store import health
 from darlei.store.artifacts import RunLayout
-from darlei.store.records import STATUSES, AgentRecord, result_fields
+from darlei.store.records import (
+    RESULT_COLUMNS,
+    STATUSES,
+    AgentRecord,
+    record_columns,
+    result_columns,
+    result_from_columns,
+)
 
 SCHEMA_VERSION = 1
 
-_FIELDS = [f.name for f in dataclasses.fields(AgentRecord)]
+_OWN = [f.name for f in dataclasses.fields(AgentRecord) if f.name != "result"]
+"""The record's own columns; its result's follow (RESULT_COLUMNS)."""
+_FIELDS = _OWN + list(RESULT_COLUMNS.values())
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(AgentRecord)
              if isinstance(f.default, (int, float)) and not isinstance(f.default, bool)}
 
@@ -45,10 +55,13 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(AgentRecord)
 def _sql_type(tp: Any) -> str:
     args = typing.get_args(tp) if typing.get_origin(tp) in (typing.Union, types.UnionType) else (tp,)
     base = next(a for a in args if a is not type(None))
-    return {int: "INTEGER", float: "REAL", str: "TEXT"}[base]
+    return {int: "INTEGER", bool: "INTEGER", float: "REAL", str: "TEXT"}[base]
 
 
-_TYPES = {name: _sql_type(tp) for name, tp in typing.get_type_hints(AgentRecord).items()}
+_HINTS = typing.get_type_hints(TrainResult)
+_TYPES = {**{name: _sql_type(tp) for name, tp in typing.get_type_hints(AgentRecord).items()
+             if name != "result"},
+          **{column: _sql_type(_HINTS[name]) for name, column in RESULT_COLUMNS.items()}}
 
 
 def _q(name: str) -> str:
@@ -253,7 +266,7 @@ class Store:
         names = ", ".join(_q(n) for n in _FIELDS)
         with self._write() as c:
             c.executemany(f"INSERT INTO agents ({names}) VALUES ({marks})",
-                          [tuple(getattr(r, n) for n in _FIELDS) for r in records])
+                          [_row(r) for r in records])
 
     def _update(self, c: sqlite3.Connection, id: str, values: dict[str, Any],
                 where: str = "") -> None:
@@ -283,7 +296,7 @@ class Store:
 
     def mark_done(self, id: str, result: TrainResult, finished_at: float | None = None) -> int:
         """Record a finished training; returns the agent's completion order."""
-        values: dict[str, Any] = result_fields(result)
+        values: dict[str, Any] = result_columns(result)
         with self._write() as c:
             nxt = c.execute('SELECT COALESCE(MAX("order") + 1, 0) FROM agents').fetchone()[0]
             values.update(status="done", order=int(nxt), failure=None,
@@ -360,7 +373,15 @@ def _record(row: sqlite3.Row, layout: RunLayout) -> AgentRecord:
     keys = row.keys()
     if row["status"] not in STATUSES:
         raise _bad_status(row["id"], row["status"], layout)
-    return AgentRecord(**{n: row[n] for n in _FIELDS if n in keys})
+    values = {n: row[n] for n in keys}
+    return AgentRecord(**{n: values[n] for n in _OWN if n in values},
+                       result=result_from_columns(values))
+
+
+def _row(record: AgentRecord) -> tuple[Any, ...]:
+    """The column values of a record, in _FIELDS order."""
+    values = record_columns(record)
+    return tuple(values[n] for n in _FIELDS)
 
 
 def _bad_status(agent_id: object, status: object, layout: RunLayout) -> RunError:

@@ -6,6 +6,8 @@ never touches SQL, so figures can be tested on populations built by hand.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -18,7 +20,8 @@ STATUSES = ("pending", "running", "done", "failed")
 
 @dataclass(frozen=True)
 class AgentRecord:
-    """One creature of a run: its genome, lineage, training figures and bookkeeping."""
+    """One creature of a run: its genome, lineage and bookkeeping, and the result of its
+    training (`result`, the `TrainResult` the training returned, its curve aside)."""
 
     id: str
     """Unique id within the run (also the genome's id)."""
@@ -36,24 +39,8 @@ class AgentRecord:
     """One of STATUSES."""
     order: int | None = None
     """Completion order among finished ('done') agents, 0-based: the age used by the window."""
-    fitness: float | None = None
-    """The selection criterion: the measure train.fitness names (the paper's mean reward)."""
-    mean_return: float | None = None
-    """Mean undiscounted episode return at the end of training."""
-    mean_episode_length: float | None = None
-    """Mean episode length (control steps) at the end of training."""
-    forward_speed: float | None = None
-    """Mean speed towards the target (m/s) over the fitness window."""
-    env_steps: int | None = None
-    """Env steps of training."""
-    train_wall_s: float | None = None
-    """Wall time of the training (s)."""
     failure: str | None = None
     """Why the agent failed (status 'failed'), one line."""
-    inherited_from: str | None = None
-    """The agent whose trained policy its training started from (evolution.inherit = parent);
-    None: trained from scratch (always with inherit = none; with parent, an agent of the initial
-    population or a child whose parent left no readable checkpoint). Set when it is done."""
     attempts: int = 0
     """Trainings started for this agent (retries and re-queued ones included)."""
     failed_attempts: int = 0
@@ -68,52 +55,78 @@ class AgentRecord:
     """Unix time the (last) training started."""
     finished_at: float | None = None
     """Unix time the agent was done or failed."""
-    env_steps_per_s: float | None = None
-    """Training throughput (env steps per second of wall time)."""
-    sim_fraction: float | None = None
-    """Fraction of the training's wall time spent in physics."""
-    learn_fraction: float | None = None
-    """Fraction of the training's wall time spent in PPO updates."""
-    unstable_resets: int | None = None
-    """Worlds reset during training because the simulation blew up."""
-    mean_reward: float | None = None
-    """The paper's fitness: mean reward per env step over the fitness window."""
-    eval_return: float | None = None
-    """Mean return of the deterministic evaluation after training (train.eval_episodes)."""
-    eval_episode_length: float | None = None
-    """Mean episode length of that evaluation."""
-    eval_speed: float | None = None
-    """Mean speed towards the target (m/s) in that evaluation."""
-    precision: str | None = None
-    """What the PPO update's trunk computed in (TrainResult.precision: float32, bfloat16 or
-    float16); None in runs stored before it was recorded (float32 then)."""
-    processor: str | None = None
-    """The chip it trained on (TrainResult.processor: CPU model or GPU name); the same seed
-    gives the same fitness only on the same kind and precision. None in runs stored before it
-    was recorded."""
-    behaviour: str | None = None
-    """Behaviour descriptor, JSON text of 11 numbers (darlei/rl/behaviour.py): the foot contact
-    frequencies, most used first, padded to 10, then the torso displacement per episode (m)."""
+    result: TrainResult | None = None
+    """Its finished training (None until one finished): fitness, speed, throughput, precision,
+    chip, behaviour descriptor... (darlei/contracts/result.py); the learning curve is in the
+    agent's curve.json, not in the store. In runs stored before a field was recorded it holds
+    that field's default (precision float32, processor None)."""
+
+    @property
+    def fitness(self) -> float | None:
+        """The selection criterion, the measure train.fitness names (the paper's mean reward);
+        None before a training finished or when it was not a finite number."""
+        return _finite(self.result.fitness) if self.result is not None else None
+
+    @property
+    def env_steps(self) -> int | None:
+        """Env steps of its finished training."""
+        return self.result.env_steps if self.result is not None else None
+
+    def measured(self, name: str) -> Any:
+        """The field `name` of its result (`forward_speed`, `behaviour`, ...), None without one
+        or where it is not a finite number."""
+        if self.result is None:
+            return None
+        value = getattr(self.result, name)
+        return _finite(value) if isinstance(value, float) else value
 
 
-RESULT_FIELDS = {
-    "fitness": "fitness", "mean_return": "mean_return",
-    "mean_episode_length": "mean_episode_length", "forward_speed": "forward_speed",
-    "env_steps": "env_steps", "wall_s": "train_wall_s", "env_steps_per_s": "env_steps_per_s",
-    "sim_fraction": "sim_fraction", "learn_fraction": "learn_fraction",
-    "unstable_resets": "unstable_resets", "mean_reward": "mean_reward",
-    "inherited_from": "inherited_from",
-    "eval_return": "eval_return", "eval_episode_length": "eval_episode_length",
-    "eval_speed": "eval_speed", "precision": "precision", "processor": "processor",
-    "behaviour": "behaviour",
-}
-"""TrainResult field -> AgentRecord field: what a finished training adds to its agent."""
+def _finite(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
 
 
-def result_fields(result: TrainResult) -> dict[str, Any]:
-    """The AgentRecord fields of a finished training (non-finite numbers as None)."""
+RESULT_COLUMNS: dict[str, str] = {
+    f.name: ("train_wall_s" if f.name == "wall_s" else f.name)
+    for f in dataclasses.fields(TrainResult) if f.name != "curve"}
+"""TrainResult field -> the store's column: the one mapping between a result and its row (the
+curve stays in curve.json; `wall_s` kept its first column name)."""
+
+
+def result_columns(result: TrainResult | None) -> dict[str, Any]:
+    """The row values of a finished training (non-finite numbers as None; all None without)."""
+    if result is None:
+        return dict.fromkeys(RESULT_COLUMNS.values())
     data = result.to_dict()
-    return {field: data[key] for key, field in RESULT_FIELDS.items()}
+    return {column: data[key] for key, column in RESULT_COLUMNS.items()}
+
+
+def record_columns(record: AgentRecord) -> dict[str, Any]:
+    """Every column of a record's row: its own fields, then its result's (RESULT_COLUMNS)."""
+    own = {f.name: getattr(record, f.name) for f in dataclasses.fields(record)
+           if f.name != "result"}
+    return {**own, **result_columns(record.result)}
+
+
+def result_from_columns(row: Mapping[str, Any]) -> TrainResult | None:
+    """The TrainResult of a row (None when no training finished: no env_steps); a column a
+    store of an earlier version lacks, or NULL, takes the field's default (NaN for numbers)."""
+    if row.get("env_steps") is None:
+        return None
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(TrainResult):
+        column = RESULT_COLUMNS.get(f.name)
+        value = row.get(column) if column is not None else None
+        if value is None:
+            if f.default is not dataclasses.MISSING:
+                continue
+            value = 0 if f.type == "int" else math.nan
+        values[f.name] = value
+    if "other_fraction" not in row or row.get("other_fraction") is None:
+        sim, learn = values["sim_fraction"], values["learn_fraction"]
+        values["other_fraction"] = max(0.0, 1.0 - sim - learn) \
+            if math.isfinite(sim) and math.isfinite(learn) else math.nan
+    values["interrupted"] = bool(values.get("interrupted", False))
+    return TrainResult(**values)
 
 
 def lineage_of(index: Mapping[str, AgentRecord], agent_id: str) -> list[str]:
@@ -143,7 +156,9 @@ def hardware(records: Sequence[AgentRecord]) -> list[dict[str, Any]]:
     out: dict[tuple[str, str], int] = {}
     for r in records:
         if r.status == "done":
-            key = (r.processor or "not recorded", r.precision or "float32")
+            res = r.result
+            key = ((res.processor if res else None) or "not recorded",
+                   (res.precision if res else None) or "float32")
             out[key] = out.get(key, 0) + 1
     return [{"processor": p, "precision": q, "done": n} for (p, q), n in sorted(out.items())]
 

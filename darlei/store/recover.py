@@ -28,7 +28,7 @@ from darlei.contracts.result import TrainResult
 from darlei.errors import RunError, one_line
 from darlei.store import health
 from darlei.store.artifacts import EngineLock, RunLayout
-from darlei.store.records import STATUSES, AgentRecord, result_fields
+from darlei.store.records import STATUSES, AgentRecord, record_columns
 
 LOST_REASON = ("its row was unreadable in the damaged store; kept by `darlei recover` from the "
                "store's indexes")
@@ -166,7 +166,7 @@ def _copy_table(src: sqlite3.Connection, dst: sqlite3.Connection, table: str,
         known = health.index_rowids(src, table)
         for rowid, record in _placeholders(copied, lost, known, _population(src), layout,
                                            set(columns)):
-            values = {k: v for k, v in dataclasses.asdict(record).items() if k in columns}
+            values = {k: v for k, v in record_columns(record).items() if k in columns}
             if _insert(dst, table, {"rowid": rowid, **values}):
                 (rebuilt if record.status == "done" else restored).append(record.id)
     return TableRecovery(table, len(copied), len(rows) - len(copied) + len(lost),
@@ -236,7 +236,7 @@ def _finished(placeholders: list[tuple[int, AgentRecord]], good: list[sqlite3.Ro
         result, written = found
         done[rowid] = dataclasses.replace(
             record, status="done", failure=None, finished_at=written,
-            **{k: v for k, v in result_fields(result).items() if k in columns})
+            result=dataclasses.replace(result, curve=()))
     for rowid in sorted((r for r, rec in done.items() if rec.order is None),
                         key=lambda r: (done[r].finished_at, done[r].created)):
         done[rowid] = dataclasses.replace(done[rowid], order=nxt)

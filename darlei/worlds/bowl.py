@@ -5,7 +5,7 @@ tiles side by side, spawn lifted above the ground, falls above the ground, heigh
 profile 1/2 - 1/2 cos(2 pi rho), rho the distance from the centre over 50 m clipped to
 [0.04, 1] (0 at the centre, highest 25 m out, 0 again at 50 m), times bumps drawn uniformly from
 [0.15, 1] on a 2 m grid and interpolated bicubically (kept within that range), times 1.3 m (DERL's). DERL drew a new bowl
-every episode; here `min(task.terrain_instances, MAX_BOWLS)` bowls are drawn once from the terrain
+every episode; here `min(task.escape_bowl.terrain_instances, MAX_BOWLS)` bowls are drawn once from the terrain
 seed and each reset lands on one at random. The creature starts at the centre.
 
 Reward: the speed away from the centre, (r after - r before) / dt (DERL paid the distance itself,

@@ -1,7 +1,7 @@
 """DERL's manipulation world (MVT): variable terrain and a box to push to a goal.
 
 The corridors, tiles, spawn, fall test, edges and height map are the variable world's
-(`darlei.worlds.variable`, `task.terrain_*`). Each physics world also holds DERL's box, a 0.4 m
+(`darlei.worlds.variable`, `task.<world>.terrain_*`). Each physics world also holds DERL's box, a 0.4 m
 cube of 1 kg (`darlei.worlds.objects.BOX`), after the creature. At every reset the box and its
 goal are drawn from the world's seeded stream, batched: the box a whole number of metres
 {15 ... 24} ahead of the spawn point, the goal as far again ahead of the box (DERL's

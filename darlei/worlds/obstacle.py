@@ -1,7 +1,7 @@
 """DERL's obstacle task: walk along +x through a corridor scattered with 4 m tall blocks.
 
 The blocks are raised cells of the terrain's height grid (`darlei.worlds.variable`: one hfield,
-`task.terrain_instances` corridors drawn once from the terrain seed, envs spawned on one at random,
+`task.<world>.terrain_instances` corridors drawn once from the terrain seed, envs spawned on one at random,
 the same edges, height map and fall test), not static boxes: DERL's boxes floated 0.1 m above
 its floor and its map drew them 2 m tall (rough edge R8); here the surface the creature collides
 with, the height map and the fall test are one grid. Each block has half-extents l, w in

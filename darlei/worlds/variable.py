@@ -2,8 +2,8 @@
 
 MuJoCo's batched simulators share one compiled model across all worlds, and compiling per
 episode (what DERL did: a new XML, terrain and model at every reset) would cost as much as the
-episode's physics. So `task.terrain_instances` corridors (`darlei.worlds.terrain`) are drawn
-once, from the terrain seed (the run's, `task.terrain_seed`), and laid along y in one hfield of
+episode's physics. So `task.<world>.terrain_instances` corridors (`darlei.worlds.terrain`) are drawn
+once, from the terrain seed (the run's, `task.<world>.terrain_seed`), and laid along y in one hfield of
 one model: tile i is the corridor i, its spawn point at (0, y_i). An env that resets lands on a
 tile drawn uniformly from its own seeded stream by moving its spawn origin there; nothing is
 recompiled.
