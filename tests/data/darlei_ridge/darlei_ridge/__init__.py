@@ -1,0 +1,1 @@
+"""A darlei plugin package for the tests (tests/test_plugins.py)."""
