@@ -38,23 +38,9 @@ BackendOption = typer.Option(None, "--backend", help=BACKEND_HELP)
 
 def build_config(preset: str | None, config_file: Path | None, sets: list[str] | None,
                  *, base: cfg.RunConfig | None = None, **fields: object) -> cfg.RunConfig:
-    """The preset (or `base`), then the YAML file's fields, then --set overrides, then options.
-
-    `preset` None is DEFAULT_PRESET; `base` replaces the preset (a resumed run's stored config).
-    `fields` maps config paths, dots written as '__', to values of dedicated CLI options; None
-    means "not given". Every section checks its values as it is built, so a bad value fails here,
-    before anything is written.
-    """
-    if base is None:
-        base = cfg.preset(preset or cfg.DEFAULT_PRESET)
-    config = base
-    if config_file is not None:
-        config = cfg.merge(config, cfg.load_yaml_dict(config_file))
-    config = cfg.override(config, sets or [])
-    for path, value in fields.items():
-        if value is not None:
-            config = cfg.set_path(config, path.replace("__", "."), value)
-    return config
+    """The preset (or `base`), then the YAML file's fields, then --set overrides, then options
+    (`darlei.config.build`, what `darlei.config(...)` gives a script)."""
+    return cfg.build(preset, config_file, sets or (), base=base, **fields)
 
 
 def check_sizes(config: cfg.RunConfig, workers: int = 1) -> None:

@@ -25,7 +25,7 @@ from darlei.config.overrides import (
     set_path,
     to_dict,
 )
-from darlei.config.presets import DEFAULT_PRESET, POPULATION_STEPS, PRESETS, preset
+from darlei.config.presets import DEFAULT_PRESET, POPULATION_STEPS, PRESETS, build, preset
 from darlei.config.schema import (
     ACTIVATIONS,
     BACKENDS,
@@ -47,7 +47,7 @@ __all__ = [
     "ACTIVATIONS", "BACKENDS", "DEFAULT_PRESET", "DEVICE_PATTERN", "FALL_REFERENCES",
     "FILTER_PARENT_MODES", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
     "POPULATION_STEPS", "PRESETS", "EvolutionConfig", "MorphologyConfig", "PPOConfig",
-    "RunConfig", "TaskConfig", "TrainConfig", "dump_yaml", "first_difference", "from_dict",
+    "RunConfig", "TaskConfig", "TrainConfig", "build", "dump_yaml", "first_difference", "from_dict",
     "leaves", "load_yaml", "load_yaml_dict", "merge", "override", "parse_assignment", "plain",
     "preset", "set_path", "show", "to_dict",
 ]

@@ -10,7 +10,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 from darlei.config.checks import suggest
@@ -78,9 +79,33 @@ PRESETS: dict[str, Callable[[], RunConfig]] = {
 """Preset name -> a function that builds it."""
 
 
+def preset_config(name: str) -> RunConfig:
+    """The preset called `name` (`preset`, by the name `build` does not shadow)."""
+    return preset(name)
+
+
 def preset(name: str) -> RunConfig:
     """The preset called `name`."""
     try:
         return PRESETS[name]()
     except KeyError:
         raise ConfigError(f"unknown preset {name!r}{suggest(name, PRESETS)}") from None
+
+
+def build(preset: str | None = None, file: str | Path | None = None,
+          overrides: Iterable[str] = (), *, base: RunConfig | None = None,
+          **fields: object) -> RunConfig:
+    """A config: the preset (DEFAULT_PRESET when None; or `base`, a stored run's config), then
+    a YAML file's fields, then dotted overrides ('ppo.horizon=16'), then `fields` (dotted
+    paths written with '__': `train__total_steps=50_000`; None means not given). Every section
+    checks its values as it is built, so a bad value fails here with its full name."""
+    from darlei.config.overrides import load_yaml_dict, override, set_path
+
+    config = base if base is not None else preset_config(preset or DEFAULT_PRESET)
+    if file is not None:
+        config = merge(config, load_yaml_dict(file))
+    config = override(config, list(overrides))
+    for path, value in fields.items():
+        if value is not None:
+            config = set_path(config, path.replace("__", "."), value)
+    return config

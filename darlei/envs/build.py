@@ -21,22 +21,9 @@ if TYPE_CHECKING:
 def body_xml(body: Genome | str | Path | None, morphology: MorphologyConfig) -> str:
     """The MJCF of `body`: a UNIMAL genome (built with `morphology`), MJCF or genome JSON
     text, a path to an MJCF or genome JSON file, or None (the packaged quadruped)."""
-    from darlei.morphology.genome import Genome
-    from darlei.morphology.mjcf import to_xml
+    from darlei.morphology.model_file import load_body
 
-    if body is None:
-        from darlei.tasks.body import quadruped_xml
-
-        return quadruped_xml()
-    if isinstance(body, Genome):
-        return to_xml(body, morphology)
-    if isinstance(body, str) and body.lstrip().startswith("<"):
-        return body
-    if isinstance(body, str) and body.lstrip().startswith("{"):
-        return to_xml(Genome.from_json(body), morphology)
-    from darlei.morphology.model_file import load_model_file
-
-    return load_model_file(Path(body), morphology)[1]
+    return load_body(body, morphology)[1]
 
 
 def build_task(xml: str, config: RunConfig, seed: int, device: str | None = None

@@ -37,3 +37,26 @@ def load_model_file(path: Path, morphology: MorphologyConfig) -> tuple[str, str]
     if "<mujoco" in text.lstrip()[:2000]:
         return path.stem, text
     raise ModelError(f"model file {path} is neither a genome JSON nor an MJCF (<mujoco>) file")
+
+
+def load_body(source: object, morphology: MorphologyConfig) -> tuple[str, str]:
+    """(name, MJCF text) of any body: a UNIMAL `Genome`, MJCF or genome JSON text, a path to an
+    MJCF or genome JSON file, or None (the packaged quadruped); ModelError otherwise."""
+    from darlei.morphology.genome import Genome
+    from darlei.morphology.mjcf import to_xml
+
+    if source is None:
+        from importlib.resources import files
+
+        return "quadruped", files("darlei").joinpath("assets/quadruped.xml").read_text()
+    if isinstance(source, Genome):
+        return source.id, to_xml(source, morphology)
+    if isinstance(source, str) and source.lstrip().startswith("<"):
+        return "model", source
+    if isinstance(source, str) and source.lstrip().startswith("{"):
+        genome = Genome.from_json(source)
+        return genome.id, to_xml(genome, morphology)
+    if isinstance(source, (str, Path)):
+        return load_model_file(Path(source), morphology)
+    raise ModelError(f"a body is a Genome, MJCF or genome JSON text, or a path to one, got "
+                     f"{type(source).__name__}")

@@ -1,0 +1,169 @@
+"""darlei's public Python API: what `import darlei` offers, and what the `darlei` command calls.
+
+Each function here is the one way to do its job; the CLI's commands are thin shells around
+them (argument parsing, progress display, exit codes), so a script and the command line cannot
+drift apart. Everything heavy (torch, MuJoCo) is imported inside the functions, so
+`import darlei` stays fast. docs/api.md has the reference and examples/ a runnable ladder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from darlei import config as cfg
+from darlei.analysis.run import Run, open_run
+from darlei.contracts.result import TrainResult
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from darlei.morphology.genome import Genome
+
+Body = Any
+"""A creature: a UNIMAL `Genome`, MJCF or genome JSON text, a path to an MJCF or genome JSON
+file, or None (the packaged quadruped)."""
+
+
+def make_config(preset: str | None = None, file: str | Path | None = None,
+                overrides: Iterable[str] = (), **fields: object) -> cfg.RunConfig:
+    """A run config: a preset ('smoke', 'demo' (None), 'paper', 'population'), then a YAML
+    file, then dotted overrides (`"ppo.horizon=16"`, `"task.variable.terrain_length=80"`),
+    then `fields` with dots written as '__' (`train__total_steps=50_000`). A bad value is a
+    ConfigError naming the field."""
+    return cfg.build(preset, file, overrides, **fields)
+
+
+def _config(config: cfg.RunConfig | str | None) -> cfg.RunConfig:
+    return config if isinstance(config, cfg.RunConfig) else cfg.build(config)
+
+
+def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str | None = None,
+           prefix: str = "g", progress: Callable[[int, int], None] | None = None
+           ) -> list[Genome]:
+    """`count` unique valid UNIMAL creatures, drawn as a run's initial population is (from the
+    config's morphology and `seed`, default the config's): the same seed, the same bodies."""
+    from darlei.morphology.genome import check_id
+    from darlei.morphology.sample import candidate_id, initial_pool
+    from darlei.morphology.validate import check_config
+
+    run = _config(config)
+    check_config(run.morphology)
+    check_id(candidate_id(prefix, 0), "the id prefix")
+    return initial_pool(run.morphology, count, run.seed if seed is None else seed,
+                        id_prefix=prefix, progress=progress)
+
+
+def mutate(genome: Genome, *, seed: int = 0, config: cfg.RunConfig | str | None = None,
+           child_id: str | None = None) -> Genome:
+    """One random mutation of `genome` (an operator drawn as the evolution draws one), from
+    `seed`; the child's id is `child_id` or '<parent>-m<seed>'."""
+    from darlei import seeding
+    from darlei.morphology.mutate import mutate as mutate_genome
+    from darlei.morphology.validate import check_rules
+
+    run = _config(config)
+    check_rules(genome, run.morphology)
+    return mutate_genome(genome, run.morphology, seeding.rng(seed, "mutate", genome.id),
+                         child_id or f"{genome.id}-m{seed}")
+
+
+def body(source: Body, *, config: cfg.RunConfig | str | None = None) -> tuple[str, str]:
+    """(name, MJCF text) of any body (see `Body`)."""
+    from darlei.morphology.model_file import load_body
+
+    return load_body(source, _config(config).morphology)
+
+
+def train(source: Body, config: cfg.RunConfig | str | None = None, seed: int | None = None,
+          out: str | Path | None = None, *, init: str | Path | None = None,
+          device: str | None = None, progress: bool = False,
+          on_progress: Callable[[int, int, float], None] | None = None) -> TrainResult:
+    """Train one creature with PPO on the config's task and world; its `TrainResult`.
+
+    `seed` (default the config's) is the run's seed: it decides the policy's initialisation,
+    the actions, the resets and the terrain. With `out`, the training writes model.xml,
+    checkpoint.pt, curve.json, result.json and TensorBoard logs there. `init` is a checkpoint
+    whose policy it starts from (mapped by limb and joint names). Ctrl-C raises
+    `darlei.rl.train.TrainingInterrupted` (a KeyboardInterrupt) after saving the checkpoint.
+    """
+    from darlei.contracts.job import make_job
+    from darlei.rl.train import train as train_job
+
+    run = _config(config)
+    if seed is not None:
+        run = dataclasses.replace(run, seed=seed)
+    name, xml = body(source, config=run)
+    parent = _parent_checkpoint(Path(init)) if init is not None else b""
+    job = make_job(run, run.seed, xml, name=name, device=device,
+                   out_dir=str(out) if out is not None else None, parent_checkpoint=parent,
+                   parent_id=str(init) if init is not None else "")
+    return train_job(job, progress=progress, on_progress=on_progress)
+
+
+def _parent_checkpoint(path: Path) -> bytes:
+    """The bytes of a checkpoint to start from, checked to be one (CheckpointError)."""
+    from darlei.errors import CheckpointError
+    from darlei.rl.inherit import read_parent
+
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise CheckpointError(f"--init {path}: {e.strerror or e}") from None
+    read_parent(data, what=f"--init {path}")
+    return data
+
+
+def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
+           resume: bool = False, executor: str = "local", ray_address: str | None = None,
+           execution: dict[str, object] | None = None,
+           on_progress: Callable[[Any], None] | None = None) -> Run:
+    """Evolve a population in `run_dir` (new), or go on with the run there (`resume`: its
+    stored config; `execution` may change only where it runs: workers, gpus, timeouts), on
+    the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
+    with `ray_address` or a local instance, or a plugin's). `on_progress` sees an
+    `darlei.evolution.engine.Snapshot` after every event. Killed, it resumes where it was."""
+    from darlei.evolution.engine import evolve as run_engine
+    from darlei.registry import EXECUTORS
+
+    entry = EXECUTORS.get(executor)
+    make = (lambda c: entry.build(c, address=ray_address)) if entry.info.get("address") \
+        else entry.build
+    run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
+               execution=execution, make_executor=make, on_progress=on_progress)
+    return open_run(run_dir)
+
+
+def picture(source: Body, out: str | Path | None = None, *,
+            config: cfg.RunConfig | str | None = None, width: int = 640,
+            height: int = 480) -> np.ndarray:
+    """An RGB picture (height, width, 3) of a creature standing in its initial pose; also
+    written to `out` (PNG) when given. Needs OpenGL (EGL or OSMesa; docs/analysis.md)."""
+    from darlei.render.pictures import picture as draw
+    from darlei.render.pictures import write_image
+
+    _, xml = body(source, config=config)
+    image = draw(xml, width, height)
+    if out is not None:
+        write_image(Path(out), image)
+    return image
+
+
+def film(checkpoint: str | Path, out: str | Path, *, seconds: float = 8.0, fps: int = 30,
+         width: int = 640, height: int = 480, seed: int | None = None) -> Path:
+    """An MP4 of a trained policy (checkpoint.pt) walking for `seconds`; the path written."""
+    from darlei.render.films import film_checkpoint
+
+    return film_checkpoint(Path(checkpoint), Path(out), seconds=seconds, fps=fps, width=width,
+                           height=height, seed=seed)
+
+
+def make_vec_env(num_envs: int = 64, source: Body = None, world: str = "flat",
+                 **kwargs: Any) -> Any:
+    """Any body and world as a gymnasium VectorEnv over darlei's batched task (needs gymnasium;
+    `darlei.envs.make_vec_env` documents the arguments, docs/gymnasium.md the rest)."""
+    from darlei.envs.vector import make_vec_env as make
+
+    return make(num_envs, source, world, **kwargs)

@@ -1,0 +1,74 @@
+"""The public API: `darlei.__all__` pinned, `import darlei` light, and a script's whole path
+(config, sample, mutate, train, evolve, open_run and its records) on real trainings."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+import darlei
+
+PUBLIC = [
+    "AgentRecord", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS", "Genome",
+    "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS", "__version__",
+    "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
+    "sample", "train",
+]
+SMALL = ["train.total_steps=2048", "train.fitness_window=1024", "task.num_envs=32",
+         "ppo.horizon=16", "ppo.minibatch_size=512", "evolution.population=3",
+         "evolution.tournaments_per_generation=1", "evolution.generations=1",
+         "evolution.workers=1"]
+
+
+def test_the_public_names_are_pinned_and_resolve() -> None:
+    assert darlei.__all__ == PUBLIC
+    for name in PUBLIC:
+        assert getattr(darlei, name) is not None
+    with pytest.raises(AttributeError):
+        darlei.no_such_thing  # noqa: B018
+
+
+def test_import_darlei_loads_neither_torch_nor_mujoco() -> None:
+    code = ("import sys, time; t = time.perf_counter(); import darlei; "
+            "d = time.perf_counter() - t; "
+            "heavy = [m for m in ('torch', 'mujoco', 'numpy', 'ray') if m in sys.modules]; "
+            "print(heavy, d)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split()
+    assert out[0] == "[]", out
+    assert float(out[1]) < 0.5  # tens of milliseconds on a quiet machine
+
+
+def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path) -> None:
+    config = darlei.make_config("smoke", overrides=SMALL)
+    bodies = darlei.sample(3, seed=2, config=config)
+    assert [g.id for g in bodies] == [g.id for g in darlei.sample(3, seed=2, config=config)]
+    child = darlei.mutate(bodies[0], seed=1, config=config)
+    assert child.id == f"{bodies[0].id}-m1" and child.mutation
+    name, xml = darlei.body(child, config=config)
+    assert name == child.id and "<mujoco" in xml
+    result = darlei.train(child, config, seed=0, out=tmp_path / "one")
+    assert isinstance(result, darlei.TrainResult) and result.env_steps == 2048
+    assert (tmp_path / "one" / "checkpoint.pt").is_file()
+
+    run = darlei.evolve(tmp_path / "run", config)
+    assert run.status().startswith("finished")
+    assert [a.status for a in run.agents] == ["done"] * 4
+    best = run.best(2)
+    assert best[0].fitness >= best[1].fitness
+    kid = run.agents[-1]
+    assert [a.id for a in run.lineage(kid.id)] == [kid.parent_id, kid.id]
+    curve = run.curve(kid.id)
+    assert curve and curve[-1]["env_steps"] == 2048
+    rows = run.measures()
+    assert rows[0]["fitness"] == run.agents[0].fitness and "forward_speed" in rows[0]
+    frame = run.dataframe()
+    assert list(frame.index) == [a.id for a in run.agents]
+    assert math.isclose(frame.loc[kid.id, "fitness"], kid.fitness)
+    again = darlei.evolve(tmp_path / "run", resume=True)  # nothing left: still the same run
+    assert [a.fitness for a in again.agents] == [a.fitness for a in run.agents]
+    with pytest.raises(darlei.ConfigError, match="--executor must be one of"):
+        darlei.evolve(tmp_path / "other", config, executor="slurm")
