@@ -29,10 +29,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--agents", help="best:K (the K fittest), last-generation, or comma-separated "
             "agent ids.")] = "best:3",
         seeds: Annotated[int, typer.Option(
-            "--seeds", min=1, max=MAX_SEEDS,
+            "--seeds", max=MAX_SEEDS,
             help="Trainings per agent and task, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
-            "--workers", "-w", min=1, max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
+            "--workers", "-w", max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option(
             "--json", help="No live display; print the result as JSON.")] = False,
     ) -> None:

@@ -172,7 +172,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             run_config = None
         else:
             run_config = build_config(preset, config, set_, **options)
-            check_sizes(run_config, run_config.evolution.workers)
+            ev = run_config.evolution
+            check_sizes(run_config, len(ev.gpus) * ev.workers_per_gpu if ev.gpus else ev.workers)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
         make_executor = pick_executor(executor, ray_address, gpus)

@@ -20,10 +20,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         agents: Annotated[str, typer.Option(
             "--agents", help="best:K (the K fittest) or comma-separated agent ids.")] = "best:4",
         seeds: Annotated[int, typer.Option(
-            "--seeds", min=1, max=MAX_SEEDS,
+            "--seeds", max=MAX_SEEDS,
             help="Retrainings per agent, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
-            "--workers", "-w", min=1, max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
+            "--workers", "-w", max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
     ) -> None:
         """Retrain agents with other seeds (resumable): spread and tournament flip rate."""
