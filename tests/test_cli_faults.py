@@ -13,6 +13,7 @@ which ignores mode bits), or as they are for a user who is not root.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -316,3 +317,59 @@ def test_mujoco_gl_bogus_through_the_script(tmp_path):
                           env={**os.environ, "MUJOCO_GL": "bogus", "PYTHONPATH": str(REPO)})
     one_line_error(proc.returncode, proc.stderr)
     assert not (tmp_path / "s").exists()
+
+
+# --- the pieces ------------------------------------------------------------------------------
+
+def test_the_footprint_counts_what_the_runner_allocates():
+    """The rollout part is the buffer's bytes exactly, the network part 4 copies of its
+    parameters (weights, gradients, Adam's two moments)."""
+    from darlei.rl.footprint import footprint
+    from darlei.rl.networks import ActorCritic
+    from darlei.rl.storage import RolloutBuffer
+
+    ppo = cfg.override(cfg.preset("smoke"), ["ppo.hidden_sizes=[32,16]"]).ppo
+    obs, act, n = 27, 5, 12
+    buf = RolloutBuffer(ppo.horizon, n, obs, act, device=torch_cpu())
+    fp = footprint(ppo, n, obs, act)
+    assert fp.rollout == sum(t.nbytes for t in vars(buf).values() if hasattr(t, "nbytes"))
+    net = ActorCritic(obs, act, ppo)
+    params = sum(p.numel() for p in net.parameters())
+    assert fp.network == 4 * 4 * params
+
+
+def torch_cpu():
+    import torch
+
+    return torch.device("cpu")
+
+
+def test_check_training_names_the_largest_part():
+    from darlei.errors import ConfigError
+    from darlei.rl.footprint import check_training
+
+    ppo = cfg.preset("smoke").ppo
+    check_training(ppo, 64, have=10**9)  # the smoke preset fits in 1 GB
+    with pytest.raises(ConfigError, match=r"ppo.hidden_sizes=\[256,128,64\] needs ~.* for the "
+                       r"network .* 2 workers at once\); this machine has 0.0 MB"):
+        check_training(ppo, 1, workers=2, have=1)
+    with pytest.raises(ConfigError, match=r"^ppo.horizon=60,000 with 1,000 envs needs ~6.0 GB "
+                       r"for the rollout buffers"):
+        check_training(dataclasses.replace(ppo, horizon=60_000), 1000, have=10**9)
+    with pytest.raises(ConfigError, match=r"^task.num_envs must be <= 262,144"):
+        check_training(ppo, 300_000, have=10**15)
+
+
+def test_path_problems(tmp_path):
+    from darlei.cli.paths import Output, problem
+
+    (tmp_path / "f").write_text("x")
+    (tmp_path / "d").mkdir()
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    assert problem(Output(tmp_path / "new" / "deeper", "dir", "--out")) is None
+    assert problem(Output(tmp_path / "d", "dir", "--out")) is None
+    assert problem(Output(tmp_path / "f", "file", "--out")) is None
+    assert "is a file, not a directory" in problem(Output(tmp_path / "f", "dir", "--out"))
+    assert "is a directory, not a file" in problem(Output(tmp_path / "d", "file", "--out"))
+    assert "which is a file" in problem(Output(tmp_path / "f" / "a" / "b", "dir", "--out"))
+    assert "broken symbolic link" in problem(Output(tmp_path / "dangling", "dir", "--out"))

@@ -4,10 +4,10 @@ Sizes past the machine used to fail seconds into allocation with a traceback (or
 the kernel), and sizes past any sane use ran on silently: `check_training` refuses both in one
 line, naming the fields and the estimate. Three parts, in float32:
 
-- the rollout buffers: horizon x num_envs x (obs + 2 act + 9) (storage.py's tensors);
+- the rollout buffers: horizon x num_envs x (obs + 2 act + 8) (storage.py's tensors);
 - the network: its parameters, their gradients and Adam's two moments (4 copies);
-- the batches: the activations a minibatch keeps for the backward pass, and one inference over
-  all envs per step (about 3 copies of every hidden layer's output).
+- the batches: the activations a minibatch keeps for the backward pass (about 3 copies of every
+  layer's output), and one inference over all envs per step (one copy).
 
 The simulator's own memory is checked where the model is compiled (darlei/sim/mujoco_cpu.py).
 This module imports neither torch nor MuJoCo, so a command can check before loading them.
@@ -55,7 +55,7 @@ def footprint(ppo: PPOConfig, num_envs: int, obs_dim: int = MIN_OBS,
     """The memory one training with `ppo` on `num_envs` envs needs, for a creature of these
     sizes."""
     n = num_envs
-    rollout = ppo.horizon * n * (obs_dim + 2 * act_dim + 9) * FLOAT
+    rollout = ppo.horizon * n * (obs_dim + 2 * act_dim + 8) * FLOAT
     params, width = 0, obs_dim
     for h in ppo.hidden_sizes:
         params += (width + 1) * h
@@ -63,7 +63,7 @@ def footprint(ppo: PPOConfig, num_envs: int, obs_dim: int = MIN_OBS,
     params += (width + 1) * (act_dim + 1) + act_dim
     hidden = sum(ppo.hidden_sizes) + obs_dim + act_dim
     batch = min(ppo.minibatch_size, ppo.horizon * n)
-    batches = 3 * (batch + n) * hidden * FLOAT
+    batches = (3 * batch + n) * hidden * FLOAT
     return Footprint(rollout=rollout, network=4 * params * FLOAT, batches=batches)
 
 
