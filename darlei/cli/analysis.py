@@ -93,7 +93,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             raise ConfigError(f"{model} is a run directory: name the agent with --agent ID")
         if not run_dir and video is not None:
             raise ConfigError("--video films a trained agent: give a run directory and --agent ID")
-        check_outputs(out and Output(out, "file", "--out"), video and Output(video, "file", "--video"))
+        check_outputs(out and Output(out, "file", "--out"),
+                      video and Output(video, "file", "--video"))
         from darlei.render import gl
 
         gl.backend()  # one line naming what was tried, before anything imports mujoco
