@@ -356,6 +356,8 @@ def test_check_training_names_the_largest_part():
     with pytest.raises(ConfigError, match=r"^ppo.horizon=60,000 with 1,000 envs needs ~6.0 GB "
                        r"for the rollout buffers"):
         check_training(dataclasses.replace(ppo, horizon=60_000), 1000, have=10**9)
+    with pytest.raises(ConfigError, match=r"; cuda:0 has 1.0 MB available"):
+        check_training(ppo, 64, have=10**6, where="cuda:0")  # the runner's GPU check
     with pytest.raises(ConfigError, match=r"^task.num_envs must be <= 262,144"):
         check_training(ppo, 300_000, have=10**15)
 

@@ -99,10 +99,11 @@ def check_bounds(ppo: PPOConfig, num_envs: int) -> None:
 
 
 def check_training(ppo: PPOConfig, num_envs: int, obs_dim: int = MIN_OBS,
-                   act_dim: int = MIN_ACT, *, workers: int = 1, have: int | None = None) -> None:
+                   act_dim: int = MIN_ACT, *, workers: int = 1, have: int | None = None,
+                   where: str = "this machine") -> None:
     """ConfigError when `workers` trainings at once would not fit in `have` bytes (default:
-    the machine's available memory), or a size is past LIMITS. Without the creature's sizes
-    the floor of the smallest creature is used."""
+    the machine's available memory; `where` names what has them), or a size is past LIMITS.
+    Without the creature's sizes the floor of the smallest creature is used."""
     fp = footprint(ppo, num_envs, obs_dim, act_dim)
     have = available_memory() if have is None else have
     need = fp.total * workers
@@ -114,5 +115,5 @@ def check_training(ppo: PPOConfig, num_envs: int, obs_dim: int = MIN_OBS,
         more = " or the workers" if workers > 1 else ""
         raise ConfigError(
             f"{given} needs ~{size_text(parts[part])} for {_WHAT[part]} (~{size_text(need)} in "
-            f"all{every}); this machine has {size_text(have)} available: lower {lower}{more}")
+            f"all{every}); {where} has {size_text(have)} available: lower {lower}{more}")
     check_bounds(ppo, num_envs)

@@ -101,6 +101,9 @@ class Runner:
         self.callbacks = callbacks
         if self.device.type == "cpu":  # before the network and buffers are allocated
             check_training(ppo_cfg, task.num_envs, task.obs_dim, task.act_dim)
+        elif self.device.type == "cuda":  # after the simulator took its share of the GPU
+            check_training(ppo_cfg, task.num_envs, task.obs_dim, task.act_dim,
+                           have=torch.cuda.mem_get_info(self.device)[0], where=str(self.device))
         else:
             check_bounds(ppo_cfg, task.num_envs)
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNGs
