@@ -375,3 +375,14 @@ def test_path_problems(tmp_path):
     assert "is a directory, not a file" in problem(Output(tmp_path / "d", "file", "--out"))
     assert "which is a file" in problem(Output(tmp_path / "f" / "a" / "b", "dir", "--out"))
     assert "broken symbolic link" in problem(Output(tmp_path / "dangling", "dir", "--out"))
+
+
+def test_the_boundary_names_a_path_error_the_checks_missed(tmp_path):
+    import errno
+
+    from darlei.cli import EXIT_ERROR, machine_error
+
+    denied = OSError(errno.EACCES, os.strerror(errno.EACCES), str(tmp_path / "x"))
+    assert machine_error(denied, ["sample"]) == (f"permission denied: {tmp_path / 'x'}",
+                                                 EXIT_ERROR)
+    assert machine_error(OSError(errno.EACCES, "denied"), []) is None  # no path: a bug

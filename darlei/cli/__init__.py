@@ -163,9 +163,10 @@ def machine_error(error: BaseException, argv: list[str]) -> tuple[str, int] | No
         where = f" writing {target}" if target else ""
         return (f"no space left on the disk ({os.strerror(error.errno)}{where}); free space "
                 f"and {_next_step(argv, run_dir)}", EXIT_RESOURCE)
-    if isinstance(error, OSError) and error.errno in _PATH_ERRNOS:  # what the path checks missed
-        target = error.filename or run_dir
-        return f"{os.strerror(error.errno).lower()}: {target}", EXIT_ERROR
+    if isinstance(error, OSError) and error.errno in _PATH_ERRNOS and error.filename:
+        # a path the user gave that the checks before writing missed (darlei/cli/paths.py);
+        # without a path it is nobody's input, and a bug
+        return f"{os.strerror(error.errno).lower()}: {error.filename}", EXIT_ERROR
     if not isinstance(error, sqlite3.DatabaseError):
         return None
     code = _sqlite_code(error)
