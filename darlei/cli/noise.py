@@ -23,10 +23,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--initial", help="Choose among the initial population (generation 0) only: "
             "the bodies chance drew.")] = False,
         seeds: Annotated[int, typer.Option(
-            "--seeds", min=1, max=MAX_SEEDS,
+            "--seeds", max=MAX_SEEDS,
             help="Retrainings per agent, each with a seed of its own.")] = 2,
         workers: Annotated[int, typer.Option(
-            "--workers", "-w", min=1, max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
+            "--workers", "-w", max=MAX_WORKERS, help="Concurrent trainings.")] = 1,
         json_: Annotated[bool, typer.Option(
             "--json", metavar="", help="Print the result as JSON.")] = False,
     ) -> None:
