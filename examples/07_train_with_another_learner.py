@@ -7,10 +7,11 @@ stepped at once by MuJoCo's thread pool. Stable-Baselines3 has its own older Vec
 of info dicts, `terminal_observation`, `TimeLimit.truncated`), so a thin adapter below maps
 gymnasium's SAME_STEP autoreset onto it; observations are normalized by SB3's VecNormalize.
 The body is the packaged quadruped, or any MJCF or genome JSON file (`--body`); `--world`
-names a `task.world`. `--small` is a run of a few seconds (what the tests run). Usage:
+names a `task.world`. The SB3 model is saved as `--out`/model.zip (or to `--out` itself when
+it ends in .zip). `--small` is a run of a few seconds (what the tests run). Usage:
 
-    python examples/train_other_learner.py [--body FILE] [--world flat] [--envs 64]
-                                           [--steps 200000] [--seed 0] [--out model.zip]
+    python examples/07_train_with_another_learner.py [--body FILE] [--world flat] [--envs 64]
+                                                     [--steps 200000] [--seed 0] [--out DIR]
 """
 
 from __future__ import annotations
@@ -25,8 +26,7 @@ import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from darlei import config as cfg
-from darlei.envs import make_vec_env
+import darlei
 
 
 class SB3Adapter(VecEnv):
@@ -77,12 +77,13 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     ap.add_argument("--envs", type=int, default=64)
     ap.add_argument("--steps", type=int, default=200_000, help="env steps to train")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=None, help="save the SB3 model here (.zip)")
+    ap.add_argument("--out", type=Path, default=Path("examples-out/07"),
+                    help="a folder for model.zip, or the .zip file itself")
     ap.add_argument("--small", action="store_true", help="8 envs, 256 steps: a smoke run")
     args = ap.parse_args(argv)
     envs, steps, horizon = (8, 256, 16) if args.small else (args.envs, args.steps, 128)
-    config = cfg.preset("smoke" if args.small else cfg.DEFAULT_PRESET)
-    vec = make_vec_env(envs, args.body, args.world, config=config, seed=args.seed)
+    config = darlei.make_config("smoke" if args.small else None)
+    vec = darlei.make_vec_env(envs, args.body, args.world, config=config, seed=args.seed)
     venv = VecNormalize(SB3Adapter(vec), norm_obs=True, norm_reward=False, clip_obs=5.0)
     venv.seed(args.seed)
     model = PPO("MlpPolicy", venv, n_steps=horizon, batch_size=min(4096, envs * horizon),
@@ -97,8 +98,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         for _ in range(horizon):
             obs, reward, _, _ = venv.step(model.predict(obs, deterministic=True)[0])
             rewards.append(venv.get_original_reward())
-        if args.out is not None:
-            model.save(args.out)
+        path = args.out if args.out.suffix == ".zip" else args.out / "model.zip"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
     finally:
         venv.close()
     result = {"env_steps": float(model.num_timesteps), "wall_s": wall,
