@@ -2,7 +2,7 @@
 
 Shows how a fitness measure is added: a function of what a training measured (forward_speed,
 mean_episode_length, ...; darlei/rl/fitness.py lists them) and its own frozen config dataclass
-(defaults, and checks in `__post_init__`), registered as an `darlei.Entry` in
+(defaults, and checks in `__post_init__`), registered as a `darlei.Entry` in
 `darlei.FITNESS`. The config then selects it with `train.fitness=steady_speed` and sets its
 knobs under its name (`train.steady_speed.length_weight=...`), as YAML or `--set` would.
 `darlei.evolve` runs the tournaments in worker processes (spawned: they import this script, so

@@ -3,7 +3,7 @@
 Shows how a strategy is added: a function `(pool, rng, evolution_config) -> parent` that picks
 from `pool.window` (the agents selectable now, as stored) with the keyed random stream `rng`
 it is given, so a resumed run makes the same choices, plus its own frozen config dataclass;
-registered as an `darlei.Entry` in `darlei.SELECTIONS`, selected with
+registered as a `darlei.Entry` in `darlei.SELECTIONS`, selected with
 `evolution.selection=boltzmann` and tuned with `evolution.boltzmann.temperature=...`. The
 strategy runs in the engine's process, so registering it here is enough. Each child is printed
 with its parent. Run:
