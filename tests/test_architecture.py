@@ -74,7 +74,8 @@ def test_nothing_outside_the_cli_imports_it() -> None:
 def test_every_part_has_its_rules_or_is_named_free() -> None:
     """A new part is placed on purpose: it gets rules here or joins the free ones."""
     free = {"errors", "seeding", "io", "formatting", "threads", "terminal", "sim", "worlds",
-            "render", "envs", "bench", "cli", "experiments", "memory", "__init__", "__main__"}
+            "render", "envs", "bench", "cli", "experiments", "memory", "api", "__init__",
+            "__main__"}
     parts = {p.stem if p.is_file() else p.name for p in PACKAGE.iterdir()
              if (p.is_file() and p.suffix == ".py") or (p / "__init__.py").is_file()}
     assert parts - set(RULES) - free == set()

@@ -70,7 +70,7 @@ def make_run(path: Path, records: list[AgentRecord], seed: int = 7) -> Path:
     """A real store holding `records` as they are (done ones with their fitness)."""
     config = cfg.override(cfg.preset("smoke"), [f"seed={seed}"])
     with Store.create(path, config) as store:
-        store.add([dataclasses.replace(r, status="pending", fitness=None) for r in records])
+        store.add([dataclasses.replace(r, status="pending", result=None) for r in records])
         for r in records:
             if r.status in ("done", "running"):
                 store.mark_running(r.id, "cpu:0")
@@ -143,8 +143,10 @@ def test_task_config_sets_world_and_budget_only() -> None:
     base = cfg.preset("smoke")
     c = evaluate_mod.task_config(base, "variable", 4096, threads=1)
     assert (c.task.world, c.train.total_steps, c.train.torch_threads) == ("variable", 4096, 1)
+    knobs = {path for path, _ in cfg.leaves(c) if path.startswith("task.variable.")}
+    assert knobs  # the new world's own config, with its defaults
     assert cfg.first_difference(base, c, {"task.world", "train.total_steps",
-                                          "train.torch_threads", "task.nthread"}) is None
+                                          "train.torch_threads", "task.nthread", *knobs}) is None
     # a run evolved with collisions (the paper preset) is evaluated with each body alone
     paper = evaluate_mod.task_config(cfg.preset("paper"), "variable", 4096)
     assert (paper.task.world, paper.task.collisions) == ("variable", False)

@@ -36,7 +36,7 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob, make_job
 from darlei.contracts.result import TrainResult
-from darlei.errors import GenomeError, RunError
+from darlei.errors import GenomeError, ModelError, RunError
 from darlei.evolution import selection, strategies
 from darlei.execution.batch import worker_config
 from darlei.execution.executors import Executor, Handle, Job, Outcome, local_executor
@@ -203,7 +203,13 @@ class Engine:
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
         parent, note = self._parent_policy(rec)
-        job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
+        try:
+            job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
+        except (GenomeError, ModelError) as e:  # its MJCF cannot be built: final, no retry
+            self.store.mark_running(rec.id, "engine", time.time())
+            self.store.mark_failed(rec.id, f"{type(e).__name__}: {e}")
+            self.event = f"{rec.id} failed: {type(e).__name__}: {e}"
+            return
         handle = self.executor.submit(job)
         self.store.mark_running(rec.id, handle.worker, handle.started_at)
         self.in_flight[rec.id] = handle
