@@ -4,6 +4,12 @@ A new run's store created on a nearly full disk: the run directory holds a compl
 none (before, the store was renamed into place while its tables were still in the WAL of the
 temporary name: "malformed" forever after). The engine lock with `engine.lock` deleted: every
 command that takes it is still refused (before, a second engine started beside the first).
+`recover` with the agents' rows zeroed rebuilds the finished ones from their result.json
+(before, all came back failed). `render` onto a full disk: exit 75, one line, no partial file
+(before: an unplayable film with exit 0, a truncated PNG with exit 2). A store that is not
+darlei's, with every command that reads one: one line naming what it is, exit 2, nothing
+written (before, tracebacks); a cleanly closed store on a full disk still reads.
+Each test here failed on the code before its fix.
 """
 
 from __future__ import annotations
@@ -328,3 +334,98 @@ def test_render_onto_a_full_disk_leaves_nothing(filmable_run, disk, capsys, what
         assert iio.imread(target, index=None).shape[0] == 30
     else:
         assert iio.imread(target).shape == (120, 160, 3)
+
+
+# --- a store that is not darlei's ----------------------------------------------------------
+
+def _sql(*statements: str):
+    def change(db: Path) -> None:
+        conn = sqlite3.connect(db)
+        for statement in statements:
+            conn.execute(statement)
+        conn.commit()
+        conn.close()
+    return change
+
+
+def _zero(db: Path) -> None:
+    db.write_bytes(b"")
+
+
+def _foreign_file(db: Path) -> None:
+    db.unlink()
+    _sql("CREATE TABLE songs (title TEXT)", "INSERT INTO songs VALUES ('la')")(db)
+
+
+NOT_DARLEIS = {
+    "zero-byte": (_zero, "a zero-byte file, not a darlei store"),
+    "foreign": (_foreign_file, "not a darlei store (a SQLite file whose tables are songs)"),
+    "no-agents": (_sql("DROP TABLE agents"), "table agents missing"),
+    "no-meta": (_sql("DROP TABLE meta"), "table meta missing"),
+    "no-column": (_sql("ALTER TABLE agents DROP COLUMN fitness"),
+                  "column agents.fitness missing"),
+    "text-fitness": (_sql("UPDATE agents SET fitness = 'lots' WHERE id = 'a1'"),
+                     "agents.fitness holds text (agent 'a1')"),
+    "text-created": (_sql("UPDATE agents SET created = 'first' WHERE id = 'a0'"),
+                     "agents.created holds text (agent 'a0')"),
+    "bad-version": (_sql("UPDATE meta SET value = 'one' WHERE key = 'schema_version'"),
+                    "meta.schema_version holds 'one', not a number"),
+}
+COMMANDS = {
+    "status": ["status", "{run}"],
+    "report": ["report", "{run}", "--no-thumbnails", "--out", "{out}"],
+    "compare": ["compare", "{run}", "{good}", "--out", "{out}"],
+    "report-compare": ["report", "{good}", "--no-thumbnails", "--out", "{out}",
+                       "--compare", "{run}"],
+    "resume": ["evolve", "--resume", "--run-dir", "{run}", "--json"],
+    "noise": ["noise", "{run}", "--json"],
+    "evaluate": ["evaluate", "{run}", "--steps", "1000", "--json"],
+}
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("good") / "run"
+    small_run(run_dir)
+    return run_dir
+
+
+@pytest.mark.parametrize("case", NOT_DARLEIS)
+def test_a_store_that_is_not_darleis_is_one_line(tmp_path, capsys, good_run, case):
+    make, expected = NOT_DARLEIS[case]
+    run_dir = tmp_path / "run"
+    small_run(run_dir)
+    with sqlite3.connect(run_dir / "population.sqlite") as conn:  # a done agent to read
+        conn.execute("UPDATE agents SET status = 'done', 'order' = 0, fitness = 1.0 "
+                     "WHERE id = 'a1'")
+    conn.close()
+    make(run_dir / "population.sqlite")
+    before = files_of(run_dir)
+    for name, argv in COMMANDS.items():
+        out = tmp_path / f"out-{name}"
+        code, stdout, err = run(capsys, *(a.format(run=run_dir, good=good_run, out=out)
+                                          for a in argv))
+        line = one_line(err)
+        assert code == 2, (name, line)
+        assert expected in line and str(run_dir) in line, (name, line)
+        assert not out.exists() and files_of(run_dir) == before, name  # nothing written
+        assert "Traceback" not in stdout
+
+
+def test_status_reads_a_closed_store_on_a_full_disk(disk, capsys):
+    """SQLite cannot make the -shm of a read-only WAL connection there ("disk I/O error", which
+    status called "cannot be read at all"); a quiet store is read as immutable instead."""
+    import json
+
+    run_dir = disk / "run"
+    small_run(run_dir)
+    assert store_files(run_dir) == ["population.sqlite"]  # cleanly closed: no WAL
+    filler = leave_free(disk, 0)
+    for shm in (None, 32768):  # no -shm, then a sparse one that a write into would SIGBUS
+        if shm is not None:
+            with (run_dir / "population.sqlite-shm").open("wb") as f:
+                f.truncate(shm)
+        code, out, err = run(capsys, "status", str(run_dir), "--json")
+        assert code == 0, err
+        assert json.loads(out)["counts"]["pending"] == 2
+    filler.unlink()

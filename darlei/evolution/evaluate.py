@@ -117,6 +117,7 @@ def evaluate(run_dir: Path, tasks: Sequence[str], spec: str, steps: int, seeds: 
     tasks = check_tasks(tasks)
     say = on_event or (lambda line: None)
     layout = Store.require(run_dir, new=False)
+    Store.open(run_dir, readonly=True).close()  # a store that is not darlei's: before the lock
     with EngineLock(layout), Store.open(run_dir) as store:
         config = store.config()
         chosen = choose(store.agents(), spec)

@@ -42,6 +42,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1,
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     say = on_event or (lambda line: None)
     layout = Store.require(run_dir, new=False)
+    Store.open(run_dir, readonly=True).close()  # a store that is not darlei's: before the lock
     with EngineLock(layout), Store.open(run_dir) as store:
         config = store.config()
         chosen = choose(store.agents(), spec)

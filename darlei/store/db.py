@@ -49,6 +49,16 @@ def _sql_type(tp: Any) -> str:
 
 
 _TYPES = {name: _sql_type(tp) for name, tp in typing.get_type_hints(AgentRecord).items()}
+_REQUIRED = ("id", "created", "generation", "parent_id", "mutation", "genome_json", "status",
+             "order", "fitness", "mean_return", "mean_episode_length", "forward_speed",
+             "env_steps", "train_wall_s", "failure", "attempts", "worker", "created_at",
+             "started_at", "finished_at")
+"""The columns of the first schema-1 store: every store darlei wrote has them (`_migrate` adds
+only the newer ones, so a store without one of these was changed outside darlei)."""
+_NOT_NULL = tuple(name for name, tp in typing.get_type_hints(AgentRecord).items()
+                  if type(None) not in typing.get_args(tp))
+_HOLDS = {"INTEGER": ("integer",), "REAL": ("real", "integer"), "TEXT": ("text",)}
+"""SQLite storage classes a column of each declared type may hold (besides NULL)."""
 
 
 def _q(name: str) -> str:
@@ -103,12 +113,21 @@ class Store:
             raise _unreadable(layout, e) from None
         store = cls(conn, layout, readonly)
         try:
-            version = int(store._meta("schema_version"))
-        except (sqlite3.DatabaseError, ValueError, RunError) as e:
+            _check_schema(conn, layout)
+            text = store._meta("schema_version")
+        except (sqlite3.DatabaseError, RunError) as e:
             conn.close()
-            if isinstance(e, sqlite3.DatabaseError) and not health.is_damage(e):
+            if isinstance(e, RunError):
+                raise
+            if not health.is_damage(e):
                 raise
             raise _unreadable(layout, e) from None
+        try:
+            version = int(text)
+        except ValueError:
+            conn.close()
+            raise _foreign(layout, f"meta.schema_version holds {text[:20]!r}, not a "
+                                   "number") from None
         if version > SCHEMA_VERSION:
             conn.close()
             raise RunError(f"{layout.db} has schema {version}; this darlei reads up to "
@@ -119,8 +138,10 @@ class Store:
 
     @staticmethod
     def _connect(path: Path, *, readonly: bool) -> sqlite3.Connection:
+        if path.stat().st_size == 0:  # SQLite would take it for an empty database
+            raise _foreign(RunLayout(path.parent), "a zero-byte file, not a darlei store")
         if readonly:
-            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=10)
+            conn = health.connect_readonly(path)
         else:
             conn = sqlite3.connect(path, timeout=10)
             conn.execute("PRAGMA journal_mode=WAL")
@@ -347,6 +368,54 @@ def _remove_db_files(path: Path) -> None:
     """`path` and its journal, WAL and shared-memory files, where they exist."""
     for name in (path.name, *(path.name + s for s in _SIDE_SUFFIXES)):
         path.with_name(name).unlink(missing_ok=True)
+
+
+def _check_schema(conn: sqlite3.Connection, layout: RunLayout) -> None:
+    """RunError unless the file holds darlei's tables, their columns with darlei's types, and
+    only values of those types: what every command reads is checked once, here, so a store
+    changed outside darlei is one line and not a traceback somewhere in a figure."""
+    tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_schema WHERE type = 'table'")}
+    if not tables & {"meta", "agents"}:
+        shown = ", ".join(sorted(tables)[:5]) or "none"
+        raise _foreign(layout, f"not a darlei store (a SQLite file whose tables are {shown})")
+    for table in ("meta", "agents"):
+        if table not in tables:
+            raise _foreign(layout, f"table {table} missing")
+    meta = {r[1] for r in conn.execute("PRAGMA table_info(meta)")}
+    for column in ("key", "value"):
+        if column not in meta:
+            raise _foreign(layout, f"column meta.{column} missing")
+    declared = {r[1]: str(r[2]).upper() for r in conn.execute("PRAGMA table_info(agents)")}
+    for name in _REQUIRED:
+        if name not in declared:
+            raise _foreign(layout, f"column agents.{name} missing")
+    present = [n for n in _FIELDS if n in declared]
+    for name in present:
+        if declared[name] != _TYPES[name]:
+            raise _foreign(layout, f"column agents.{name} is declared {declared[name] or 'untyped'}"
+                                   f", where darlei writes {_TYPES[name]}")
+    wrong = {n: _wrong_values(n) for n in present}
+    counts = conn.execute(f"SELECT {', '.join(f'SUM({w})' for w in wrong.values())} "
+                          "FROM agents").fetchone()
+    for (name, where), bad in zip(wrong.items(), counts, strict=True):
+        if bad:
+            row = conn.execute(f"SELECT id, typeof({_q(name)}) FROM agents WHERE {where} "
+                               "LIMIT 1").fetchone()
+            more = f" and {bad - 1} more" if bad > 1 else ""
+            raise _foreign(layout, f"agents.{name} holds {row[1]} (agent {str(row[0])[:40]!r}"
+                                   f"{more}), where darlei writes {_TYPES[name]}")
+
+
+def _wrong_values(name: str) -> str:
+    """An SQL condition: the column `name` holds a value of a type darlei never writes there."""
+    kinds = _HOLDS[_TYPES[name]] + (() if name in _NOT_NULL else ("null",))
+    return f"typeof({_q(name)}) NOT IN ({', '.join(repr(k) for k in kinds)})"
+
+
+def _foreign(layout: RunLayout, what: str) -> RunError:
+    return RunError(f"{layout.db}: {what}; darlei cannot read it (it was not written by darlei, "
+                    "or was changed outside it): restore it from a copy or choose another run "
+                    "directory")
 
 
 def _check_status(status: str) -> None:

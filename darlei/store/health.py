@@ -10,6 +10,7 @@ sqlite3 on a read-only connection, so it never changes the file it examines.
 
 from __future__ import annotations
 
+import os
 import sqlite3
 from collections.abc import Iterator
 from contextlib import closing
@@ -34,10 +35,56 @@ def is_damage(error: BaseException) -> bool:
 
 
 def connect_readonly(db: Path) -> sqlite3.Connection:
-    """A read-only connection (a WAL file beside it is read too, never checkpointed)."""
-    conn = sqlite3.connect(f"{Path(db).resolve().as_uri()}?mode=ro", uri=True, timeout=10)
+    """A read-only connection (a WAL file beside it is read too, never checkpointed).
+
+    A read-only connection to a WAL store still needs its `-shm` file, which a full disk may
+    not let SQLite make ("disk I/O error") or grow (SIGBUS where the file is mapped). A store
+    that is quiet (no WAL content, no engine holding the run's lock: every page is in the file
+    and nothing writes) is then opened `immutable`, which reads the file alone: at once on a
+    disk with under 1 MiB free, else when the ordinary open fails.
+    """
+    db = Path(db)
+    quiet = _quiet(db)
+    if quiet and _disk_full(db.parent):
+        return _connect_ro(db, immutable=True)
+    conn = _connect_ro(db, immutable=False)
+    if quiet:
+        try:
+            conn.execute("PRAGMA schema_version").fetchone()  # opens the -shm
+        except sqlite3.OperationalError:
+            conn.close()
+            return _connect_ro(db, immutable=True)
+    return conn
+
+
+def _connect_ro(db: Path, *, immutable: bool) -> sqlite3.Connection:
+    flags = "mode=ro&immutable=1" if immutable else "mode=ro"
+    conn = sqlite3.connect(f"{db.resolve().as_uri()}?{flags}", uri=True, timeout=10)
     conn.row_factory = sqlite3.Row
     return conn
+
+
+def _quiet(db: Path) -> bool:
+    """Whether every page of the store is in its file and no engine writes it now."""
+    from darlei.store.artifacts import EngineLock, RunLayout
+
+    wal = db.with_name(db.name + "-wal")
+    try:
+        if wal.stat().st_size > 0:
+            return False
+    except FileNotFoundError:
+        pass
+    except OSError:
+        return False
+    return not EngineLock(RunLayout(db.parent)).held()
+
+
+def _disk_full(folder: Path) -> bool:
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 2**20
 
 
 @dataclass(frozen=True)
