@@ -2,7 +2,8 @@
 
 The same code as `darlei bench sim` (darlei.bench.sim). Usage:
 
-    python benchmarks/bench_sim.py [--envs 256,1024,4096] [--seconds 5] [--model FILE]
+    python benchmarks/bench_sim.py [--envs 256,1024,4096] [--seconds 5] [--repeats 1]
+                                   [--model FILE]
                                    [--out benchmarks/results/bench_sim.json]
 
 Run it on a quiet machine: other jobs on the cores lower the task and the ceiling unevenly.
@@ -26,12 +27,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--envs", default="256,1024,4096")
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--peer-envs", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=1, help="interleaved runs per N (median)")
     ap.add_argument("--model", type=Path, default=None, help="MJCF file (default: quadruped)")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_sim.json"))
     args = ap.parse_args(argv)
     xml = args.model.read_text() if args.model else quadruped_xml()
     result = bench_sim(xml, TaskConfig(), parse_counts(args.envs), seconds=args.seconds,
-                       peer_envs=args.peer_envs,
+                       peer_envs=args.peer_envs, repeats=max(1, args.repeats),
                        progress=lambda msg: print(f"measuring {msg}", file=sys.stderr))
     result["model"] = args.model.stem if args.model else "quadruped"
     args.out.parent.mkdir(parents=True, exist_ok=True)

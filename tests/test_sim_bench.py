@@ -29,6 +29,23 @@ def test_bench_sim_json(capsys, tmp_path):
     assert json.loads(out.read_text()) == result
 
 
+def test_bench_sim_repeats_give_the_median_run_and_the_spread(capsys):
+    pytest.importorskip("gymnasium")
+    code = main(["bench", "sim", "--envs", "4,8", "--seconds", "0.05", "--peer-envs", "2",
+                 "--repeats", "3", "--json"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["repeats"] == 3
+    for row in result["rows"]:
+        runs = row["frac_of_ceiling_runs"]
+        assert len(runs) == 3 and len(row["cpu_frac_of_ceiling_runs"]) == 3
+        assert row["frac_of_ceiling"] == pytest.approx(sorted(runs)[1])
+        assert row["frac_of_ceiling"] == pytest.approx(
+            row["env_steps_per_s"] / row["ceiling_env_steps_per_s"])
+    assert main(["bench", "sim", "--repeats", "0"]) == 2
+    assert "--repeats" in capsys.readouterr().err
+
+
 def test_bench_sim_rejects_bad_counts(capsys):
     assert main(["bench", "sim", "--envs", "4,x"]) == 2
     assert "--envs" in capsys.readouterr().err

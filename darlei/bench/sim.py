@@ -8,11 +8,17 @@ driven by the same kind of random actions (uniform in [-1, 1], falls reset as in
   MuJoCo would give, timed on snapshots of the task's own states right after the task run;
 - peer: `CreatureEnv` in gymnasium's SyncVectorEnv and AsyncVectorEnv (one process per core),
   the faster of the two. The peer does not depend on N, so it is measured once.
+
+With `repeats` > 1 every N is measured that many times, the N interleaved (all N, then all N
+again), each time task then ceiling: a row is the run of median fraction of the ceiling, and
+the fractions of all runs give the spread. Other jobs on the machine then move both sides of
+a ratio alike instead of one N's figures.
 """
 
 from __future__ import annotations
 
 import os
+import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -41,6 +47,10 @@ class SimBenchRow:
     """Task env steps per process CPU-second x cores: less sensitive to other jobs' load."""
     cpu_ceiling_env_steps_per_s: float
     """Ceiling from the thread CPU time of mj_step (likewise)."""
+    frac_of_ceiling_runs: tuple[float, ...] = ()
+    """Every repeat's fraction of the ceiling, in order (the row is the median one's)."""
+    cpu_frac_of_ceiling_runs: tuple[float, ...] = ()
+    """Likewise on CPU time."""
 
 
 def cores() -> int:
@@ -131,26 +141,37 @@ def peer_rate(xml: str, cfg: TaskConfig, seconds: float, num_envs: int,
 
 
 def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: float = 5.0,
-              peer_envs: int = 16, seed: int = 0,
+              peer_envs: int = 16, seed: int = 0, repeats: int = 1,
               progress: Callable[[str], None] | None = None) -> dict:
-    """Measure every N (ceiling right before each task run) and the peer; a JSON-ready dict."""
+    """Measure every N (ceiling right after each task run), `repeats` times interleaved, and
+    the peer; a JSON-ready dict."""
     say = progress or (lambda _msg: None)
     say("gymnasium peer")
     peer = peer_rate(xml, cfg, seconds, peer_envs, seed)
     best_peer = max(peer["sync"], peer["async"])
+    runs: dict[int, list[tuple[float, int, float, float, float, float]]] = {}
+    for r in range(repeats):
+        for n in env_counts:
+            say(f"task N={n}" + (f" (repeat {r + 1} of {repeats})" if repeats > 1 else ""))
+            rate, unstable, cpu_rate, task = task_rate(xml, replace(cfg, num_envs=n), seconds,
+                                                       seed)
+            say(f"ceiling (single-thread mj_step on the task's states) for N={n}")
+            ceil, us, cpu_ceil = ceiling(task, seconds / 2, seed)
+            task.close()
+            runs.setdefault(n, []).append((rate, unstable, cpu_rate, ceil, us, cpu_ceil))
     rows = []
-    for n in env_counts:
-        say(f"task N={n}")
-        rate, unstable, cpu_rate, task = task_rate(xml, replace(cfg, num_envs=n), seconds, seed)
-        say(f"ceiling (single-thread mj_step on the task's states) for N={n}")
-        ceil, us, cpu_ceil = ceiling(task, seconds / 2, seed)
-        task.close()
+    for n, got in runs.items():
+        fracs = tuple(g[0] / g[3] for g in got)
+        rate, unstable, cpu_rate, ceil, us, cpu_ceil = got[fracs.index(statistics.median_low(
+            fracs))]
         rows.append(SimBenchRow(n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us,
-                                unstable, cpu_rate, cpu_ceil))
+                                unstable, cpu_rate, cpu_ceil, fracs,
+                                tuple(g[2] / g[5] for g in got)))
     return {
         "machine": {"cores": cores(), "mujoco": mujoco.__version__, "torch": torch.__version__,
                     "cpu": _cpu_name()},
         "substeps": cfg.substeps, "timestep": cfg.timestep, "seconds_per_measure": seconds,
+        "repeats": repeats,
         "peer": {"sync_env_steps_per_s": peer["sync"], "sync_envs": peer_envs,
                  "sync_cpu_env_steps_per_s": peer["sync_cpu"],
                  "async_env_steps_per_s": peer["async"], "async_envs": cores()},
@@ -173,8 +194,14 @@ def format_table(result: dict) -> list[tuple[str, ...]]:
     """Rows of strings for a printed table (header first)."""
     head = ("N", "task env/s", "ceiling env/s", "of ceiling", "peer env/s", "vs peer")
     body = [(str(r["num_envs"]), f"{r['env_steps_per_s']:,.0f}",
-             f"{r['ceiling_env_steps_per_s']:,.0f}", f"{r['frac_of_ceiling']:.0%}",
+             f"{r['ceiling_env_steps_per_s']:,.0f}", f"{r['frac_of_ceiling']:.0%}" + _spread(r),
              f"{r['peer_env_steps_per_s']:,.0f}", f"{r['speedup_vs_peer']:.1f}x")
             for r in result["rows"]]
     return [head, *body]
+
+
+def _spread(row: dict) -> str:
+    """' (lo-hi %)' over the repeats, or '' for one run."""
+    fracs = row.get("frac_of_ceiling_runs", ())
+    return f" ({min(fracs):.0%}-{max(fracs):.0%})" if len(fracs) > 1 else ""
 

@@ -16,6 +16,8 @@ ModelArg = typer.Argument(None, help="Genome JSON or MJCF file (default: the pac
 EnvsOption = typer.Option("256,1024,4096", "--envs", help="Env counts to measure.")
 SecondsOption = typer.Option(5.0, "--seconds", help="Seconds per measurement.")
 PeerEnvsOption = typer.Option(16, "--peer-envs", help="Envs of the SyncVectorEnv peer.")
+RepeatsOption = typer.Option(1, "--repeats", help="Measure every N this many times, interleaved; "
+                             "rows are the median runs.")
 JsonOption = typer.Option(False, "--json", help="Print the result as JSON.")
 OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
@@ -32,6 +34,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         envs: str = EnvsOption,
         seconds: float = SecondsOption,
         peer_envs: int = PeerEnvsOption,
+        repeats: int = RepeatsOption,
         json_out: bool = JsonOption,
         out: Path | None = OutOption,
         preset: str = PresetOption,
@@ -43,6 +46,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.tasks.body import quadruped_xml
 
         run = build_config(preset, config, set_)
+        if repeats < 1:
+            raise ConfigError(f"--repeats must be >= 1, got {repeats}")
         if model is None:
             name, xml = "quadruped", quadruped_xml()
         else:
@@ -56,7 +61,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         console = Console(stderr=True)
         with console.status("measuring") as status:
             result = bench_sim(xml, run.task, parse_counts(envs), seconds=seconds,
-                               peer_envs=peer_envs, seed=run.seed,
+                               peer_envs=peer_envs, seed=run.seed, repeats=repeats,
                                progress=lambda msg: status.update(f"measuring {msg}"))
         result["model"] = name
         text = json.dumps(result, indent=2)

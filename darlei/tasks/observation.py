@@ -103,7 +103,7 @@ def observe(pos: torch.Tensor, quat: torch.Tensor, lin_vel_world: torch.Tensor,
     the norm of to_target where the caller has it already; index: `rotation_index()`.
     """
     rot, e = rotation(quat, index)
-    lin_vel_local = torch.einsum("nij,ni->nj", rot, lin_vel_world)
+    lin_vel_local = torch.bmm(lin_vel_world.unsqueeze(1), rot).squeeze(1)  # einsum nij,ni->nj
     # yaw = atan2(ax_y, ax_x), roll = atan2(ay_z, az_z): `yaw_roll`'s arguments exactly, and
     # contiguous as there, so that atan2 takes the same (vectorized) path
     yaw = torch.atan2(e[3], e[0])
