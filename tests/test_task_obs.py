@@ -200,3 +200,32 @@ def test_gymnasium_peer_matches_the_task_from_a_noisy_start_until_it_falls():
     assert fell
     env.close()
     task.close()
+
+
+def test_rotation_is_bit_for_bit_the_per_axis_expressions():
+    # the step's gathered rotation must equal quat_axes/yaw_roll exactly (the digests depend
+    # on it), for N off the vector width too (the tail of atan2 takes torch's scalar path)
+    from darlei.tasks.observation import quat_axes, rotation, yaw_roll
+
+    gen = torch.Generator().manual_seed(7)
+    for n in (1, 37, 256):
+        state = torch.randn(n, 11, generator=gen, dtype=torch.float64)
+        q = state[:, 3:7] / torch.linalg.vector_norm(state[:, 3:7], dim=-1, keepdim=True)
+        q = state[:, 3:7].copy_(q)  # a strided view, as the task passes qpos[:, 3:7]
+        rot, e = rotation(q)
+        ax, ay, az = quat_axes(q)
+        assert torch.equal(rot, torch.stack((ax, ay, az), -1))
+        yaw, roll = yaw_roll(q)
+        assert torch.equal(torch.atan2(e[3], e[0]), yaw)
+        assert torch.equal(torch.atan2(e[4], e[2]), roll)
+        assert torch.equal(e[2], az[:, 2]) and torch.equal(e[0], ax[:, 0])
+
+
+def test_consecutive_columns_are_read_as_slices():
+    from darlei.tasks.locomotion import _columns
+
+    assert _columns(np.array([7, 8, 9]), torch.device("cpu")) == slice(7, 10)
+    gathered = _columns(np.array([7, 9, 8]), torch.device("cpu"))
+    assert isinstance(gathered, torch.Tensor) and gathered.tolist() == [7, 9, 8]
+    task = LocomotionTask(quadruped_xml(), TaskConfig(num_envs=2), seed=0)
+    assert isinstance(task._act_qadr, slice) and isinstance(task._foot_cols, slice)
