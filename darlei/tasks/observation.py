@@ -74,7 +74,8 @@ def rotation_index(device: torch.device | str = "cpu") -> tuple[torch.Tensor, to
 
 def rotation(q: torch.Tensor, index: tuple[torch.Tensor, torch.Tensor] | None = None
              ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(rot (N, 3, 3) with the torso axes as columns, entries (9, N) in `_A` order) of q (N, 4).
+    """(rot (N, 3, 3) with the torso axes as columns, entries (9, N)) of q (N, 4); the entries'
+    rows are ax_x ay_y az_z | ax_y ay_z az_x | ay_x az_y ax_z (axis_component).
 
     Bit for bit `quat_axes`: the same products, sums and scalings (IEEE + and * commute,
     a - b is a + (-b) and 1 - c is -c + 1), the rows contiguous like its results."""
