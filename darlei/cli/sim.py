@@ -26,6 +26,8 @@ SecondsOption = typer.Option(5.0, "--seconds", min=0.01, max=MAX_SECONDS,
                              help="Seconds per measurement.")
 PeerEnvsOption = typer.Option(16, "--peer-envs", min=1, max=4096,
                               help="Envs of the SyncVectorEnv peer.")
+RepeatsOption = typer.Option(1, "--repeats", max=1000, help="Measure every N this many times, "
+                             "interleaved; rows are the median runs.")
 JsonOption = typer.Option(False, "--json", metavar="", help="Print the result as JSON.")
 OutOption = typer.Option(None, "--out", "-o", help="Also write the JSON here.")
 
@@ -48,6 +50,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         envs: str = EnvsOption,
         seconds: float = SecondsOption,
         peer_envs: int = PeerEnvsOption,
+        repeats: int = RepeatsOption,
         json_out: bool = JsonOption,
         out: Path | None = OutOption,
         preset: str = PresetOption,
@@ -60,6 +63,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
         run = build_config(preset, config, set_)
         check_outputs(out and Output(out, "file", "--out"))
+        if repeats < 1:
+            raise ConfigError(f"--repeats must be >= 1, got {repeats}")
         if model is None:
             name, xml = "quadruped", quadruped_xml()
         else:
@@ -73,7 +78,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         console = terminal.console(stderr=True)
         with console.status("measuring") as status:
             result = bench_sim(xml, run.task, parse_counts(envs), seconds=seconds,
-                               peer_envs=peer_envs, seed=run.seed,
+                               peer_envs=peer_envs, seed=run.seed, repeats=repeats,
                                progress=lambda msg: status.update(f"measuring {msg}"))
         result["model"] = name
         text = json.dumps(result, indent=2)

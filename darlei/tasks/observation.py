@@ -81,7 +81,8 @@ def rotation_index(device: torch.device | str = "cpu") -> tuple[torch.Tensor, to
 
 def rotation(q: torch.Tensor, index: tuple[torch.Tensor, torch.Tensor] | None = None
              ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(rot (N, 3, 3) with the torso axes as columns, entries (9, N) in `_A` order) of q (N, 4).
+    """(rot (N, 3, 3) with the torso axes as columns, entries (9, N)) of q (N, 4); the entries'
+    rows are ax_x ay_y az_z | ax_y ay_z az_x | ay_x az_y ax_z (axis_component).
 
     Bit for bit `quat_axes`: the same products, sums and scalings (IEEE + and * commute,
     a - b is a + (-b) and 1 - c is -c + 1), the rows contiguous like its results."""
@@ -110,7 +111,7 @@ def observe(pos: torch.Tensor, quat: torch.Tensor, lin_vel_world: torch.Tensor,
     the norm of to_target where the caller has it already; index: `rotation_index()`.
     """
     rot, e = rotation(quat, index)
-    lin_vel_local = torch.einsum("nij,ni->nj", rot, lin_vel_world)
+    lin_vel_local = torch.bmm(lin_vel_world.unsqueeze(1), rot).squeeze(1)  # einsum nij,ni->nj
     # yaw = atan2(ax_y, ax_x), roll = atan2(ay_z, az_z): `yaw_roll`'s arguments exactly, and
     # contiguous as there, so that atan2 takes the same (vectorized) path
     yaw = torch.atan2(e[3], e[0])
