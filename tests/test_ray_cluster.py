@@ -83,6 +83,24 @@ def test_a_node_that_dies_loses_only_its_training(cluster: Cluster) -> None:
         assert len(ex.nodes()) == 2
 
 
+def test_a_cluster_whose_nodes_all_left_is_named(cluster: Cluster) -> None:
+    with RayExecutor(workers=4, target=TARGET) as ex:
+        assert ex.slots == 2 and ex.waiting_for() is None
+        try:
+            for node in list(cluster.worker_nodes):
+                cluster.remove_node(node)
+            until(lambda: ex.slots == 0)
+            why = ex.waiting_for()
+            assert why is not None and why.startswith(
+                "no node of the Ray cluster can hold a training (1 CPUs): ray:")
+            assert "(0 CPUs)" in why  # the head is alive and holds none
+        finally:
+            for _ in range(2):  # give the module its two nodes back
+                cluster.add_node(num_cpus=1)
+        until(lambda: ex.slots == 2)
+        assert ex.waiting_for() is None
+
+
 def test_a_node_with_another_mujoco_is_refused(cluster: Cluster, tmp_path: Path,
                                               caplog: pytest.LogCaptureFixture) -> None:
     fake = tmp_path / "site" / "mujoco"

@@ -52,6 +52,9 @@ from darlei.store.records import AgentRecord
 SLOW_RUN_S = 86_400.0
 """An estimate longer than this (a day) is worth a warning with the ways to go faster."""
 
+NO_ROOM_S = 30.0
+"""After this long with nothing running and no slot, the engine says why it waits."""
+
 STALL_S = 600.0
 """A training that reports no progress for this long is named as stalled (a frozen or stopped
 worker, a node that stopped answering): each update reports, seconds apart."""
@@ -160,6 +163,9 @@ class Engine:
         self.event = ""
         self.warned_slow = False
         self.stall_s = stall_s
+        self._no_room_since: float | None = None
+        """Since when nothing has run and no slot was free (None: something runs)."""
+        self._said_waiting = False
         self._stalled: dict[str, float] = {}
         """Running jobs warned of as stalled -> the time of their last sign of life then."""
         self._slots_seen = -1
@@ -187,8 +193,10 @@ class Engine:
                 if self.executor.free_slots() > 0:
                     break  # a free slot found nothing to run or to make: the run is done
                 self.executor.wait(1.0)  # no room now (a cluster between nodes): wait for it
+                self._say_why_waiting()
                 self._emit()
                 continue
+            self._no_room_since = None
             for outcome in self.executor.wait(1.0):
                 self._record(outcome)
             self._warn_if_stalled()
@@ -432,6 +440,19 @@ class Engine:
         if self.on_progress is not None:
             self.on_progress(snap)
         return snap
+
+    def _say_why_waiting(self) -> None:
+        """Once per wait, after NO_ROOM_S with nothing running: what the engine waits for (a
+        cluster whose nodes all left is named, not waited on without a word)."""
+        now = time.time()
+        if self._no_room_since is None:
+            self._no_room_since, self._said_waiting = now, False
+        if self._said_waiting or now - self._no_room_since < NO_ROOM_S:
+            return
+        self._said_waiting = True
+        why = self.executor.waiting_for() or "no worker slot is free"
+        self._emit(f"waiting for {duration(now - self._no_room_since)}: {why}; the run goes on "
+                   "when a node joins (Ctrl-C stops it, --resume continues it)")
 
     def _warn_if_stalled(self) -> None:
         """Once per stall, name a training that has reported nothing for `stall_s`: with

@@ -115,6 +115,11 @@ class Executor(ABC):
         config decides."""
         return 0
 
+    def waiting_for(self) -> str | None:
+        """Why no job can start now, when the executor knows (a cluster with no node that can
+        hold one); None when a slot is free or the reason is unknown."""
+        return None
+
     def __enter__(self) -> Executor:
         return self
 

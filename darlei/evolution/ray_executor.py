@@ -313,6 +313,14 @@ class RayExecutor(Executor):
     def threads_per_worker(self) -> int:
         return self.demand.cpus
 
+    def waiting_for(self) -> str | None:
+        if self._closed or self.slots > 0:
+            return None
+        gpu = f" and {self.demand.gpus:g} GPU" if self.demand.gpus else ""
+        alive = [n.view for n in self._nodes.values()]
+        return (f"no node of the Ray cluster can hold a training ({self.demand.cpus} CPUs{gpu}): "
+                f"{describe(alive)}" + ("" if alive else " (every node has left or died)"))
+
     def nodes(self) -> dict[str, int]:
         """Slots of each checked node that can hold a training, by worker name."""
         held = {n.view.name: capacity(n.view, self.demand) for n in self._ready()}
