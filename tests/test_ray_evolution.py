@@ -87,7 +87,7 @@ def spy_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         owned = connect(None)
         yield folder
         if owned:
-            ray.shutdown()
+            owned.close()
 
 
 def spied(folder: Path) -> tuple[list[dict[str, Any]], list[bytes]]:

@@ -71,7 +71,7 @@ def local_ray() -> Iterator[None]:
         owned = connect(None)  # the path `darlei evolve --executor ray` takes without an address
         yield
         if owned:
-            ray.shutdown()
+            owned.close()
 
 
 def wait_for_file(path: Path, limit: float = 30.0) -> int:
@@ -180,3 +180,59 @@ def alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
     except OSError:
         return False
+
+
+KILLED_ENGINE = """
+import sys, time
+from darlei.evolution.ray_executor import connect
+from darlei.evolution.ray_reaper import MARK
+import os
+connect(None)
+print(os.environ[MARK], flush=True)
+time.sleep(600)
+"""
+
+
+def _instance(mark: str) -> dict[int, str]:
+    """pid -> command line of the processes of the local Ray instance tagged `mark`: those that
+    carry the tag and those that name its raylet as theirs (the dashboard and runtime-env
+    agents)."""
+    procs = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            env = set(Path(f"/proc/{pid}/environ").read_bytes().split(b"\0"))
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        procs[int(pid)] = (env, cmd.decode(errors="replace"))
+    tag = f"DARLEI_RAY_OWNER={mark}".encode()
+    raylets = {p for p, (env, cmd) in procs.items() if tag in env and "raylet" in cmd}
+    tags = {tag} | {b"RAY_RAYLET_PID=%d" % p for p in raylets}
+    return {p: cmd for p, (env, cmd) in procs.items() if tags & env}
+
+
+@pytest.mark.slow
+def test_a_killed_engine_leaves_no_ray_process_behind() -> None:
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_ENGINE], stdout=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    try:
+        mark = proc.stdout.readline().strip()  # type: ignore[union-attr]
+        assert mark, "the engine did not start Ray"
+        end = time.time() + 60
+        while not any("DashboardAgent" in c for c in _instance(mark).values()):
+            assert time.time() < end, "no dashboard agent started"
+            time.sleep(0.5)
+        time.sleep(3.0)  # the watchdog notes the raylet every 2 s
+        ours = _instance(mark)  # GCS, raylet, agents (which outlived a killed engine), workers
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+    end = time.time() + 30
+    while (left := [c for p, c in ours.items() if Path(f"/proc/{p}").exists()]) \
+            and time.time() < end:
+        time.sleep(0.5)
+    assert left == []

@@ -100,12 +100,29 @@ def check_address(address: str | None, timeout_s: float = 5.0) -> None:
                        "shows the address)")
 
 
-def connect(address: str | None) -> bool:
-    """Join the cluster at `address`, or start a local Ray instance (None); True if this call
-    connected (so shutdown disconnects), False if this process already was."""
+class Connection:
+    """This process's connection to Ray, made by `connect`: `close()` disconnects, and ends
+    what is left of a local instance it started (`ray_reaper`: also when the engine is
+    killed)."""
+
+    def __init__(self, reaper: Any = None) -> None:
+        self._reaper = reaper
+
+    def close(self) -> None:
+        ray = require_ray()
+        if ray.is_initialized():
+            ray.shutdown()
+        if self._reaper is not None:
+            self._reaper.release()
+            self._reaper = None
+
+
+def connect(address: str | None) -> Connection | None:
+    """Join the cluster at `address`, or start a local Ray instance (None); the connection if
+    this call connected (so shutdown disconnects), None if this process already was."""
     ray = require_ray()
     if ray.is_initialized():
-        return False
+        return None
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage-stats banner
     kwargs: dict[str, Any] = {"logging_level": logging.ERROR, "log_to_driver": False}
     if address is None:  # 'local': a new instance even if `ray start` runs on this machine
@@ -113,13 +130,20 @@ def connect(address: str | None) -> bool:
     else:
         kwargs["address"] = address
     check_address(address)
+    reaper = None
+    if address is None:
+        from darlei.evolution.ray_reaper import Reaper
+
+        reaper = Reaper()
     try:
         ray.init(**kwargs)
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
+        if reaper is not None:
+            reaper.release()
         where = f"connect to the Ray cluster at {address}" if address else "start Ray here"
         raise RunError(f"cannot {where}: {one_line(e)}") from None
     _quiet_driver_messages()
-    return True
+    return Connection(reaper)
 
 
 def _quiet_driver_messages() -> None:
@@ -477,9 +501,9 @@ class RayExecutor(Executor):
             with contextlib.suppress(Exception):
                 ray.kill(self._board)
             self._board = self._board_ref = None
-        if self._owned and ray.is_initialized():
-            ray.shutdown()
-            self._owned = False
+        if self._owned is not None:
+            self._owned.close()
+            self._owned = None
 
 
 def _cause(e: Exception) -> str:
