@@ -236,3 +236,46 @@ def test_a_killed_engine_leaves_no_ray_process_behind() -> None:
             and time.time() < end:
         time.sleep(0.5)
     assert left == []
+
+
+RAYLET_DIES = """
+import sys, time
+from darlei.errors import RunError
+from darlei.evolution.executors import Job
+from darlei.evolution.ray_executor import RayExecutor
+import ray
+with RayExecutor(workers=1, target="tests.test_ray_executor:job") as ex:
+    raylet = ray._private.worker._global_node.all_processes["raylet"][0].process.pid
+    ex.submit(Job("a", {"kind": "sleep", "seconds": 120, "pid_file": sys.argv[1]}))
+    print(raylet, flush=True)
+    end = time.time() + 90
+    try:
+        while time.time() < end:
+            ex.wait(1.0)
+            ex.free_slots()
+    except RunError as e:
+        print("RunError:", e, flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_a_local_instance_whose_raylet_died_ends_the_run_in_one_line(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", RAYLET_DIES, str(tmp_path / "pid")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": os.getcwd()})
+    try:
+        raylet = int(proc.stdout.readline())  # type: ignore[union-attr, arg-type]
+        wait_for_file(tmp_path / "pid", limit=60)  # the training runs
+        os.kill(raylet, signal.SIGKILL)
+        out, err = proc.communicate(timeout=100)
+    finally:
+        proc.kill()
+    lines = [line for line in out.splitlines() if line.startswith("RunError:")]
+    assert len(lines) == 1, (out, err)
+    assert lines[0].startswith("RunError: the Ray raylet of this machine died (")
+    assert "resume it with `darlei evolve --resume --executor ray`" in lines[0]
+    assert proc.returncode == 0  # and the executor's shutdown did not hang

@@ -233,6 +233,8 @@ class RayExecutor(Executor):
         self.timings: list[Timing] = []
         """One entry per training that returned, in the order seen."""
         self._owned = connect(address)
+        self._local = address is None and self._owned is not None
+        """This executor started the Ray instance here: its raylet cannot come back."""
         try:
             self._setup(torch_threads, use_gpus, workers_per_gpu, start_wait_s)
         except BaseException:
@@ -252,7 +254,7 @@ class RayExecutor(Executor):
         self._head = ray_probe.versions()
         self._probe_fn = ray.remote(num_cpus=0, max_retries=0)(ray_probe.versions)
         self._run_fn = ray.remote(max_retries=0, retry_exceptions=False)(run_on_node)
-        here = ray.get_runtime_context().get_node_id()
+        here = self._here = ray.get_runtime_context().get_node_id()
         self._board = ray.remote(num_cpus=0, max_restarts=0)(ProgressBoard).options(
             scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=True)).remote()
         nodes = alive_nodes(ray.nodes())
@@ -283,6 +285,8 @@ class RayExecutor(Executor):
         if force or now - self._seen >= REFRESH_S:
             self._seen = now
             alive = {v.node_id: v for v in alive_nodes(self._ray.nodes())}
+            if self._local and self._here not in alive:
+                raise _raylet_died("its node is no longer alive")
             for nid in [nid for nid in self._nodes if nid not in alive]:
                 del self._nodes[nid]  # its running tasks fail through Ray, and are retried
             for nid, view in alive.items():
@@ -437,6 +441,8 @@ class RayExecutor(Executor):
         except exc.WorkerCrashedError:
             return Outcome(ok=False, retry=True,
                            error=f"Ray worker process on {h.worker} died", **base)
+        except exc.LocalRayletDiedError:  # this machine's raylet: nothing more can be sent
+            raise _raylet_died(f"training {h.job.agent_id} was lost with it") from None
         except exc.RayError as e:  # out of memory, lost objects, runtime env setup...
             return Outcome(ok=False, retry=True,
                            error=f"{type(e).__name__} on {h.worker}: {one_line(e)[:200]}", **base)
@@ -504,6 +510,14 @@ class RayExecutor(Executor):
         if self._owned is not None:
             self._owned.close()
             self._owned = None
+
+
+def _raylet_died(detail: str) -> RunError:
+    """The raylet of this machine died: the engine cannot submit or hear anything more, so the
+    run stops here with the trainings in flight re-queued by the next resume (no retry spent)."""
+    return RunError(f"the Ray raylet of this machine died ({detail}): the run stopped; "
+                    "resume it with `darlei evolve --resume --executor ray` and its --run-dir "
+                    "(a cluster: start Ray on this machine again first)")
 
 
 def _cause(e: Exception) -> str:
