@@ -83,6 +83,7 @@ def test_a_node_that_dies_loses_only_its_training(cluster: Cluster) -> None:
         assert len(ex.nodes()) == 2
 
 
+@pytest.mark.slow
 def test_a_cluster_whose_nodes_all_left_is_named(cluster: Cluster) -> None:
     with RayExecutor(workers=4, target=TARGET) as ex:
         assert ex.slots == 2 and ex.waiting_for() is None

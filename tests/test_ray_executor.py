@@ -58,6 +58,10 @@ def job(payload: Any, device: str | None, report: Any) -> dict[str, Any]:
         Path(payload["pid_file"]).write_text(str(os.getpid()))
         time.sleep(payload["seconds"])
         return {"pid": os.getpid()}
+    if kind == "freeze":  # a worker stopped by SIGSTOP: it never answers again
+        Path(payload["pid_file"]).write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGSTOP)
+        return {"pid": os.getpid()}
     if kind == "unstable":
         raise SimulationError("creature blew up in 90% of the worlds")
     if kind == "crash":
@@ -169,6 +173,21 @@ def test_timeout_and_cancel_kill_the_task(local_ray: None, tmp_path: Path) -> No
     while time.time() < end and any(alive(p) for p in (pid, pid_b)):
         time.sleep(0.2)
     assert not alive(pid) and not alive(pid_b)  # ray.cancel(force=True) ended both workers
+
+
+@pytest.mark.slow
+def test_a_frozen_worker_is_killed_at_the_timeout_and_its_slot_freed(local_ray: None,
+                                                                     tmp_path: Path) -> None:
+    with RayExecutor(workers=1, target=TARGET, job_timeout_s=2.0) as ex:
+        ex.submit(Job("a", {"kind": "freeze", "pid_file": str(tmp_path / "a")}))
+        pid = wait_for_file(tmp_path / "a")
+        (out,) = collect(ex, 1, limit=20)
+        assert out.retry and "job_timeout_s=2 s" in out.error  # the engine retries it
+        assert ex.free_slots() == 1  # its slot is free for the retry
+    end = time.time() + 15
+    while time.time() < end and alive(pid):
+        time.sleep(0.2)
+    assert not alive(pid)  # the stopped worker was killed, not left frozen
 
 
 def alive(pid: int) -> bool:
