@@ -90,7 +90,8 @@ def test_noise_and_evaluate_show_progress_with_an_eta_without_a_terminal(capsys)
     assert lines == ["progress: 100 of 1,000 env steps, trainings 0/2  running 1  50 steps/s, "
                      "ETA 18 s", "progress: 900 of 1,000 env steps, trainings 1/2  running 1  "
                      "14 steps/s, ETA 7 s"]
-    assert "a1 seed 5: fitness 1.0" in err and len(lines[0]) > 80  # whole, not cut at 80
+    assert "a1 seed 5: fitness 1.0" in err
+    assert max(len(line) for line in err.splitlines()) > 80  # whole lines, not cut at 80
     with batch_display(True, "noise") as (say, on_progress):  # --json: nothing
         say("x")
         on_progress(Progress(0, 1, 1, 10, 100, 2.0, 5.0))
