@@ -58,6 +58,10 @@ def job(payload: Any, device: str | None, report: Any) -> dict[str, Any]:
         Path(payload["pid_file"]).write_text(str(os.getpid()))
         time.sleep(payload["seconds"])
         return {"pid": os.getpid()}
+    if kind == "freeze":  # a worker stopped by SIGSTOP: it never answers again
+        Path(payload["pid_file"]).write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGSTOP)
+        return {"pid": os.getpid()}
     if kind == "unstable":
         raise SimulationError("creature blew up in 90% of the worlds")
     if kind == "crash":
@@ -71,7 +75,7 @@ def local_ray() -> Iterator[None]:
         owned = connect(None)  # the path `darlei evolve --executor ray` takes without an address
         yield
         if owned:
-            ray.shutdown()
+            owned.close()
 
 
 def wait_for_file(path: Path, limit: float = 30.0) -> int:
@@ -171,6 +175,21 @@ def test_timeout_and_cancel_kill_the_task(local_ray: None, tmp_path: Path) -> No
     assert not alive(pid) and not alive(pid_b)  # ray.cancel(force=True) ended both workers
 
 
+@pytest.mark.slow
+def test_a_frozen_worker_is_killed_at_the_timeout_and_its_slot_freed(local_ray: None,
+                                                                     tmp_path: Path) -> None:
+    with RayExecutor(workers=1, target=TARGET, job_timeout_s=2.0) as ex:
+        ex.submit(Job("a", {"kind": "freeze", "pid_file": str(tmp_path / "a")}))
+        pid = wait_for_file(tmp_path / "a")
+        (out,) = collect(ex, 1, limit=20)
+        assert out.retry and "job_timeout_s=2 s" in out.error  # the engine retries it
+        assert ex.free_slots() == 1  # its slot is free for the retry
+    end = time.time() + 15
+    while time.time() < end and alive(pid):
+        time.sleep(0.2)
+    assert not alive(pid)  # the stopped worker was killed, not left frozen
+
+
 def alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -180,3 +199,102 @@ def alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
     except OSError:
         return False
+
+
+KILLED_ENGINE = """
+import sys, time
+from darlei.evolution.ray_executor import connect
+from darlei.evolution.ray_reaper import MARK
+import os
+connect(None)
+print(os.environ[MARK], flush=True)
+time.sleep(600)
+"""
+
+
+def _instance(mark: str) -> dict[int, str]:
+    """pid -> command line of the processes of the local Ray instance tagged `mark`: those that
+    carry the tag and those that name its raylet as theirs (the dashboard and runtime-env
+    agents)."""
+    procs = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            env = set(Path(f"/proc/{pid}/environ").read_bytes().split(b"\0"))
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        procs[int(pid)] = (env, cmd.decode(errors="replace"))
+    tag = f"DARLEI_RAY_OWNER={mark}".encode()
+    raylets = {p for p, (env, cmd) in procs.items() if tag in env and "raylet" in cmd}
+    tags = {tag} | {b"RAY_RAYLET_PID=%d" % p for p in raylets}
+    return {p: cmd for p, (env, cmd) in procs.items() if tags & env}
+
+
+@pytest.mark.slow
+def test_a_killed_engine_leaves_no_ray_process_behind() -> None:
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_ENGINE], stdout=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    try:
+        mark = proc.stdout.readline().strip()  # type: ignore[union-attr]
+        assert mark, "the engine did not start Ray"
+        end = time.time() + 60
+        while not any("DashboardAgent" in c for c in _instance(mark).values()):
+            assert time.time() < end, "no dashboard agent started"
+            time.sleep(0.5)
+        time.sleep(3.0)  # the watchdog notes the raylet every 2 s
+        ours = _instance(mark)  # GCS, raylet, agents (which outlived a killed engine), workers
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+    end = time.time() + 30
+    while (left := [c for p, c in ours.items() if Path(f"/proc/{p}").exists()]) \
+            and time.time() < end:
+        time.sleep(0.5)
+    assert left == []
+
+
+RAYLET_DIES = """
+import sys, time
+from darlei.errors import RunError
+from darlei.evolution.executors import Job
+from darlei.evolution.ray_executor import RayExecutor
+import ray
+with RayExecutor(workers=1, target="tests.test_ray_executor:job") as ex:
+    raylet = ray._private.worker._global_node.all_processes["raylet"][0].process.pid
+    ex.submit(Job("a", {"kind": "sleep", "seconds": 120, "pid_file": sys.argv[1]}))
+    print(raylet, flush=True)
+    end = time.time() + 90
+    try:
+        while time.time() < end:
+            ex.wait(1.0)
+            ex.free_slots()
+    except RunError as e:
+        print("RunError:", e, flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_a_local_instance_whose_raylet_died_ends_the_run_in_one_line(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", RAYLET_DIES, str(tmp_path / "pid")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": os.getcwd()})
+    try:
+        raylet = int(proc.stdout.readline())  # type: ignore[union-attr, arg-type]
+        wait_for_file(tmp_path / "pid", limit=60)  # the training runs
+        os.kill(raylet, signal.SIGKILL)
+        out, err = proc.communicate(timeout=100)
+    finally:
+        proc.kill()
+    lines = [line for line in out.splitlines() if line.startswith("RunError:")]
+    assert len(lines) == 1, (out, err)
+    assert lines[0].startswith("RunError: the Ray raylet of this machine died (")
+    assert "resume it with `darlei evolve --resume --executor ray`" in lines[0]
+    assert proc.returncode == 0  # and the executor's shutdown did not hang

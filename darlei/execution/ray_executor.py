@@ -100,12 +100,29 @@ def check_address(address: str | None, timeout_s: float = 5.0) -> None:
                        "shows the address)")
 
 
-def connect(address: str | None) -> bool:
-    """Join the cluster at `address`, or start a local Ray instance (None); True if this call
-    connected (so shutdown disconnects), False if this process already was."""
+class Connection:
+    """This process's connection to Ray, made by `connect`: `close()` disconnects, and ends
+    what is left of a local instance it started (`ray_reaper`: also when the engine is
+    killed)."""
+
+    def __init__(self, reaper: Any = None) -> None:
+        self._reaper = reaper
+
+    def close(self) -> None:
+        ray = require_ray()
+        if ray.is_initialized():
+            ray.shutdown()
+        if self._reaper is not None:
+            self._reaper.release()
+            self._reaper = None
+
+
+def connect(address: str | None) -> Connection | None:
+    """Join the cluster at `address`, or start a local Ray instance (None); the connection if
+    this call connected (so shutdown disconnects), None if this process already was."""
     ray = require_ray()
     if ray.is_initialized():
-        return False
+        return None
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage-stats banner
     kwargs: dict[str, Any] = {"logging_level": logging.ERROR, "log_to_driver": False}
     if address is None:  # 'local': a new instance even if `ray start` runs on this machine
@@ -113,13 +130,20 @@ def connect(address: str | None) -> bool:
     else:
         kwargs["address"] = address
     check_address(address)
+    reaper = None
+    if address is None:
+        from darlei.evolution.ray_reaper import Reaper
+
+        reaper = Reaper()
     try:
         ray.init(**kwargs)
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
+        if reaper is not None:
+            reaper.release()
         where = f"connect to the Ray cluster at {address}" if address else "start Ray here"
         raise RunError(f"cannot {where}: {one_line(e)}") from None
     _quiet_driver_messages()
-    return True
+    return Connection(reaper)
 
 
 def _quiet_driver_messages() -> None:
@@ -209,6 +233,8 @@ class RayExecutor(Executor):
         self.timings: list[Timing] = []
         """One entry per training that returned, in the order seen."""
         self._owned = connect(address)
+        self._local = address is None and self._owned is not None
+        """This executor started the Ray instance here: its raylet cannot come back."""
         try:
             self._setup(torch_threads, use_gpus, workers_per_gpu, start_wait_s)
         except BaseException:
@@ -228,7 +254,7 @@ class RayExecutor(Executor):
         self._head = ray_probe.versions()
         self._probe_fn = ray.remote(num_cpus=0, max_retries=0)(ray_probe.versions)
         self._run_fn = ray.remote(max_retries=0, retry_exceptions=False)(run_on_node)
-        here = ray.get_runtime_context().get_node_id()
+        here = self._here = ray.get_runtime_context().get_node_id()
         self._board = ray.remote(num_cpus=0, max_restarts=0)(ProgressBoard).options(
             scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=True)).remote()
         nodes = alive_nodes(ray.nodes())
@@ -259,6 +285,8 @@ class RayExecutor(Executor):
         if force or now - self._seen >= REFRESH_S:
             self._seen = now
             alive = {v.node_id: v for v in alive_nodes(self._ray.nodes())}
+            if self._local and self._here not in alive:
+                raise _raylet_died("its node is no longer alive")
             for nid in [nid for nid in self._nodes if nid not in alive]:
                 del self._nodes[nid]  # its running tasks fail through Ray, and are retried
             for nid, view in alive.items():
@@ -312,6 +340,14 @@ class RayExecutor(Executor):
     @property
     def threads_per_worker(self) -> int:
         return self.demand.cpus
+
+    def waiting_for(self) -> str | None:
+        if self._closed or self.slots > 0:
+            return None
+        gpu = f" and {self.demand.gpus:g} GPU" if self.demand.gpus else ""
+        alive = [n.view for n in self._nodes.values()]
+        return (f"no node of the Ray cluster can hold a training ({self.demand.cpus} CPUs{gpu}): "
+                f"{describe(alive)}" + ("" if alive else " (every node has left or died)"))
 
     def nodes(self) -> dict[str, int]:
         """Slots of each checked node that can hold a training, by worker name."""
@@ -405,6 +441,8 @@ class RayExecutor(Executor):
         except exc.WorkerCrashedError:
             return Outcome(ok=False, retry=True,
                            error=f"Ray worker process on {h.worker} died", **base)
+        except exc.LocalRayletDiedError:  # this machine's raylet: nothing more can be sent
+            raise _raylet_died(f"training {h.job.agent_id} was lost with it") from None
         except exc.RayError as e:  # out of memory, lost objects, runtime env setup...
             return Outcome(ok=False, retry=True,
                            error=f"{type(e).__name__} on {h.worker}: {one_line(e)[:200]}", **base)
@@ -469,9 +507,17 @@ class RayExecutor(Executor):
             with contextlib.suppress(Exception):
                 ray.kill(self._board)
             self._board = self._board_ref = None
-        if self._owned and ray.is_initialized():
-            ray.shutdown()
-            self._owned = False
+        if self._owned is not None:
+            self._owned.close()
+            self._owned = None
+
+
+def _raylet_died(detail: str) -> RunError:
+    """The raylet of this machine died: the engine cannot submit or hear anything more, so the
+    run stops here with the trainings in flight re-queued by the next resume (no retry spent)."""
+    return RunError(f"the Ray raylet of this machine died ({detail}): the run stopped; "
+                    "resume it with `darlei evolve --resume --executor ray` and its --run-dir "
+                    "(a cluster: start Ray on this machine again first)")
 
 
 def _cause(e: Exception) -> str:
