@@ -203,8 +203,8 @@ def alive(pid: int) -> bool:
 
 KILLED_ENGINE = """
 import sys, time
-from darlei.evolution.ray_executor import connect
-from darlei.evolution.ray_reaper import MARK
+from darlei.execution.ray_executor import connect
+from darlei.execution.ray_reaper import MARK
 import os
 connect(None)
 print(os.environ[MARK], flush=True)
@@ -260,8 +260,8 @@ def test_a_killed_engine_leaves_no_ray_process_behind() -> None:
 RAYLET_DIES = """
 import sys, time
 from darlei.errors import RunError
-from darlei.evolution.executors import Job
-from darlei.evolution.ray_executor import RayExecutor
+from darlei.execution.executors import Job
+from darlei.execution.ray_executor import RayExecutor
 import ray
 with RayExecutor(workers=1, target="tests.test_ray_executor:job") as ex:
     raylet = ray._private.worker._global_node.all_processes["raylet"][0].process.pid

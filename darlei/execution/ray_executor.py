@@ -132,7 +132,7 @@ def connect(address: str | None) -> Connection | None:
     check_address(address)
     reaper = None
     if address is None:
-        from darlei.evolution.ray_reaper import Reaper
+        from darlei.execution.ray_reaper import Reaper
 
         reaper = Reaper()
     try:
