@@ -19,7 +19,7 @@ seeds in turn, then the third seeds follow (`order`), so a calibration stopped e
 spreads over its first creatures.
 
     python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000,250000]
-        [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16]
+        [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16] [--threads 1]
     python benchmarks/exp_population.py calibrate --table
 """
 
@@ -29,10 +29,10 @@ import argparse
 import json
 import math
 import statistics
-import time
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.evolution.batch import worker_config
 from darlei.seeding import derive_seed
 
 RESULTS = Path("benchmarks/results/exp_population_calibration.json")
@@ -151,29 +151,29 @@ def calibrate(args: argparse.Namespace) -> None:
                         "num_envs": args.num_envs, "horizon": args.horizon,
                         "minibatch_size": args.minibatch, "budgets": budgets,
                         "fitness_window": FITNESS_WINDOW, "base": "demo preset",
-                        "trained_to": budgets[-1]}
+                        "trained_to": budgets[-1], "threads": args.threads}
     done = {(t["creature"], t["seed"]) for t in data["trainings"]}
     bodies = creatures(args.creatures, args.seed)
     print(f"{len(bodies)} creatures of the paper's population (seed {args.seed}): "
           + ", ".join(f"{g.id} ({g.num_limbs} limbs)" for g in bodies), flush=True)
-    config = calibration_config(budgets[-1], args.num_envs, args.horizon, args.minibatch,
-                                args.seed)
+    # in this process, so one SIGSTOP to its pid pauses the calibration (another engineer's
+    # benchmark may); --threads 1 gives each training what an evolution worker has on 2 cores
+    config = worker_config(calibration_config(budgets[-1], args.num_envs, args.horizon,
+                                              args.minibatch, args.seed), args.threads)
     for g, k in order(bodies, args.seeds):
         seed = derive_seed(args.seed, "calibration", g.id, k)
         if (g.id, seed) in done:
             continue
-        start = time.time()
         r = train(TrainJob(config=config, seed=seed, genome_json=g.to_json(), name=g.id))
-        for row in budget_rows(list(r.curve), budgets):
-            data["trainings"].append({"creature": g.id, "limbs": g.num_limbs,
-                                      "seed": seed, "seed_index": k, **row})
+        rows = budget_rows(list(r.curve), budgets)
+        for row in rows:
+            data["trainings"].append({"creature": g.id, "limbs": g.num_limbs, "seed": seed,
+                                      "seed_index": k, "threads": args.threads, **row})
         data["summary"] = summarise(data["trainings"])
         _save(args.json, data)
-        print(f"{g.id} seed {k}: fitness " + ", ".join(
-            f"{t['fitness']:.3f} at {t['steps'] // 1000}k" for t in data["trainings"]
-            if t["creature"] == g.id and t["seed"] == seed)
-            + f" in {time.time() - start:.0f} s ({r.env_steps_per_s:,.0f} env steps/s)",
-            flush=True)
+        print(f"{g.id} seed {k}: fitness "
+              + ", ".join(f"{t['fitness']:.3f} at {t['steps'] // 1000}k" for t in rows)
+              + f" in {r.wall_s:.0f} s ({r.env_steps_per_s:,.0f} env steps/s)", flush=True)
     data["summary"] = summarise(data["trainings"])
     _save(args.json, data)
     print(table(data["summary"]), flush=True)
@@ -190,6 +190,8 @@ def main() -> None:
     c.add_argument("--num-envs", type=int, default=128)
     c.add_argument("--horizon", type=int, default=16)
     c.add_argument("--minibatch", type=int, default=1024)
+    c.add_argument("--threads", type=int, default=1,
+                   help="torch and simulation threads per training (0: all cores)")
     c.add_argument("--json", type=Path, default=RESULTS)
     c.add_argument("--table", action="store_true", help="print the table of the JSON and stop")
     args = parser.parse_args()
