@@ -105,6 +105,8 @@ def summarise(trainings: list[dict]) -> list[dict]:
             "mean_fitness": statistics.mean(means) if means else math.nan,
             "wall_s": statistics.mean(t["wall_s"] for t in rows) if rows else math.nan,
             "steps_per_s": statistics.mean(t["steps_per_s"] for t in rows) if rows else math.nan,
+            "cpu_s": (statistics.mean(t["cpu_s"] for t in rows if "cpu_s" in t)
+                      if any("cpu_s" in t for t in rows) else math.nan),
         })
     return out
 
@@ -113,11 +115,12 @@ def table(summary: list[dict]) -> str:
     """The calibration as a markdown table."""
     lines = ["| env steps | creatures x seeds | between creatures (sd of means) | "
              "within (pooled sd over seeds) | ratio | mean fitness | wall s per training | "
-             "env steps/s |", "|---|---|---|---|---|---|---|---|"]
+             "env steps/s | CPU s per training |", "|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         lines.append(f"| {s['steps']:,} | {s['creatures']} ({s['trainings']} trainings) | "
                      f"{s['between_sd']:.3f} | {s['within_sd']:.3f} | {s['ratio']:.2f} | "
-                     f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} |")
+                     f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} | "
+                     f"{s['cpu_s']:.0f} |")
     return "\n".join(lines)
 
 
@@ -139,6 +142,15 @@ def order(bodies: list, seeds: int) -> list[tuple]:
     first = min(2, seeds)
     return ([(g, k) for g in bodies for k in range(first)]
             + [(g, k) for k in range(first, seeds) for g in bodies])
+
+
+def _cpu_s() -> float:
+    """CPU seconds this process has used (on a loaded machine, near what the work would take
+    on an idle core: the wall time then says more about the neighbours)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
 
 
 def calibrate(args: argparse.Namespace) -> None:
@@ -164,11 +176,14 @@ def calibrate(args: argparse.Namespace) -> None:
         seed = derive_seed(args.seed, "calibration", g.id, k)
         if (g.id, seed) in done:
             continue
+        cpu0 = _cpu_s()
         r = train(TrainJob(config=config, seed=seed, genome_json=g.to_json(), name=g.id))
+        cpu = _cpu_s() - cpu0
         rows = budget_rows(list(r.curve), budgets)
-        for row in rows:
+        for row in rows:  # CPU time pro rata of the env steps: what a quiet core would take
             data["trainings"].append({"creature": g.id, "limbs": g.num_limbs, "seed": seed,
-                                      "seed_index": k, "threads": args.threads, **row})
+                                      "seed_index": k, "threads": args.threads,
+                                      "cpu_s": cpu * row["env_steps"] / r.env_steps, **row})
         data["summary"] = summarise(data["trainings"])
         _save(args.json, data)
         print(f"{g.id} seed {k}: fitness "
