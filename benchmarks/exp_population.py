@@ -85,9 +85,35 @@ def _save(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+def spearman(a: list[float], b: list[float]) -> float:
+    """Rank correlation of two equally long lists (no ties expected in fitness means)."""
+    def ranks(x: list[float]) -> list[int]:
+        order = sorted(range(len(x)), key=lambda i: x[i])
+        r = [0] * len(x)
+        for pos, i in enumerate(order):
+            r[i] = pos
+        return r
+
+    if len(a) < 3:
+        return math.nan
+    return statistics.correlation([float(v) for v in ranks(a)], [float(v) for v in ranks(b)])
+
+
+def creature_means(trainings: list[dict], steps: int) -> dict[str, float]:
+    """Each creature's mean fitness over its seeds at a budget (creatures with >= 2 seeds)."""
+    by: dict[str, list[float]] = {}
+    for t in trainings:
+        if t["steps"] == steps and math.isfinite(t["fitness"]):
+            by.setdefault(t["creature"], []).append(t["fitness"])
+    return {c: statistics.mean(f) for c, f in by.items() if len(f) >= 2}
+
+
 def summarise(trainings: list[dict]) -> list[dict]:
-    """Per budget: between- and within-creature spreads of fitness, ratio, time per training."""
+    """Per budget: between- and within-creature spreads of fitness, ratio, time per training,
+    and the rank correlation of the creature means with the largest budget's (does a cheap
+    budget rank the bodies as a longer training would?)."""
     out = []
+    largest = creature_means(trainings, max((t["steps"] for t in trainings), default=0))
     for steps in sorted({t["steps"] for t in trainings}):
         rows = [t for t in trainings if t["steps"] == steps and math.isfinite(t["fitness"])]
         by: dict[str, list[float]] = {}
@@ -95,6 +121,7 @@ def summarise(trainings: list[dict]) -> list[dict]:
             by.setdefault(t["creature"], []).append(t["fitness"])
         full = {c: f for c, f in by.items() if len(f) >= 2}
         means = [statistics.mean(f) for f in full.values()]
+        both = [c for c in full if c in largest]
         between = statistics.stdev(means) if len(means) >= 2 else math.nan
         within = (math.sqrt(statistics.mean(statistics.variance(f) for f in full.values()))
                   if full else math.nan)
@@ -107,6 +134,8 @@ def summarise(trainings: list[dict]) -> list[dict]:
             "steps_per_s": statistics.mean(t["steps_per_s"] for t in rows) if rows else math.nan,
             "cpu_s": (statistics.mean(t["cpu_s"] for t in rows if "cpu_s" in t)
                       if any("cpu_s" in t for t in rows) else math.nan),
+            "rank_vs_largest": spearman([statistics.mean(full[c]) for c in both],
+                                        [largest[c] for c in both]),
         })
     return out
 
@@ -115,12 +144,13 @@ def table(summary: list[dict]) -> str:
     """The calibration as a markdown table."""
     lines = ["| env steps | creatures x seeds | between creatures (sd of means) | "
              "within (pooled sd over seeds) | ratio | mean fitness | wall s per training | "
-             "env steps/s | CPU s per training |", "|---|---|---|---|---|---|---|---|---|"]
+             "env steps/s | CPU s per training | rank correlation with the largest budget |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         lines.append(f"| {s['steps']:,} | {s['creatures']} ({s['trainings']} trainings) | "
                      f"{s['between_sd']:.3f} | {s['within_sd']:.3f} | {s['ratio']:.2f} | "
                      f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} | "
-                     f"{s['cpu_s']:.0f} |")
+                     f"{s['cpu_s']:.0f} | {s.get('rank_vs_largest', math.nan):.2f} |")
     return "\n".join(lines)
 
 
@@ -208,10 +238,10 @@ def main() -> None:
     c.add_argument("--threads", type=int, default=1,
                    help="torch and simulation threads per training (0: all cores)")
     c.add_argument("--json", type=Path, default=RESULTS)
-    c.add_argument("--table", action="store_true", help="print the table of the JSON and stop")
+    c.add_argument("--table", action="store_true", help="print the table of the JSON's trainings and stop")
     args = parser.parse_args()
     if args.table:
-        print(table(_load(args.json).get("summary", [])))
+        print(table(summarise(_load(args.json)["trainings"])))
         return
     calibrate(args)
 

@@ -47,6 +47,12 @@ def test_spreads_between_and_within_creatures():
     assert s["within_sd"] == pytest.approx(within)
     assert s["ratio"] == pytest.approx(s["between_sd"] / within)
     assert "| 10 |" in exp.table([s])
+    assert s["rank_vs_largest"] == pytest.approx(1.0)  # the largest budget is itself
+
+
+def test_rank_correlation():
+    assert exp.spearman([1.0, 2.0, 3.0], [10.0, 30.0, 20.0]) == pytest.approx(0.5)
+    assert exp.spearman([1.0, 2.0, 3.0], [3.0, 2.0, 1.0]) == pytest.approx(-1.0)
 
 
 def test_the_calibration_trains_as_the_population_preset():
