@@ -54,7 +54,8 @@ def _paper() -> RunConfig:
 
 POPULATION_STEPS = 100_000
 """Env steps per agent of the `population` preset: the cheapest calibrated budget at which the
-bodies' fitness spread clearly exceeds the seeds' (docs/population.md)."""
+bodies' fitness spread clearly exceeds the seeds' (7.6x over 10 creatures x 3 seeds) and ranks
+them as 150k does (docs/population.md)."""
 
 
 def _population() -> RunConfig:
