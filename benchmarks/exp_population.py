@@ -14,11 +14,12 @@ shorter training is exactly its first updates). It reports per budget:
 
 A budget at which `between` clearly exceeds `within` lets one training per creature rank the
 bodies, which is what a tournament needs. Each finished training is appended to the JSON at
-once and skipped on a rerun, so the script resumes after a kill. Each creature trains with two
+once and skipped on a rerun, so the script resumes after a kill (a training that stopped short
+of a larger budget given later is trained again to it). Each creature trains with two
 seeds in turn, then the third seeds follow (`order`), so a calibration stopped early has both
 spreads over its first creatures.
 
-    python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000,250000]
+    python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000]
         [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16] [--threads 1]
     python benchmarks/exp_population.py calibrate --table
 """
@@ -194,7 +195,11 @@ def calibrate(args: argparse.Namespace) -> None:
                         "minibatch_size": args.minibatch, "budgets": budgets,
                         "fitness_window": FITNESS_WINDOW, "base": "demo preset",
                         "trained_to": budgets[-1], "threads": args.threads}
-    done = {(t["creature"], t["seed"]) for t in data["trainings"]}
+    reached: dict[tuple[str, int], int] = {}
+    for t in data["trainings"]:
+        key = (t["creature"], t["seed"])
+        reached[key] = max(reached.get(key, 0), t["steps"])
+    done = {key for key, steps in reached.items() if steps >= budgets[-1]}
     bodies = creatures(args.creatures, args.seed)
     print(f"{len(bodies)} creatures of the paper's population (seed {args.seed}): "
           + ", ".join(f"{g.id} ({g.num_limbs} limbs)" for g in bodies), flush=True)
@@ -210,6 +215,8 @@ def calibrate(args: argparse.Namespace) -> None:
         r = train(TrainJob(config=config, seed=seed, genome_json=g.to_json(), name=g.id))
         cpu = _cpu_s() - cpu0
         rows = budget_rows(list(r.curve), budgets)
+        data["trainings"] = [t for t in data["trainings"]  # a shorter training, replaced
+                             if (t["creature"], t["seed"]) != (g.id, seed)]
         for row in rows:  # CPU time pro rata of the env steps: what a quiet core would take
             data["trainings"].append({"creature": g.id, "limbs": g.num_limbs, "seed": seed,
                                       "seed_index": k, "threads": args.threads,
@@ -228,7 +235,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("calibrate", help="the spreads between creatures and between seeds")
-    c.add_argument("--budgets", default="50000,100000,150000,250000")
+    c.add_argument("--budgets", default="50000,100000,150000")
     c.add_argument("--creatures", type=int, default=10)
     c.add_argument("--seeds", type=int, default=3)
     c.add_argument("--seed", type=int, default=0, help="the population's seed")
