@@ -14,12 +14,13 @@ shorter training is exactly its first updates). It reports per budget:
 
 A budget at which `between` clearly exceeds `within` lets one training per creature rank the
 bodies, which is what a tournament needs. Each finished training is appended to the JSON at
-once and skipped on a rerun, so the script resumes after a kill. Each creature trains with two
+once and skipped on a rerun, so the script resumes after a kill (a training that stopped short
+of a larger budget given later is trained again to it). Each creature trains with two
 seeds in turn, then the third seeds follow (`order`), so a calibration stopped early has both
 spreads over its first creatures.
 
-    python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000,250000]
-        [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16]
+    python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000]
+        [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16] [--threads 1]
     python benchmarks/exp_population.py calibrate --table
 """
 
@@ -29,10 +30,10 @@ import argparse
 import json
 import math
 import statistics
-import time
 from pathlib import Path
 
 from darlei import config as cfg
+from darlei.execution.batch import worker_config
 from darlei.seeding import derive_seed
 
 RESULTS = Path("benchmarks/results/exp_population_calibration.json")
@@ -85,9 +86,35 @@ def _save(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+def spearman(a: list[float], b: list[float]) -> float:
+    """Rank correlation of two equally long lists (no ties expected in fitness means)."""
+    def ranks(x: list[float]) -> list[int]:
+        order = sorted(range(len(x)), key=lambda i: x[i])
+        r = [0] * len(x)
+        for pos, i in enumerate(order):
+            r[i] = pos
+        return r
+
+    if len(a) < 3:
+        return math.nan
+    return statistics.correlation([float(v) for v in ranks(a)], [float(v) for v in ranks(b)])
+
+
+def creature_means(trainings: list[dict], steps: int) -> dict[str, float]:
+    """Each creature's mean fitness over its seeds at a budget (creatures with >= 2 seeds)."""
+    by: dict[str, list[float]] = {}
+    for t in trainings:
+        if t["steps"] == steps and math.isfinite(t["fitness"]):
+            by.setdefault(t["creature"], []).append(t["fitness"])
+    return {c: statistics.mean(f) for c, f in by.items() if len(f) >= 2}
+
+
 def summarise(trainings: list[dict]) -> list[dict]:
-    """Per budget: between- and within-creature spreads of fitness, ratio, time per training."""
+    """Per budget: between- and within-creature spreads of fitness, ratio, time per training,
+    and the rank correlation of the creature means with the largest budget's (does a cheap
+    budget rank the bodies as a longer training would?)."""
     out = []
+    largest = creature_means(trainings, max((t["steps"] for t in trainings), default=0))
     for steps in sorted({t["steps"] for t in trainings}):
         rows = [t for t in trainings if t["steps"] == steps and math.isfinite(t["fitness"])]
         by: dict[str, list[float]] = {}
@@ -95,6 +122,7 @@ def summarise(trainings: list[dict]) -> list[dict]:
             by.setdefault(t["creature"], []).append(t["fitness"])
         full = {c: f for c, f in by.items() if len(f) >= 2}
         means = [statistics.mean(f) for f in full.values()]
+        both = [c for c in full if c in largest]
         between = statistics.stdev(means) if len(means) >= 2 else math.nan
         within = (math.sqrt(statistics.mean(statistics.variance(f) for f in full.values()))
                   if full else math.nan)
@@ -105,6 +133,10 @@ def summarise(trainings: list[dict]) -> list[dict]:
             "mean_fitness": statistics.mean(means) if means else math.nan,
             "wall_s": statistics.mean(t["wall_s"] for t in rows) if rows else math.nan,
             "steps_per_s": statistics.mean(t["steps_per_s"] for t in rows) if rows else math.nan,
+            "cpu_s": (statistics.mean(t["cpu_s"] for t in rows if "cpu_s" in t)
+                      if any("cpu_s" in t for t in rows) else math.nan),
+            "rank_vs_largest": spearman([statistics.mean(full[c]) for c in both],
+                                        [largest[c] for c in both]),
         })
     return out
 
@@ -113,11 +145,13 @@ def table(summary: list[dict]) -> str:
     """The calibration as a markdown table."""
     lines = ["| env steps | creatures x seeds | between creatures (sd of means) | "
              "within (pooled sd over seeds) | ratio | mean fitness | wall s per training | "
-             "env steps/s |", "|---|---|---|---|---|---|---|---|"]
+             "env steps/s | CPU s per training | rank correlation with the largest budget |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         lines.append(f"| {s['steps']:,} | {s['creatures']} ({s['trainings']} trainings) | "
                      f"{s['between_sd']:.3f} | {s['within_sd']:.3f} | {s['ratio']:.2f} | "
-                     f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} |")
+                     f"{s['mean_fitness']:.3f} | {s['wall_s']:.0f} | {s['steps_per_s']:,.0f} | "
+                     f"{s['cpu_s']:.0f} | {s.get('rank_vs_largest', math.nan):.2f} |")
     return "\n".join(lines)
 
 
@@ -141,6 +175,15 @@ def order(bodies: list, seeds: int) -> list[tuple]:
             + [(g, k) for k in range(first, seeds) for g in bodies])
 
 
+def _cpu_s() -> float:
+    """CPU seconds this process has used (on a loaded machine, near what the work would take
+    on an idle core: the wall time then says more about the neighbours)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
 def calibrate(args: argparse.Namespace) -> None:
     from darlei.contracts.job import make_job
     from darlei.morphology.mjcf import to_xml
@@ -152,29 +195,38 @@ def calibrate(args: argparse.Namespace) -> None:
                         "num_envs": args.num_envs, "horizon": args.horizon,
                         "minibatch_size": args.minibatch, "budgets": budgets,
                         "fitness_window": FITNESS_WINDOW, "base": "demo preset",
-                        "trained_to": budgets[-1]}
-    done = {(t["creature"], t["seed"]) for t in data["trainings"]}
+                        "trained_to": budgets[-1], "threads": args.threads}
+    reached: dict[tuple[str, int], int] = {}
+    for t in data["trainings"]:
+        key = (t["creature"], t["seed"])
+        reached[key] = max(reached.get(key, 0), t["steps"])
+    done = {key for key, steps in reached.items() if steps >= budgets[-1]}
     bodies = creatures(args.creatures, args.seed)
     print(f"{len(bodies)} creatures of the paper's population (seed {args.seed}): "
           + ", ".join(f"{g.id} ({g.num_limbs} limbs)" for g in bodies), flush=True)
-    config = calibration_config(budgets[-1], args.num_envs, args.horizon, args.minibatch,
-                                args.seed)
+    # in this process, so one SIGSTOP to its pid pauses the calibration (another engineer's
+    # benchmark may); --threads 1 gives each training what an evolution worker has on 2 cores
+    config = worker_config(calibration_config(budgets[-1], args.num_envs, args.horizon,
+                                              args.minibatch, args.seed), args.threads)
     for g, k in order(bodies, args.seeds):
         seed = derive_seed(args.seed, "calibration", g.id, k)
         if (g.id, seed) in done:
             continue
-        start = time.time()
+        cpu0 = _cpu_s()
         r = train(make_job(config, seed, to_xml(g, config.morphology), name=g.id))
-        for row in budget_rows(list(r.curve), budgets):
-            data["trainings"].append({"creature": g.id, "limbs": g.num_limbs,
-                                      "seed": seed, "seed_index": k, **row})
+        cpu = _cpu_s() - cpu0
+        rows = budget_rows(list(r.curve), budgets)
+        data["trainings"] = [t for t in data["trainings"]  # a shorter training, replaced
+                             if (t["creature"], t["seed"]) != (g.id, seed)]
+        for row in rows:  # CPU time pro rata of the env steps: what a quiet core would take
+            data["trainings"].append({"creature": g.id, "limbs": g.num_limbs, "seed": seed,
+                                      "seed_index": k, "threads": args.threads,
+                                      "cpu_s": cpu * row["env_steps"] / r.env_steps, **row})
         data["summary"] = summarise(data["trainings"])
         _save(args.json, data)
-        print(f"{g.id} seed {k}: fitness " + ", ".join(
-            f"{t['fitness']:.3f} at {t['steps'] // 1000}k" for t in data["trainings"]
-            if t["creature"] == g.id and t["seed"] == seed)
-            + f" in {time.time() - start:.0f} s ({r.env_steps_per_s:,.0f} env steps/s)",
-            flush=True)
+        print(f"{g.id} seed {k}: fitness "
+              + ", ".join(f"{t['fitness']:.3f} at {t['steps'] // 1000}k" for t in rows)
+              + f" in {r.wall_s:.0f} s ({r.env_steps_per_s:,.0f} env steps/s)", flush=True)
     data["summary"] = summarise(data["trainings"])
     _save(args.json, data)
     print(table(data["summary"]), flush=True)
@@ -184,18 +236,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("calibrate", help="the spreads between creatures and between seeds")
-    c.add_argument("--budgets", default="50000,100000,150000,250000")
+    c.add_argument("--budgets", default="50000,100000,150000")
     c.add_argument("--creatures", type=int, default=10)
     c.add_argument("--seeds", type=int, default=3)
     c.add_argument("--seed", type=int, default=0, help="the population's seed")
     c.add_argument("--num-envs", type=int, default=128)
     c.add_argument("--horizon", type=int, default=16)
     c.add_argument("--minibatch", type=int, default=1024)
+    c.add_argument("--threads", type=int, default=1,
+                   help="torch and simulation threads per training (0: all cores)")
     c.add_argument("--json", type=Path, default=RESULTS)
-    c.add_argument("--table", action="store_true", help="print the table of the JSON and stop")
+    c.add_argument("--table", action="store_true", help="print the table of the JSON's trainings and stop")
     args = parser.parse_args()
     if args.table:
-        print(table(_load(args.json).get("summary", [])))
+        print(table(summarise(_load(args.json)["trainings"])))
         return
     calibrate(args)
 
