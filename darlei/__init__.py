@@ -26,11 +26,14 @@ _WHERE = {
     "WORLDS": "darlei.registry", "SELECTIONS": "darlei.registry", "FITNESS": "darlei.registry",
     "EXECUTORS": "darlei.registry", "Entry": "darlei.registry",
     "DarleiError": "darlei.errors", "ConfigError": "darlei.errors",
+    "Checks": "darlei.config.checks", "World": "darlei.worlds.base",
+    "Pool": "darlei.evolution.strategies",
 }
 
 __all__ = [
-    "AgentRecord", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS", "Genome",
-    "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS", "__version__",
+    "AgentRecord", "Checks", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS",
+    "Genome", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS",
+    "World", "__version__",
     "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
     "sample", "train",
 ]

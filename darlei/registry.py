@@ -110,6 +110,9 @@ class Registry:
             raise ConfigError(f"the config of {self.kind} {entry.name!r} must be a dataclass")
         if entry.source == "darlei" and self._source != "darlei":
             entry = dataclasses.replace(entry, source=self._source)
+        module = getattr(entry.build, "__module__", None) or ""
+        if entry.source == "darlei" and not module.startswith("darlei"):
+            entry = dataclasses.replace(entry, source=module)  # a script's or a test's own
         self._entries[entry.name] = entry
         return entry
 

@@ -12,8 +12,9 @@ import pytest
 import darlei
 
 PUBLIC = [
-    "AgentRecord", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS", "Genome",
-    "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS", "__version__",
+    "AgentRecord", "Checks", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS",
+    "Genome", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS",
+    "World", "__version__",
     "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
     "sample", "train",
 ]

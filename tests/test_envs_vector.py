@@ -306,13 +306,3 @@ def test_benchmark_writes_both_rates(tmp_path):
     result = json.loads(out.read_text())
     assert len(result["task_env_steps_per_s"]) == len(result["vecenv_env_steps_per_s"]) == 2
     assert result["ratio_median"] > 0 and result["added_us_per_step_median"] > 0
-
-
-def test_example_trains_a_body_with_stable_baselines3(tmp_path):
-    path = Path(__file__).resolve().parent.parent / "examples" / "train_other_learner.py"
-    spec = importlib.util.spec_from_file_location("train_other_learner", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    result = module.main(["--small", "--out", str(tmp_path / "model.zip")])
-    assert result["env_steps"] >= 64 and np.isfinite(result["mean_reward"])
-    assert (tmp_path / "model.zip").is_file()

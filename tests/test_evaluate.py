@@ -8,6 +8,7 @@ TrainResult made from the job without training; real trainings are in test_evalu
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import re
@@ -59,10 +60,19 @@ def fake_train(job: TrainJob, device: str | None, report: Any) -> TrainResult:
     return train_result(fitness=level, env_steps=steps, curve=tuple(points))
 
 
+@functools.cache
+def genome(name: str) -> str:
+    """A valid genome called `name` (a job carries its MJCF, built before it is sent)."""
+    from darlei.morphology.sample import sample_genome
+    from darlei.seeding import rng
+
+    return sample_genome(cfg.preset("smoke").morphology, rng(0, "test", name), name).to_json()
+
+
 def agent(i: int, fitness: float | None, status: str = "done", generation: int = 0,
           name: str | None = None) -> AgentRecord:
     return AgentRecord(id=name or f"a{i}", created=i, generation=generation, parent_id=None,
-                       mutation=None, genome_json=json.dumps({"id": name or f"a{i}"}),
+                       mutation=None, genome_json=genome(name or f"a{i}"),
                        status=status, result=finished(fitness))
 
 

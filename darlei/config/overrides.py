@@ -118,6 +118,8 @@ def _from_dict(cls: type, data: dict[Any, Any], where: str = "") -> Any:
     names = _names(cls)
     hints = field_types(cls)
     ext = EXTENSIONS.get(cls)
+    if ext is not None and isinstance(data.get(ext.name_field), str):
+        ext.registry.get(data[ext.name_field])  # an unregistered name is named as such first
     kwargs = {}
     knobs: dict[str, Any] = {}
     for key, value in data.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from darlei.config import MorphologyConfig
 from darlei.errors import ConfigError, RunError
 from darlei.store.records import AgentRecord
 
@@ -47,3 +48,20 @@ def choose(records: Sequence[AgentRecord], spec: str, *,
             raise ConfigError(f"--agents: agent {i!r} has not finished training "
                               f"(it is {by_id[i].status})")
     return [by_id[i] for i in ids]
+
+
+def models(chosen: list[AgentRecord], morphology: MorphologyConfig
+           ) -> tuple[dict[str, str], dict[str, str]]:
+    """(MJCF text by agent id, one-line reason by agent id for the agents whose stored genome
+    no longer builds): a job carries MJCF, and a broken genome fails its trainings only."""
+    from darlei.errors import GenomeError, ModelError
+    from darlei.morphology.mjcf import genome_xml
+
+    xml: dict[str, str] = {}
+    broken: dict[str, str] = {}
+    for r in chosen:
+        try:
+            xml[r.id] = genome_xml(r.genome_json, morphology)
+        except (GenomeError, ModelError) as e:
+            broken[r.id] = f"{type(e).__name__}: {e}"
+    return xml, broken

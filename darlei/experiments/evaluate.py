@@ -19,8 +19,7 @@ from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
 from darlei.execution.batch import Planned, Progress, run_batch, worker_config
 from darlei.execution.executors import Executor, LocalExecutor, Outcome
-from darlei.experiments.choice import choose
-from darlei.morphology.mjcf import genome_xml
+from darlei.experiments.choice import choose, models
 from darlei.seeding import derive_seed
 from darlei.store import evaluations
 from darlei.store.artifacts import EngineLock, RunLayout
@@ -136,7 +135,11 @@ def evaluate(run_dir: Path, tasks: Sequence[str], spec: str, steps: int, seeds: 
             say(f"{_count(len(chosen), 'agent')} x {_count(len(tasks), 'task')} x "
                 f"{_count(seeds, 'seed')}, {steps:,} env steps each: {len(keys) - len(todo)} "
                 f"done, {len(todo)} to train")
-            genomes = {r.id: genome_xml(r.genome_json, config.morphology) for r in chosen}
+            genomes, broken = models(chosen, config.morphology)
+            for k in [k for k in todo if k.agent_id in broken]:
+                evaluations.record(store, k, None, broken[k.agent_id])
+                say(f"{k.agent_id} on {k.task} seed {k.seed_index} failed: {broken[k.agent_id]}")
+            todo = [k for k in todo if k.agent_id not in broken]
             try:
                 _run(executor, store, run_dir, todo, configs, genomes, say, on_progress)
             except KeyboardInterrupt:

@@ -16,8 +16,7 @@ from darlei.contracts.job import make_job
 from darlei.errors import ConfigError, RunError
 from darlei.execution.batch import Planned, Progress, run_batch, worker_config
 from darlei.execution.executors import Executor, LocalExecutor, Outcome
-from darlei.experiments.choice import choose
-from darlei.morphology.mjcf import genome_xml
+from darlei.experiments.choice import choose, models
 from darlei.seeding import derive_seed
 from darlei.store import retrains
 from darlei.store.artifacts import EngineLock
@@ -55,11 +54,16 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: 
                 if r.status != "done" and (r.agent_id, r.seed) in set(pairs)]
         say(f"{len(chosen)} agents x {seeds} seeds: {len(pairs) - len(todo)} done, "
             f"{len(todo)} to train")
-        genomes = {r.id: genome_xml(r.genome_json, config.morphology) for r in chosen}
+        genomes, broken = models(chosen, config.morphology)
+        for agent, seed in [p for p in todo if p[0] in broken]:
+            retrains.record(store, agent, seed, None, broken[agent])
+            say(f"{agent} seed {seed} failed: {broken[agent]}")
+        todo = [p for p in todo if p[0] not in broken]
         executor = (make_executor or (lambda w: LocalExecutor(w)))(workers)
         job_config = worker_config(config, executor.threads_per_worker)
         planned = [Planned(f"{agent}/{seed}", make_job(
-            job_config, seed, genomes[agent], name=agent, out_dir=str(layout.agent_dir(agent) / "noise" / f"seed-{seed}")),
+            job_config, seed, genomes[agent], name=agent,
+            out_dir=str(layout.agent_dir(agent) / "noise" / f"seed-{seed}")),
             f"{agent} seed {seed}") for agent, seed in todo]
         pairs_of = dict(zip((p.name for p in planned), todo, strict=True))
 
@@ -75,6 +79,6 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: 
         with executor:
             run_batch(executor, planned, store_outcome, on_progress)
         finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
-    if not finished & set(genomes):
+    if not finished & {r.id for r in chosen}:
         raise RunError("no retraining finished, so there is no spread to show")
-    return list(genomes)
+    return [r.id for r in chosen]
