@@ -119,21 +119,44 @@ def _parent_checkpoint(path: Path) -> bytes:
 def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
            resume: bool = False, executor: str = "local", ray_address: str | None = None,
            execution: dict[str, object] | None = None,
-           on_progress: Callable[[Any], None] | None = None) -> Run:
+           on_progress: Callable[[Any], None] | None = None,
+           on_start: Callable[[cfg.RunConfig], None] | None = None) -> Run:
     """Evolve a population in `run_dir` (new), or go on with the run there (`resume`: its
     stored config; `execution` may change only where it runs: workers, gpus, timeouts), on
     the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
-    with `ray_address` or a local instance, or a plugin's). `on_progress` sees an
-    `darlei.evolution.engine.Snapshot` after every event. Killed, it resumes where it was."""
+    with `ray_address` or a local instance, or a plugin's). `on_start` sees the effective
+    config once it is known, `on_progress` a `darlei.evolution.engine.Snapshot` after every
+    event. Killed, it resumes where it was. The run, read when it ends."""
     from darlei.evolution.engine import evolve as run_engine
+
+    make = executor_factory(executor, ray_address)
+    run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
+               execution=execution, make_executor=make, on_progress=on_progress,
+               on_start=on_start)
+    return open_run(run_dir)
+
+
+def executor_factory(executor: str, ray_address: str | None = None
+                     ) -> Callable[[cfg.RunConfig], Any]:
+    """The builder of the executor named `executor` from a run's config, checked now: an
+    unknown name, an address for an executor that takes none, an unreachable or non-Ray
+    address and a missing Ray are one line before anything runs."""
+    import importlib.util
+
+    from darlei.errors import ConfigError
     from darlei.registry import EXECUTORS
 
-    entry = EXECUTORS.get(executor)
-    make = (lambda c: entry.build(c, address=ray_address)) if entry.info.get("address") \
-        else entry.build
-    run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
-               execution=execution, make_executor=make, on_progress=on_progress)
-    return open_run(run_dir)
+    entry = EXECUTORS.get(executor)  # one line naming the choices
+    if not entry.info.get("address"):
+        if ray_address is not None:
+            raise ConfigError(f"--ray-address needs --executor ray (not {executor})")
+        return entry.build
+    from darlei.execution.ray_executor import INSTALL, check_address
+
+    check_address(ray_address)
+    if importlib.util.find_spec("ray") is None:
+        raise ConfigError(f"--executor ray needs Ray: {INSTALL}")
+    return lambda c: entry.build(c, address=ray_address)
 
 
 def picture(source: Body, out: str | Path | None = None, *,

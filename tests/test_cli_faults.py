@@ -192,9 +192,6 @@ def test_folders_this_user_may_not_write(world, tmp_path):
             os.chmod(dirpath, 0o755)
 
 
-@pytest.mark.xfail(strict=True, reason="the store's read-only open writes (SQLite WAL without "
-                   "its -shm file): 'attempt to write a readonly database'; store internals, "
-                   "darlei/store/db.py, are another change's")
 def test_a_read_only_run_still_reports_elsewhere(world, tmp_path):
     """Reading is allowed: status of a read-only run, and compare into a writable folder."""
     prefix = _unprivileged()

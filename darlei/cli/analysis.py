@@ -100,7 +100,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         from darlei.render import gl
 
         gl.backend()  # one line naming what was tried, before anything imports mujoco
-        from darlei.render import films, pictures
+        from darlei.render import films
 
         if run_dir:
             from darlei.analysis.rundata import read_run
@@ -117,7 +117,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             run_cfg = build_config(preset, config, set_)
             _, xml = load_model_file(model, run_cfg.morphology)
         if out is not None:
-            pictures.write_image(out, pictures.picture(xml, width, height))
+            from darlei import api
+
+            api.picture(xml, out, width=width, height=height)
             typer.echo(f"picture: {out}")
         if video is not None:
             films.film_agent(model, agent, video, seconds=seconds, width=width, height=height)

@@ -95,31 +95,19 @@ def stored_executor(records: Collection[Any]) -> str:
 
 def pick_executor(executor: str, ray_address: str | None,
                   gpus: str | None) -> Callable[[cfg.RunConfig], Any]:
-    """The `make_executor` of `evolve` for the command line's --executor and --ray-address.
+    """The `make_executor` of `evolve` for the command line's --executor and --ray-address
+    (`darlei.api.executor_factory`), checked before anything runs.
 
     With Ray, evolution.workers (--workers) caps the slots and the cluster may offer fewer;
     Ray places GPU trainings itself, so --gpus (this machine's GPU indices) does not apply and
-    --workers-per-gpu does. Called before anything runs: a missing Ray is one line now.
+    --workers-per-gpu does.
     """
-    import functools
-    import importlib.util
+    from darlei.api import executor_factory
 
-    from darlei.registry import EXECUTORS
-
-    entry = EXECUTORS.get(executor)  # one line naming the choices
-    if executor != "ray":
-        if ray_address is not None:
-            raise ConfigError("--ray-address needs --executor ray")
-        return entry.build
-    if gpus is not None:
+    if executor == "ray" and gpus is not None:
         raise ConfigError("--gpus picks GPUs of this machine; with --executor ray, Ray places "
                           "trainings on the cluster's GPUs (give --workers-per-gpu only)")
-    from darlei.execution.ray_executor import INSTALL, check_address
-
-    check_address(ray_address)
-    if importlib.util.find_spec("ray") is None:
-        raise ConfigError(f"--executor ray needs Ray: {INSTALL}")
-    return functools.partial(entry.build, address=ray_address)
+    return executor_factory(executor, ray_address)
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -154,7 +142,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             help="No live display; print the final summary as JSON.")] = False,
     ) -> None:
         """Evolve a population: tournaments over an aging window, each child trained by PPO."""
-        from darlei.evolution.engine import EXECUTION_FIELDS, evolve
+        from darlei import api
+        from darlei.evolution.engine import EXECUTION_FIELDS
         from darlei.evolution.status import summarize
         from darlei.store.db import Store
 
@@ -189,12 +178,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             check_sizes(run_config, len(ev.gpus) * ev.workers_per_gpu if ev.gpus else ev.workers)
             if executor == "local":
                 _check_gpus(run_config.evolution.gpus)
-        make_executor = pick_executor(executor, ray_address, gpus)
+        pick_executor(executor, ray_address, gpus)  # every check before the engine starts
         if json_:
-            evolve(run_dir, run_config, resume=resume, execution=execution,
-                   make_executor=make_executor)
+            api.evolve(run_dir, run_config, resume=resume, executor=executor,
+                       ray_address=ray_address, execution=execution)
         else:
-            _evolve_live(run_dir, run_config, resume, execution, make_executor)
+            _evolve_live(run_dir, run_config, resume, execution, executor, ray_address)
         summary = summarize(run_dir)
         if json_:
             typer.echo(json.dumps(summary))
@@ -223,14 +212,14 @@ GPU_SIZED_ENVS = 4096
 
 
 def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[str, Any],
-                 make_executor: Callable[[cfg.RunConfig], Any] | None = None) -> None:
+                 executor: str = "local", ray_address: str | None = None) -> None:
     """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
     each finished agent printed above it. Without a terminal (a log file) the same events are
     plain lines, with a progress line once a minute."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from darlei import terminal
-    from darlei.evolution.engine import Snapshot, evolve, local_executor
+    from darlei import api, terminal
+    from darlei.evolution.engine import Snapshot
     from darlei.formatting import duration
 
     console = terminal.console(stderr=True)
@@ -269,9 +258,9 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
             console.print(f"  progress: {s.progress_line()}; {best}")
 
     try:
-        evolve(run_dir, run_config, resume=resume, execution=execution,
-               make_executor=make_executor or local_executor,
-               on_progress=on_progress, on_start=on_start)
+        api.evolve(run_dir, run_config, resume=resume, executor=executor,
+                   ray_address=ray_address, execution=execution, on_progress=on_progress,
+                   on_start=on_start)
     finally:  # on Ctrl-C too: the CLI then says how to finish the run
         progress.stop()
 

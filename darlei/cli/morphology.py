@@ -9,12 +9,12 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from darlei import seeding, terminal
+from darlei import terminal
 from darlei.cli.common import ConfigOption, PresetOption, SetOption, build_config
 from darlei.cli.paths import Output, check_outputs
 from darlei.errors import DarleiError, GenomeError
 from darlei.io import write_text
-from darlei.morphology.genome import Genome, check_id
+from darlei.morphology.genome import Genome
 
 MAX_COUNT = 100_000
 """The most creatures one `sample` writes (each is two files, and candidates are 10x more)."""
@@ -73,8 +73,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         set_: list[str] | None = SetOption,
     ) -> None:
         """Sample COUNT unique valid UNIMAL creatures (as the initial population is drawn)."""
+        from darlei import api
+        from darlei.morphology.genome import check_id
         from darlei.morphology.mjcf import to_xml
-        from darlei.morphology.sample import candidate_id, initial_pool
+        from darlei.morphology.sample import candidate_id
         from darlei.morphology.validate import check_config
 
         run = build_config(preset, config, set_, seed=seed)
@@ -87,9 +89,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         with Progress(TextColumn("[bold]sampling"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=console, transient=True) as bar:
             task = bar.add_task("candidates", total=count * max(cfg.candidate_factor, 1))
-            pool = initial_pool(cfg, count, run.seed, id_prefix=prefix,
-                                progress=lambda done, total: bar.update(task, completed=done,
-                                                                        total=total))
+            pool = api.sample(count, config=run, prefix=prefix,
+                              progress=lambda done, total: bar.update(task, completed=done,
+                                                                      total=total))
         for genome in pool:
             write_creature(genome, to_xml(genome, cfg), out)
             typer.echo(summary(genome))
@@ -107,19 +109,16 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         set_: list[str] | None = SetOption,
     ) -> None:
         """Apply one random mutation operator to a genome and write the child."""
+        from darlei import api
         from darlei.morphology.mjcf import to_xml
-        from darlei.morphology.mutate import mutate
-        from darlei.morphology.validate import check_rules
 
         run = build_config(preset, config, set_, seed=seed)
         check_outputs(Output(out, "dir", "--out"))
         parent = read_genome(genome_file)
         try:
-            check_rules(parent, run.morphology)
+            child = api.mutate(parent, seed=run.seed, config=run, child_id=child_id)
         except GenomeError as e:
             raise GenomeError(f"{genome_file}: {e}") from None
-        name = child_id or f"{parent.id}-m{run.seed}"
-        child = mutate(parent, run.morphology, seeding.rng(run.seed, "mutate", parent.id), name)
         write_creature(child, to_xml(child, run.morphology), out)
         typer.echo(f"{child.mutation}: {parent.id} ({parent.num_limbs} limbs) -> {summary(child)}")
         typer.echo(f"wrote {out / (child.id + '.json')} and {out / (child.id + '.xml')}")

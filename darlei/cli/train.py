@@ -24,19 +24,6 @@ DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cud
                             "(default: train.device of the config).")
 
 
-def _initial_policy(path: Path) -> bytes:
-    """The bytes of an --init checkpoint, checked to be one (CheckpointError, one line)."""
-    from darlei.errors import CheckpointError
-    from darlei.rl.inherit import read_parent
-
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise CheckpointError(f"--init {path}: {e.strerror or e}") from None
-    read_parent(data, what=f"--init {path}")
-    return data
-
-
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     @app.command("train")
     def train(
@@ -61,22 +48,19 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "optimizer).")] = None,
     ) -> None:
         """Train one creature with PPO; writes checkpoint.pt, curve.json, result.json, tb/."""
-        from darlei.contracts.job import make_job
-        from darlei.morphology.model_file import load_model_file
-        from darlei.rl.train import TrainingInterrupted, train
+        from darlei import api
+        from darlei.rl.train import TrainingInterrupted
 
         run = build_config(preset, config, set_, train__total_steps=steps,
                            task__num_envs=num_envs, seed=seed, train__device=device,
                            task__backend=backend)
         check_sizes(run)
-        name, xml = load_model_file(model, run.morphology)
+        name, _ = api.body(model, config=run)
         out_dir = out if out is not None else Path(f"train-{name}")
         check_outputs(Output(out_dir, "dir", "--out" if out is not None else "the output folder"))
-        parent = _initial_policy(init) if init is not None else b""
-        job = make_job(run, run.seed, xml, name=name, out_dir=str(out_dir),
-                       parent_checkpoint=parent, parent_id=str(init) if init is not None else "")
         try:
-            result = train(job, progress=not json_)  # --json: the JSON alone
+            result = api.train(model, run, out=out_dir, init=init,
+                               progress=not json_)  # --json: the JSON alone
         except TrainingInterrupted as e:
             raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
                               f"checkpoint saved to {e.checkpoint}") from None
