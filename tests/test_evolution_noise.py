@@ -123,12 +123,12 @@ def test_noise_retrains_stores_and_resumes(tmp_path, capsys) -> None:
     assert main(["noise", str(run), "--agents", "best:2", "--seeds", "1", "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out) == first  # nothing trained again
+    # --initial: a run without children has the same best initial agents, nothing to train
+    assert main(["noise", str(run), "--agents", "best:2", "--initial", "--seeds", "1",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == first
     assert main(["noise", str(run), "--agents", "best:1", "--seeds", "2"]) == 0
     err = capsys.readouterr().err  # one more training: its progress line with the ETA
     assert "progress:" in err and "ETA" in err and "0 done, 1 to train" not in err
     assert main(["noise", str(run), "--agents", "best:0"]) == 2
     capsys.readouterr()
-    # --initial: a run without children has the same best initial agents, nothing to train
-    assert main(["noise", str(run), "--agents", "best:2", "--initial", "--seeds", "1",
-                 "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == first
