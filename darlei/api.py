@@ -126,7 +126,9 @@ def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
     the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
     with `ray_address` or a local instance, or a plugin's). `on_start` sees the effective
     config once it is known, `on_progress` a `darlei.evolution.engine.Snapshot` after every
-    event. Killed, it resumes where it was. The run, read when it ends."""
+    event. Killed, it resumes where it was. The run, read when it ends. The trainings run in
+    spawned worker processes that import the calling script: call this under
+    `if __name__ == "__main__":` in a script (docs/api.md)."""
     from darlei.evolution.engine import evolve as run_engine
 
     make = executor_factory(executor, ray_address)

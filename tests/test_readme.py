@@ -23,10 +23,18 @@ def test_the_readme_is_a_front_page() -> None:
     assert len(python_example().strip().splitlines()) <= 12
 
 
+def run_as_a_script(folder: Path) -> subprocess.CompletedProcess:
+    """The example saved as a file and run: the way that needs the __main__ guard (spawned
+    workers import the script again)."""
+    script = folder / "example.py"
+    script.write_text(python_example())
+    return subprocess.run([sys.executable, str(script)], cwd=folder, capture_output=True,
+                          text=True, timeout=900)
+
+
 @pytest.mark.slow
 def test_the_python_example_runs_as_pasted(tmp_path) -> None:
-    done = subprocess.run([sys.executable, "-c", python_example()], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=900)
+    done = run_as_a_script(tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     lines = done.stdout.strip().splitlines()
     assert len(lines) == 4 and lines[-1].startswith("retrained: ")
