@@ -134,10 +134,14 @@ class Registry:
         try:
             return self._entries[name]
         except (KeyError, TypeError):
+            import difflib
+
+            close = difflib.get_close_matches(str(name), list(self._entries), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
             broken = "".join(f"; the plugin {label} failed to load ({why})"
                              for label, why in self.broken.items())
             raise ConfigError(f"{self.key} must be one of {', '.join(self._entries)}, got "
-                              f"{name!r}{broken}") from None
+                              f"{name!r}{hint}{broken}") from None
 
     def names(self) -> tuple[str, ...]:
         """Every registered name, in registration order."""
