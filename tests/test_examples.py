@@ -6,17 +6,16 @@ evolutions (03, 05, 06: half a minute each on 2 cores) are marked slow."""
 from __future__ import annotations
 
 import importlib.util
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from tests import plugin_support
 from tests.render_support import needs_gl
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-PIP = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
 
 
 def example(script: str, tmp_path: Path, *args: str) -> str:
@@ -80,17 +79,8 @@ def test_04_without_the_plugin_says_so(tmp_path) -> None:
 @pytest.fixture()
 def hurdles(tmp_path):
     """The plugin installed from a copy (no build files in examples/), uninstalled after."""
-    src = tmp_path / "plugin"
-    shutil.copytree(EXAMPLES / "04_world_plugin", src)
-    done = subprocess.run([*PIP, "install", "--no-deps", "--no-build-isolation", "--no-index",
-                           str(src)], capture_output=True, text=True, timeout=300)
-    if done.returncode != 0:
-        pytest.fail(f"the example plugin did not install: {done.stderr[-2000:]}")
-    try:
+    with plugin_support.installed(EXAMPLES / "04_world_plugin", "darlei-hurdles", tmp_path):
         yield
-    finally:
-        subprocess.run([*PIP, "uninstall", "-y", "darlei-hurdles"], capture_output=True,
-                       timeout=300)
 
 
 def test_04_trains_in_the_plugin_world(hurdles, tmp_path) -> None:

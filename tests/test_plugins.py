@@ -5,12 +5,13 @@ one line and breaks nothing else."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests import plugin_support
 
 PLUGIN = Path(__file__).parent / "data" / "darlei_ridge"
 SMOKE = ["--preset", "smoke", "--steps", "2048", "--num-envs", "32", "--set", "ppo.horizon=16",
@@ -24,20 +25,9 @@ def darlei(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
-    """The plugin installed (from a copy, so no build files land in the tests' folder), and
-    uninstalled after the module's tests."""
-    src = tmp_path_factory.mktemp("plugin") / "darlei_ridge"
-    shutil.copytree(PLUGIN, src)
-    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    done = subprocess.run([*pip, "install", "--no-deps", "--no-build-isolation", "--no-index",
-                           str(src)], capture_output=True, text=True, timeout=300)
-    if done.returncode != 0:
-        pytest.fail(f"the test plugin did not install: {done.stderr[-2000:]}")
-    try:
+    """The plugin installed for the module's tests, uninstalled after."""
+    with plugin_support.installed(PLUGIN, "darlei-ridge", tmp_path_factory.mktemp("plugin")):
         yield
-    finally:
-        subprocess.run([*pip, "uninstall", "-y", "darlei-ridge"], capture_output=True,
-                       timeout=300)
 
 
 def test_the_plugin_world_is_listed_with_its_source(installed) -> None:
