@@ -14,6 +14,7 @@ from typing import Any
 
 from darlei.contracts.result import TrainResult
 from darlei.errors import RunError
+from darlei.io import finite
 
 STATUSES = ("pending", "running", "done", "failed")
 
@@ -65,7 +66,7 @@ class AgentRecord:
     def fitness(self) -> float | None:
         """The selection criterion, the measure train.fitness names (the paper's mean reward);
         None before a training finished or when it was not a finite number."""
-        return _finite(self.result.fitness) if self.result is not None else None
+        return finite(float(self.result.fitness)) if self.result is not None else None
 
     @property
     def env_steps(self) -> int | None:
@@ -78,11 +79,7 @@ class AgentRecord:
         if self.result is None:
             return None
         value = getattr(self.result, name)
-        return _finite(value) if isinstance(value, float) else value
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
+        return finite(value)
 
 
 RESULT_COLUMNS: dict[str, str] = {
