@@ -242,11 +242,18 @@ def test_a_killed_engine_leaves_no_ray_process_behind() -> None:
         mark = proc.stdout.readline().strip()  # type: ignore[union-attr]
         assert mark, "the engine did not start Ray"
         end = time.time() + 60
-        while not any("DashboardAgent" in c for c in _instance(mark).values()):
-            assert time.time() < end, "no dashboard agent started"
+        while not any("raylet" in c for c in _instance(mark).values()):
+            assert time.time() < end, "no raylet started"
             time.sleep(0.5)
-        time.sleep(3.0)  # the watchdog notes the raylet every 2 s
-        ours = _instance(mark)  # GCS, raylet, agents (which outlived a killed engine), workers
+        # The agents (which outlived a killed engine) start after the raylet, and how soon
+        # depends on the machine's load: take the instance once its processes stop changing.
+        ours, stable = _instance(mark), 0
+        while stable < 10 and time.time() < end + 60:
+            time.sleep(0.5)
+            now = _instance(mark)
+            stable = stable + 1 if now.keys() == ours.keys() else 0
+            ours = now
+        assert ours  # GCS, raylet, agents, workers
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(30)
