@@ -97,10 +97,14 @@ def test_a_report_without_pictures_has_every_figure_and_table_and_says_why(run_d
                          pictures=Pictures(unavailable=why))
     text = index.read_text()
     assert 'id="pictures-note"' in text and why in text
-    for section in ("Summary", "Figures", "Generations", "Best agents", "Family tree"):
+    for section in ("Summary", "Figures", "Generations", "Best agents", "Mutation effects",
+                    "Family tree"):
         assert f"<h2>{section}</h2>" in text
-    for stem in ("cycles", "lineages", "generations", "diversity"):
+    for stem in ("cycles", "lineages", "generations", "diversity", "mutation_effects"):
         assert (index.parent / "figures" / f"{stem}.png").is_file()
+    effects = text.split("<h2>Mutation effects</h2>")[1].split("</table>")[0]
+    assert "<td>grow_limb</td><td class=num>5</td>" in effects  # d, e, g, h, j (f failed)
+    assert "<td>all</td><td class=num>5</td><td class=num>1.900</td>" in effects
     assert "<img class=" not in text and not (index.parent / "thumbs").exists()
     assert text.count("(no picture)") >= 10  # every agent in the tree, each saying why
     # the film an agent's folder holds is a file, not a picture to draw: it is still linked

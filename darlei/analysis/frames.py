@@ -10,7 +10,9 @@ built by hand. Definitions (also in docs/analysis.md):
 - improvement: 100 x (fitness - ancestor fitness) / |ancestor fitness|, for done agents whose
   initial ancestor is done with a non-zero fitness (None otherwise);
 - surviving initial ancestors of generation g: the number of distinct initial ancestors among the
-  agents created in generation g (failed ones included: they were still bred from that line).
+  agents created in generation g (failed ones included: they were still bred from that line);
+- mutation effect of a child: its fitness minus its parent's, for done children whose parent is
+  in the population and done (the paper's finding: the average mutation is harmful).
 """
 
 from __future__ import annotations
@@ -167,6 +169,52 @@ def children(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
         if r.parent_id is not None and r.parent_id in out:
             out[r.parent_id].append(r.id)
     return out
+
+
+def mutation_deltas(records: Sequence[AgentRecord]) -> list[tuple[str, float]]:
+    """(operator, child fitness - parent fitness) of every child that has both (see module)."""
+    index = by_id(records)
+    out = []
+    for r in sorted(records, key=lambda r: r.created):
+        parent = index.get(r.parent_id) if r.parent_id is not None else None
+        if (parent is not None and r.status == "done" and r.fitness is not None
+                and parent.status == "done" and parent.fitness is not None):
+            out.append((r.mutation or "unknown", r.fitness - parent.fitness))
+    return out
+
+
+@dataclass(frozen=True)
+class MutationEffect:
+    """How the children made by one mutation operator did against their parents."""
+
+    operator: str
+    """The operator's name, or "all" for every child."""
+    children: int
+    """Children with a fitness whose parent has one."""
+    mean: float
+    """Mean of child minus parent fitness."""
+    se: float | None
+    """Standard error of that mean (None with one child)."""
+    median: float
+    """Median of child minus parent fitness."""
+    worse: float
+    """Share of the children below their parent (0 to 1)."""
+
+
+def mutation_effects(records: Sequence[AgentRecord]) -> list[MutationEffect]:
+    """One row per operator (by name), then "all"; empty when no child has a scored parent."""
+    deltas = mutation_deltas(records)
+    groups: dict[str, list[float]] = {}
+    for op, d in deltas:
+        groups.setdefault(op, []).append(d)
+    rows = [(op, groups[op]) for op in sorted(groups)]
+    if deltas:
+        rows.append(("all", [d for _, d in deltas]))
+    return [MutationEffect(
+        operator=op, children=len(ds), mean=statistics.fmean(ds),
+        se=statistics.stdev(ds) / math.sqrt(len(ds)) if len(ds) > 1 else None,
+        median=statistics.median(ds), worse=sum(d < 0 for d in ds) / len(ds))
+        for op, ds in rows]
 
 
 MEASURES = ("fitness", "mean_reward", "mean_return", "forward_speed", "eval_return",

@@ -165,6 +165,25 @@ def diversity_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list
     return save(fig, stem)
 
 
+def mutation_effects_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
+    """Child minus parent fitness of every scored child, one column of points per operator,
+    with each operator's mean: the paper's "most mutations are harmful" as a picture."""
+    deltas = frames.mutation_deltas(records)
+    ops = sorted({op for op, _ in deltas})
+    fig = Figure(figsize=(max(5.0, 1.1 * len(ops) + 2), 4), layout="constrained")
+    ax = fig.subplots()
+    rng = np.random.default_rng(0)  # a fixed jitter: the same run draws the same picture
+    for x, op in enumerate(ops):
+        ys = np.array([d for o, d in deltas if o == op])
+        ax.scatter(x + rng.uniform(-0.25, 0.25, len(ys)), ys, s=9, alpha=0.5)
+        ax.plot([x - 0.35, x + 0.35], [ys.mean()] * 2, color="k", lw=2)
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_xticks(range(len(ops)), ops, rotation=30, ha="right")
+    ax.set(ylabel="child - parent fitness", title="Mutation effects (bar: mean)")
+    ax.grid(alpha=0.3, axis="y")
+    return save(fig, stem)
+
+
 def sweep_figure(rows: Sequence[Mapping[str, object]], parameter: str, stem: Path,
                  xlabel: str | None = None, log2_x: bool = False) -> list[Path]:
     """Fitness and training time against the swept value (the paper's figures 3 and 4).

@@ -73,6 +73,9 @@ def write_figures(run: RunData, out_dir: Path, compare: Sequence[RunData] = ()) 
         (plots.diversity_figure(rows, fig_dir / "diversity"),
          "Morphological diversity of each generation."),
     ]
+    if frames.mutation_deltas(recs):
+        made.append((plots.mutation_effects_figure(recs, fig_dir / "mutation_effects"),
+                     "Child minus parent fitness of every child, by mutation operator."))
     return [Figure(_rel(png, out_dir), _rel(svg, out_dir), caption)
             for (png, svg), caption in made]
 

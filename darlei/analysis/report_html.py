@@ -154,6 +154,23 @@ def _generations(recs: list[AgentRecord]) -> str:
     return f"<table>{head}{body}</table>"
 
 
+def _mutation_effects(recs: list[AgentRecord]) -> str:
+    rows = frames.mutation_effects(recs)
+    if not rows:
+        return ("<p>No child with a fitness has a parent with one (random search makes no "
+                "children of parents; an evolution shows them once its first children train).</p>")
+    head = ("<tr><th>mutation</th><th>children</th><th>mean child - parent</th>"
+            "<th>standard error</th><th>median</th><th>worse than the parent</th></tr>")
+    body = "".join(
+        f"<tr><td>{_e(m.operator)}</td><td class=num>{m.children}</td>"
+        f"<td class=num>{_fmt(m.mean, 3)}</td><td class=num>{_fmt(m.se, 3)}</td>"
+        f"<td class=num>{_fmt(m.median, 3)}</td><td class=num>{100 * m.worse:.0f} %</td></tr>"
+        for m in rows)
+    return (f"<table>{head}{body}</table><p>Fitness of each child minus its parent's, by the "
+            "mutation that made it (the paper: the average mutation is harmful, and evolution "
+            "advances through the few that help).</p>")
+
+
 def _best(d: PageData) -> str:
     recs = d.run.records
     index = frames.by_id(recs)
@@ -322,6 +339,7 @@ def page(d: PageData) -> str:
 <h2>Figures</h2>{_figures(d.figures)}
 <h2>Generations</h2>{_generations(recs)}
 <h2>Best agents</h2>{_best(d)}
+<h2>Mutation effects</h2>{_mutation_effects(recs)}
 <h2>Fitness measures</h2>{_measures(recs)}
 <h2>Fitness noise</h2>{_noise(d)}
 <h2>Evaluation tasks</h2>{_evaluation(d)}
