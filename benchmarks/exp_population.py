@@ -22,6 +22,18 @@ spreads over its first creatures.
     python benchmarks/exp_population.py calibrate [--budgets 50000,100000,150000]
         [--creatures 10] [--seeds 3] [--num-envs 128] [--horizon 16] [--threads 1]
     python benchmarks/exp_population.py calibrate --table
+
+`verdict` answers the question beyond one noisy training: it retrains the `--best` fittest
+agents of each run and the `--best` fittest initial creatures (generation 0, the same in every
+run of one seed) with `--seeds` new seeds each (`darlei.experiments.noise.measure`: resumable,
+stored in each run's store), and compares the groups' means of the retrained fitness alone
+(the run's own training chose the agents, so it is biased upwards and left out). The
+standard error of a group is the spread of its creatures' retrained means over the square root
+of their number; a difference's is the root of the sum of the squares.
+
+    python benchmarks/exp_population.py verdict aging=runs/population-aging \
+        random_search=runs/population-random fitness_sharing=runs/population-sharing
+        [--best 5] [--seeds 3] [--workers 2] [--initial-from aging]
 """
 
 from __future__ import annotations
@@ -37,6 +49,7 @@ from darlei.execution.batch import worker_config
 from darlei.seeding import derive_seed
 
 RESULTS = Path("benchmarks/results/exp_population_calibration.json")
+VERDICT = Path("benchmarks/results/exp_population_verdict.json")
 PAPER_POPULATION = 100
 """The paper's P: the creatures are the first of its initial population."""
 
@@ -232,6 +245,72 @@ def calibrate(args: argparse.Namespace) -> None:
     print(table(data["summary"]), flush=True)
 
 
+def group_row(name: str, agents: list[tuple[str, float, list[float]]]) -> dict:
+    """One group's figures from (agent id, run fitness, retrained fitnesses) per agent."""
+    means = [statistics.fmean(r) for _, _, r in agents if r]
+    return {"group": name, "agents": [a for a, _, _ in agents],
+            "run_fitness": statistics.fmean(f for _, f, _ in agents) if agents else math.nan,
+            "retrained": {a: r for a, _, r in agents},
+            "creature_means": means,
+            "mean": statistics.fmean(means) if means else math.nan,
+            "se": statistics.stdev(means) / math.sqrt(len(means)) if len(means) > 1 else math.nan,
+            "trainings": sum(len(r) for _, _, r in agents)}
+
+
+def difference(a: dict, b: dict) -> dict:
+    """a's mean minus b's, with its standard error (independent groups)."""
+    return {"a": a["group"], "b": b["group"], "difference": a["mean"] - b["mean"],
+            "se": math.hypot(a["se"], b["se"])}
+
+
+def verdict_table(groups: list[dict], diffs: list[dict]) -> str:
+    lines = ["| group | agents | their run fitness (mean) | retrained mean ± SE | trainings |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {g['group']} | {', '.join(g['agents'])} | {g['run_fitness']:.3f} | "
+              f"{g['mean']:.3f} ± {g['se']:.3f} | {g['trainings']} |" for g in groups]
+    lines += ["", "| comparison | difference ± SE | in SEs |", "|---|---|---|"]
+    lines += [f"| {d['a']} - {d['b']} | {d['difference']:+.3f} ± {d['se']:.3f} | "
+              f"{d['difference'] / d['se']:+.1f} |" for d in diffs]
+    return "\n".join(lines)
+
+
+def verdict(args: argparse.Namespace) -> None:
+    from darlei.experiments.choice import choose
+    from darlei.experiments.noise import measure, seeds_for
+    from darlei.store import retrains
+    from darlei.store.db import Store
+
+    runs = dict(item.split("=", 1) for item in args.runs)
+    if args.initial_from not in runs:
+        raise SystemExit(f"--initial-from {args.initial_from}: not one of {', '.join(runs)}")
+    spec = f"best:{args.best}"
+    groups = []
+    for name, run_dir, initial in [*((n, d, False) for n, d in runs.items()),
+                                   ("initial", runs[args.initial_from], True)]:
+        print(f"{name}: {spec}{' of generation 0' if initial else ''} of {run_dir}, "
+              f"{args.seeds} seeds", flush=True)
+        measure(Path(run_dir), spec, args.seeds, workers=args.workers, initial=initial,
+                on_event=lambda line: print(f"  {line}", flush=True))
+        with Store.open(Path(run_dir), readonly=True) as store:
+            chosen = choose(store.agents(), spec, initial=initial)
+            rows = {(r.agent_id, r.seed): r for r in retrains.read(store)}
+            seed = store.config().seed
+        agents = []
+        for rec in chosen:
+            got = [rows.get((rec.id, s)) for s in seeds_for(seed, rec.id, args.seeds)]
+            agents.append((rec.id, float(rec.fitness), [float(r.fitness) for r in got if r is
+                           not None and r.status == "done" and r.fitness is not None]))
+        groups.append(group_row(name, agents))
+    by = {g["group"]: g for g in groups}
+    evolved = args.initial_from
+    diffs = [difference(by[evolved], by["initial"])]
+    diffs += [difference(by[evolved], by[n]) for n in runs if n != evolved]
+    data = {"runs": runs, "best": args.best, "seeds": args.seeds, "groups": groups,
+            "differences": diffs}
+    _save(args.json, data)
+    print(verdict_table(groups, diffs), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -247,7 +326,19 @@ def main() -> None:
                    help="torch and simulation threads per training (0: all cores)")
     c.add_argument("--json", type=Path, default=RESULTS)
     c.add_argument("--table", action="store_true", help="print the table of the JSON's trainings and stop")
+    v = sub.add_parser("verdict", help="retrain each run's best and the best initial bodies")
+    v.add_argument("runs", nargs="+", metavar="NAME=RUN_DIR")
+    v.add_argument("--best", type=int, default=5)
+    v.add_argument("--seeds", type=int, default=3)
+    v.add_argument("--workers", type=int, default=2)
+    v.add_argument("--initial-from", default="aging",
+                   help="the run whose generation 0 gives the initial group (and the evolution "
+                        "the others are compared with)")
+    v.add_argument("--json", type=Path, default=VERDICT)
     args = parser.parse_args()
+    if args.command == "verdict":
+        verdict(args)
+        return
     if args.table:
         print(table(summarise(_load(args.json)["trainings"])))
         return

@@ -60,3 +60,18 @@ def test_the_calibration_trains_as_the_population_preset():
     c = exp.calibration_config(cfg.POPULATION_STEPS, 128, 16, 1024, 0)
     assert (c.task, c.ppo, c.train, c.morphology) \
         == (preset.task, preset.ppo, preset.train, preset.morphology)
+
+
+def test_verdict_groups_use_the_retrained_fitness_alone():
+    # the run's own training chose the agents: its figure is reported, not averaged in
+    evolved = exp.group_row("aging", [("c1", 9.0, [2.0, 4.0]), ("c2", 9.0, [6.0, 6.0])])
+    assert evolved["creature_means"] == [3.0, 6.0] and evolved["mean"] == 4.5
+    assert evolved["se"] == pytest.approx(statistics.stdev([3.0, 6.0]) / math.sqrt(2))
+    assert evolved["run_fitness"] == 9.0 and evolved["trainings"] == 4
+    initial = exp.group_row("initial", [("g1", 5.0, [1.0]), ("g2", 5.0, [2.0]), ("g3", 1.0, [])])
+    assert initial["creature_means"] == [1.0, 2.0]  # g3's retrainings failed: left out
+    d = exp.difference(evolved, initial)
+    assert d["difference"] == 3.0 and d["se"] == pytest.approx(math.hypot(1.5, 0.5))
+    table = exp.verdict_table([evolved, initial], [d])
+    assert "| aging | c1, c2 | 9.000 | 4.500 ± 1.500 | 4 |" in table
+    assert "| aging - initial | +3.000 ± 1.581 | +1.9 |" in table
