@@ -61,8 +61,9 @@ def disk(tmp_path: Path):
 
 def test_a_full_disk_in_tensorboards_thread_prints_no_traceback(disk: Path) -> None:
     loud = _python(FULL_TB, str(disk), "loud")  # what Python does by default
-    # the thread's traceback (on a loaded machine the interpreter may exit before it is whole)
-    assert "Traceback" in loud.stderr
+    # the thread's report; the interpreter may exit before it is whole, even before its
+    # "Traceback" line (CI once got only "Exception in thread "), so its first words
+    assert "Exception in thread" in loud.stderr
     for p in disk.iterdir():
         subprocess.run(["rm", "-rf", str(p)], check=True)
     quiet = _python(FULL_TB, str(disk), "quiet")
