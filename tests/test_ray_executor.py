@@ -134,11 +134,12 @@ def test_progress_reaches_the_head(local_ray: None) -> None:
         ex.submit(Job("a", {"kind": "progress"}))
         seen: list[int] = []
         outs: list[Outcome] = []
-        end = time.time() + 30
+        end = time.time() + 60  # a Ray worker starts slowly on a loaded machine
         while not outs and time.time() < end:
             outs = ex.wait(0.3)
-            if "a" in ex.progress():
-                seen.append(ex.progress()["a"].env_steps)
+            now = ex.progress()  # once: the job may end between two reads
+            if "a" in now:
+                seen.append(now["a"].env_steps)
         assert outs and outs[0].ok
         assert seen and seen == sorted(seen) and seen[0] >= 100 and seen[-1] <= 500
         assert ex.progress() == {}
