@@ -276,7 +276,6 @@ def verdict_table(groups: list[dict], diffs: list[dict]) -> str:
 
 def verdict(args: argparse.Namespace) -> None:
     from darlei.errors import DarleiError
-    from darlei.experiments.choice import choose
     from darlei.experiments.noise import measure, seeds_for
     from darlei.store import retrains
     from darlei.store.db import Store
@@ -291,12 +290,13 @@ def verdict(args: argparse.Namespace) -> None:
         print(f"{name}: {spec}{' of generation 0' if initial else ''} of {run_dir}, "
               f"{args.seeds} seeds", flush=True)
         try:  # a run whose engine still runs, or a directory without a run: one line
-            measure(Path(run_dir), spec, args.seeds, workers=args.workers, initial=initial,
-                    on_event=lambda line: print(f"  {line}", flush=True))
+            ids = measure(Path(run_dir), spec, args.seeds, workers=args.workers,
+                          initial=initial, on_event=lambda line: print(f"  {line}", flush=True))
         except DarleiError as e:
             raise SystemExit(f"verdict: {name} ({run_dir}): {e}") from None
         with Store.open(Path(run_dir), readonly=True) as store:
-            chosen = choose(store.agents(), spec, initial=initial)
+            by_id = {r.id: r for r in store.agents()}
+            chosen = [by_id[i] for i in ids]  # the agents measure chose, fittest first
             rows = {(r.agent_id, r.seed): r for r in retrains.read(store)}
             seed = store.config().seed
         agents = []

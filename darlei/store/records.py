@@ -79,7 +79,7 @@ class AgentRecord:
         if self.result is None:
             return None
         value = getattr(self.result, name)
-        return finite(value)
+        return finite(value) if isinstance(value, float) else value  # a curve stays a tuple
 
 
 RESULT_COLUMNS: dict[str, str] = {
