@@ -26,6 +26,10 @@ def test_bench_sim_json(capsys, tmp_path):
         assert row.keys() >= KEYS and all(row[k] > 0 for k in KEYS)
         assert row["frac_of_ceiling"] == pytest.approx(
             row["env_steps_per_s"] / row["ceiling_env_steps_per_s"])
+        # the simulator call is part of the step, and the split multiplies back to the whole
+        assert 0 < row["physics_share"] < 1
+        assert row["physics_frac_of_ceiling"] * row["physics_share"] == pytest.approx(
+            row["frac_of_ceiling"])
     assert json.loads(out.read_text()) == result
 
 

@@ -3,7 +3,9 @@
 All three are measured in one run on the same creature with the same timestep and substeps,
 driven by the same kind of random actions (uniform in [-1, 1], falls reset as in the task):
 
-- task: `LocomotionTask` env steps/s, observations, rewards and resets included;
+- task: `LocomotionTask` env steps/s, observations, rewards and resets included, and the
+  share of its wall time inside the simulator call, which splits a shortfall into the batch's
+  part (the simulator against the ceiling) and the task's own (its tensor work per step);
 - ceiling: cores x 1 / (single-thread `mj_step` time) / substeps, what perfect scaling of bare
   MuJoCo would give, timed on snapshots of the task's own states right after the task run;
 - peer: `CreatureEnv` in gymnasium's SyncVectorEnv and AsyncVectorEnv (one process per core),
@@ -51,6 +53,13 @@ class SimBenchRow:
     """Every repeat's fraction of the ceiling, in order (the row is the median one's)."""
     cpu_frac_of_ceiling_runs: tuple[float, ...] = ()
     """Likewise on CPU time."""
+    physics_share: float = 0.0
+    """Share of the task's wall time spent in the simulator call (the rest is the task's own
+    tensor work: observations, rewards, resets)."""
+    physics_frac_of_ceiling: float = 0.0
+    """The simulator call alone against the ceiling (env steps per second inside it):
+    frac_of_ceiling = physics_frac_of_ceiling x physics_share, which tells whether a shortfall
+    is the batch's or the task's."""
 
 
 def cores() -> int:
@@ -58,23 +67,47 @@ def cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+@dataclass(frozen=True)
+class TaskRate:
+    """One timed run of the full task."""
+
+    env_steps_per_s: float
+    unstable_resets: int
+    cpu_env_steps_per_s: float
+    physics_share: float
+    """Share of the wall time inside the simulator call (`physics.step`)."""
+
+
 def task_rate(xml: str, cfg: TaskConfig, seconds: float, seed: int = 0, warmup: int = 30
-              ) -> tuple[float, int, float, LocomotionTask]:
-    """(env steps/s of the full task, unstable resets, CPU-time rate, the task) with random
-    actions, timed after `warmup` control steps; the task is returned for `ceiling`."""
+              ) -> tuple[TaskRate, LocomotionTask]:
+    """The full task's rates with random actions, timed after `warmup` control steps; the task
+    is returned for `ceiling`."""
     task = LocomotionTask(xml, cfg, seed)
     gen = torch.Generator().manual_seed(derive_seed(seed, "bench", "actions"))
     pool = [torch.rand(cfg.num_envs, task.act_dim, generator=gen) * 2 - 1 for _ in range(8)]
     task.reset()
     for i in range(warmup):  # away from the resting start pose, which is cheaper to simulate
         task.step(pool[i % len(pool)])
-    steps, start, cpu0 = 0, time.perf_counter(), time.process_time()
-    while steps < 3 or time.perf_counter() - start < seconds:
-        task.step(pool[steps % len(pool)])
-        steps += 1
-    rate = steps * cfg.num_envs / (time.perf_counter() - start)
-    cpu_rate = steps * cfg.num_envs / (time.process_time() - cpu0) * cores()
-    return rate, task.unstable_resets, cpu_rate, task
+    inner, inside = task.physics.step, [0.0]
+
+    def timed(nstep: int) -> torch.Tensor:  # the simulator call, clocked where the task makes it
+        t0 = time.perf_counter()
+        try:
+            return inner(nstep)
+        finally:
+            inside[0] += time.perf_counter() - t0
+
+    task.physics.step = timed  # type: ignore[method-assign]
+    try:
+        steps, start, cpu0 = 0, time.perf_counter(), time.process_time()
+        while steps < 3 or time.perf_counter() - start < seconds:
+            task.step(pool[steps % len(pool)])
+            steps += 1
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
+    finally:
+        del task.physics.step  # the instance attribute: the method shows through again
+    n = steps * cfg.num_envs
+    return TaskRate(n / wall, task.unstable_resets, n / cpu * cores(), inside[0] / wall), task
 
 
 def ceiling(task: LocomotionTask, seconds: float, seed: int = 0,
@@ -149,24 +182,24 @@ def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: 
     say("gymnasium peer")
     peer = peer_rate(xml, cfg, seconds, peer_envs, seed)
     best_peer = max(peer["sync"], peer["async"])
-    runs: dict[int, list[tuple[float, int, float, float, float, float]]] = {}
+    runs: dict[int, list[tuple[TaskRate, float, float, float]]] = {}
     for r in range(repeats):
         for n in env_counts:
             say(f"task N={n}" + (f" (repeat {r + 1} of {repeats})" if repeats > 1 else ""))
-            rate, unstable, cpu_rate, task = task_rate(xml, replace(cfg, num_envs=n), seconds,
-                                                       seed)
+            got, task = task_rate(xml, replace(cfg, num_envs=n), seconds, seed)
             say(f"ceiling (single-thread mj_step on the task's states) for N={n}")
             ceil, us, cpu_ceil = ceiling(task, seconds / 2, seed)
             task.close()
-            runs.setdefault(n, []).append((rate, unstable, cpu_rate, ceil, us, cpu_ceil))
+            runs.setdefault(n, []).append((got, ceil, us, cpu_ceil))
     rows = []
     for n, got in runs.items():
-        fracs = tuple(g[0] / g[3] for g in got)
-        rate, unstable, cpu_rate, ceil, us, cpu_ceil = got[fracs.index(statistics.median_low(
-            fracs))]
+        fracs = tuple(t.env_steps_per_s / c for t, c, _, _ in got)
+        t, ceil, us, cpu_ceil = got[fracs.index(statistics.median_low(fracs))]
+        rate = t.env_steps_per_s
         rows.append(SimBenchRow(n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us,
-                                unstable, cpu_rate, cpu_ceil, fracs,
-                                tuple(g[2] / g[5] for g in got)))
+                                t.unstable_resets, t.cpu_env_steps_per_s, cpu_ceil, fracs,
+                                tuple(g.cpu_env_steps_per_s / c for g, _, _, c in got),
+                                t.physics_share, rate / t.physics_share / ceil))
     return {
         "machine": {"cores": cores(), "mujoco": mujoco.__version__, "torch": torch.__version__,
                     "cpu": _cpu_name()},
@@ -192,9 +225,11 @@ def _cpu_name() -> str:
 
 def format_table(result: dict) -> list[tuple[str, ...]]:
     """Rows of strings for a printed table (header first)."""
-    head = ("N", "task env/s", "ceiling env/s", "of ceiling", "peer env/s", "vs peer")
+    head = ("N", "task env/s", "ceiling env/s", "of ceiling", "batch alone", "task's own",
+            "peer env/s", "vs peer")
     body = [(str(r["num_envs"]), f"{r['env_steps_per_s']:,.0f}",
              f"{r['ceiling_env_steps_per_s']:,.0f}", f"{r['frac_of_ceiling']:.0%}" + _spread(r),
+             f"{r['physics_frac_of_ceiling']:.0%}", f"{1 - r['physics_share']:.0%}",
              f"{r['peer_env_steps_per_s']:,.0f}", f"{r['speedup_vs_peer']:.1f}x")
             for r in result["rows"]]
     return [head, *body]
