@@ -29,7 +29,8 @@ run of one seed) with `--seeds` new seeds each (`darlei.experiments.noise.measur
 stored in each run's store), and compares the groups' means of the retrained fitness alone
 (the run's own training chose the agents, so it is biased upwards and left out). The
 standard error of a group is the spread of its creatures' retrained means over the square root
-of their number; a difference's is the root of the sum of the squares.
+of their number; a difference's is the root of the sum of the squares. Differences: every run
+against the initial creatures, and the `--initial-from` run (the tournament) against each other.
 
     python benchmarks/exp_population.py verdict aging=runs/population-aging \
         random_search=runs/population-random fitness_sharing=runs/population-sharing
@@ -307,7 +308,8 @@ def verdict(args: argparse.Namespace) -> None:
         groups.append(group_row(name, agents))
     by = {g["group"]: g for g in groups}
     evolved = args.initial_from
-    diffs = [difference(by[evolved], by["initial"])]
+    # every run against the bodies it started from, then the tournament against the others
+    diffs = [difference(by[n], by["initial"]) for n in runs]
     diffs += [difference(by[evolved], by[n]) for n in runs if n != evolved]
     data = {"runs": runs, "best": args.best, "seeds": args.seeds, "groups": groups,
             "differences": diffs}
