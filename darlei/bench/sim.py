@@ -8,6 +8,9 @@ driven by the same kind of random actions (uniform in [-1, 1], falls reset as in
   part (the simulator against the ceiling) and the task's own (its tensor work per step);
 - ceiling: cores x 1 / (single-thread `mj_step` time) / substeps, what perfect scaling of bare
   MuJoCo would give, timed on snapshots of the task's own states right after the task run;
+- all cores: the same bare MuJoCo work measured on one thread per core at once, right after;
+  what the machine's cores really give side by side, which on a VM can be well below the
+  extrapolation, and so what the task's own cost is judged against;
 - peer: `CreatureEnv` in gymnasium's SyncVectorEnv and AsyncVectorEnv (one process per core),
   the faster of the two. The peer does not depend on N, so it is measured once.
 
@@ -21,11 +24,13 @@ from __future__ import annotations
 
 import os
 import statistics
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 
 import mujoco
+import numpy as np
 import torch
 
 from darlei.config import TaskConfig
@@ -60,6 +65,13 @@ class SimBenchRow:
     """The simulator call alone against the ceiling (env steps per second inside it):
     frac_of_ceiling = physics_frac_of_ceiling x physics_share, which tells whether a shortfall
     is the batch's or the task's."""
+    parallel_ceiling_env_steps_per_s: float = 0.0
+    """Bare MuJoCo measured on every core at once on the same work (`parallel_ceiling`)."""
+    frac_of_parallel_ceiling: float = 0.0
+    """The task against that: what the task costs beyond bare MuJoCo on the same cores."""
+    frac_of_parallel_ceiling_runs: tuple[float, ...] = ()
+    parallel_scaling: float = 0.0
+    """Measured all-core rate over one core's: cores when cores scale perfectly."""
 
 
 def cores() -> int:
@@ -110,34 +122,83 @@ def task_rate(xml: str, cfg: TaskConfig, seconds: float, seed: int = 0, warmup: 
     return TaskRate(n / wall, task.unstable_resets, n / cpu * cores(), inside[0] / wall), task
 
 
-def ceiling(task: LocomotionTask, seconds: float, seed: int = 0,
-            sample: int = 256) -> tuple[float, float, float]:
-    """(ceiling env steps/s on all cores, us per single-thread mj_step, CPU-time ceiling).
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
-    Single-thread `mj_step` on one MjData, timed from snapshots of the task's own worlds (the
-    states the task is visiting) under random controls, so both sides simulate the same
-    contacts; a world of K agents counts K env steps per step.
-    """
+
+def ceiling_work(task: LocomotionTask, seed: int = 0, sample: int = 256
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(states (worlds, nstate), controls (8, nu)): snapshots of up to `sample` of the task's
+    worlds (the states the task is visiting) and the random controls both ceilings step them
+    with, so that they simulate the task's contacts."""
     model, batch = task.arena.model, task.physics.batch
-    substeps, k = task.cfg.substeps, task.arena.agents_per_world
     gen = rng(seed, "bench", "ceiling")
     worlds = gen.choice(task.arena.num_worlds, min(sample, task.arena.num_worlds), replace=False)
     data = mujoco.MjData(model)
-    controls = gen.uniform(-1, 1, (8, model.nu))
-    wall = cpu = 0.0
-    steps = 0
-    while steps == 0 or wall < seconds:
-        for w in worlds:
-            batch.get_data(int(w), data)
-            t0, c0 = time.perf_counter(), time.thread_time()
+    states = np.empty((len(worlds), mujoco.mj_stateSize(model, _STATE)))
+    for row, w in zip(states, worlds, strict=True):
+        batch.get_data(int(w), data)
+        mujoco.mj_getState(model, data, row, _STATE)
+    return states, gen.uniform(-1, 1, (8, model.nu))
+
+
+def _bare(model: mujoco.MjModel, states: np.ndarray, controls: np.ndarray, substeps: int,
+          seconds: float, start: threading.Barrier | None = None) -> tuple[int, float, float]:
+    """(mj_steps, wall s, thread CPU s): each state in turn stepped under every control on one
+    MjData, for at least `seconds` (after `start`, if given, lets every thread go)."""
+    data = mujoco.MjData(model)
+    if start is not None:
+        start.wait()
+    steps, t0, c0 = 0, time.perf_counter(), time.thread_time()
+    while steps == 0 or time.perf_counter() - t0 < seconds:
+        for state in states:
+            mujoco.mj_setState(model, data, state, _STATE)
             for c in controls:
                 data.ctrl[:] = c
                 mujoco.mj_step(model, data, nstep=substeps)
-            wall += time.perf_counter() - t0
-            cpu += time.thread_time() - c0
             steps += len(controls) * substeps
+            if time.perf_counter() - t0 >= seconds:
+                break
+    return steps, time.perf_counter() - t0, time.thread_time() - c0
+
+
+def ceiling(task: LocomotionTask, work: tuple[np.ndarray, np.ndarray],
+            seconds: float) -> tuple[float, float, float]:
+    """(ceiling env steps/s on all cores, us per single-thread mj_step, CPU-time ceiling).
+
+    Single-thread `mj_step` on one MjData over `work` (`ceiling_work`), times the cores: what
+    perfect scaling of bare MuJoCo would give. A world of K agents counts K env steps per step.
+    """
+    substeps, k = task.cfg.substeps, task.arena.agents_per_world
+    steps, wall, cpu = _bare(task.arena.model, *work, substeps, seconds)
     per_step, cpu_step = wall / steps, cpu / steps
     return (cores() * k / per_step / substeps, per_step * 1e6, cores() * k / cpu_step / substeps)
+
+
+def parallel_ceiling(task: LocomotionTask, work: tuple[np.ndarray, np.ndarray],
+                     seconds: float) -> float:
+    """Env steps/s of bare MuJoCo measured on every core at once: one thread per core, each
+    doing the single-thread ceiling's work on its own MjData, started together.
+
+    The extrapolated ceiling assumes that a second busy core runs as fast as one alone; on a VM
+    it need not (the host's cores, caches and other guests): on the 2-core development VM the
+    two halves of a batch, 9.8 ms each alone, took 13.5-15 ms side by side. `mj_step` releases
+    the interpreter lock, and the Python between two calls (the controls, a state load) is a
+    few percent of one.
+    """
+    substeps, k, n = task.cfg.substeps, task.arena.agents_per_world, cores()
+    start = threading.Barrier(n)
+    results: list[tuple[int, float, float]] = [(0, 1.0, 1.0)] * n
+
+    def run(i: int) -> None:
+        results[i] = _bare(task.arena.model, *work, substeps, seconds, start)
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(1, n)]
+    for t in threads:
+        t.start()
+    run(0)
+    for t in threads:
+        t.join()
+    return sum(steps / wall for steps, wall, _ in results) * k / substeps
 
 
 def peer_rate(xml: str, cfg: TaskConfig, seconds: float, num_envs: int,
@@ -182,24 +243,28 @@ def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: 
     say("gymnasium peer")
     peer = peer_rate(xml, cfg, seconds, peer_envs, seed)
     best_peer = max(peer["sync"], peer["async"])
-    runs: dict[int, list[tuple[TaskRate, float, float, float]]] = {}
+    runs: dict[int, list[tuple[TaskRate, float, float, float, float]]] = {}
     for r in range(repeats):
         for n in env_counts:
             say(f"task N={n}" + (f" (repeat {r + 1} of {repeats})" if repeats > 1 else ""))
             got, task = task_rate(xml, replace(cfg, num_envs=n), seconds, seed)
-            say(f"ceiling (single-thread mj_step on the task's states) for N={n}")
-            ceil, us, cpu_ceil = ceiling(task, seconds / 2, seed)
+            say(f"ceilings (bare mj_step on the task's states, one core, then all) for N={n}")
+            work = ceiling_work(task, seed)
+            ceil, us, cpu_ceil = ceiling(task, work, seconds / 2)
+            measured = parallel_ceiling(task, work, seconds / 2)
             task.close()
-            runs.setdefault(n, []).append((got, ceil, us, cpu_ceil))
+            runs.setdefault(n, []).append((got, ceil, us, cpu_ceil, measured))
     rows = []
     for n, got in runs.items():
-        fracs = tuple(t.env_steps_per_s / c for t, c, _, _ in got)
-        t, ceil, us, cpu_ceil = got[fracs.index(statistics.median_low(fracs))]
+        fracs = tuple(g[0].env_steps_per_s / g[1] for g in got)
+        t, ceil, us, cpu_ceil, measured = got[fracs.index(statistics.median_low(fracs))]
         rate = t.env_steps_per_s
-        rows.append(SimBenchRow(n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us,
-                                t.unstable_resets, t.cpu_env_steps_per_s, cpu_ceil, fracs,
-                                tuple(g.cpu_env_steps_per_s / c for g, _, _, c in got),
-                                t.physics_share, rate / t.physics_share / ceil))
+        rows.append(SimBenchRow(
+            n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us, t.unstable_resets,
+            t.cpu_env_steps_per_s, cpu_ceil, fracs,
+            tuple(g[0].cpu_env_steps_per_s / g[3] for g in got),
+            t.physics_share, rate / t.physics_share / ceil, measured, rate / measured,
+            tuple(g[0].env_steps_per_s / g[4] for g in got), measured / ceil * cores()))
     return {
         "machine": {"cores": cores(), "mujoco": mujoco.__version__, "torch": torch.__version__,
                     "cpu": _cpu_name()},
@@ -226,17 +291,19 @@ def _cpu_name() -> str:
 def format_table(result: dict) -> list[tuple[str, ...]]:
     """Rows of strings for a printed table (header first)."""
     head = ("N", "task env/s", "ceiling env/s", "of ceiling", "batch alone", "task's own",
-            "peer env/s", "vs peer")
+            "all cores env/s", "of all cores", "peer env/s", "vs peer")
     body = [(str(r["num_envs"]), f"{r['env_steps_per_s']:,.0f}",
              f"{r['ceiling_env_steps_per_s']:,.0f}", f"{r['frac_of_ceiling']:.0%}" + _spread(r),
              f"{r['physics_frac_of_ceiling']:.0%}", f"{1 - r['physics_share']:.0%}",
+             f"{r['parallel_ceiling_env_steps_per_s']:,.0f}",
+             f"{r['frac_of_parallel_ceiling']:.0%}" + _spread(r, "frac_of_parallel_ceiling_runs"),
              f"{r['peer_env_steps_per_s']:,.0f}", f"{r['speedup_vs_peer']:.1f}x")
             for r in result["rows"]]
     return [head, *body]
 
 
-def _spread(row: dict) -> str:
+def _spread(row: dict, key: str = "frac_of_ceiling_runs") -> str:
     """' (lo-hi %)' over the repeats, or '' for one run."""
-    fracs = row.get("frac_of_ceiling_runs", ())
+    fracs = row.get(key, ())
     return f" ({min(fracs):.0%}-{max(fracs):.0%})" if len(fracs) > 1 else ""
 
