@@ -180,10 +180,10 @@ def parallel_ceiling(task: LocomotionTask, work: tuple[np.ndarray, np.ndarray],
     doing the single-thread ceiling's work on its own MjData, started together.
 
     The extrapolated ceiling assumes that a second busy core runs as fast as one alone; on a VM
-    it need not (the host's cores, caches and other guests): on the 2-core development VM the
-    two halves of a batch, 9.8 ms each alone, took 13.5-15 ms side by side. `mj_step` releases
-    the interpreter lock, and the Python between two calls (the controls, a state load) is a
-    few percent of one.
+    it need not (the host's cores, caches and other guests): on the 2-vCPU development VM this
+    measured 1.5-2.2 times one core's rate from one run to the next (docs/population.md).
+    `mj_step` releases the interpreter lock, and the Python between two calls (the controls, a
+    state load) is a few percent of one.
     """
     substeps, k, n = task.cfg.substeps, task.arena.agents_per_world, cores()
     start = threading.Barrier(n)
