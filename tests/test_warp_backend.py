@@ -27,7 +27,9 @@ from darlei.sim.warp_buffers import BufferSizes  # noqa: E402
 from darlei.tasks.body import load_body  # noqa: E402
 from tests.worlds_support import task_cfg
 
-pytestmark = pytest.mark.warp
+# slow as well: the first test compiles MuJoCo Warp's kernels (about a minute on the CPU) and
+# the module takes about 150 s, a quarter of the default run
+pytestmark = [pytest.mark.warp, pytest.mark.slow]
 
 DT = 1.0 / 240.0
 TRIPOD = """
