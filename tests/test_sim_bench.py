@@ -80,4 +80,3 @@ def test_both_ceilings_step_the_same_work():
     finally:
         task.close()
     assert 0.5 * one < every < 1.5 * cores() * one
-

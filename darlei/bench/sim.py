@@ -122,6 +122,17 @@ def task_rate(xml: str, cfg: TaskConfig, seconds: float, seed: int = 0, warmup: 
     return TaskRate(n / wall, task.unstable_resets, n / cpu * cores(), inside[0] / wall), task
 
 
+@dataclass(frozen=True)
+class _Repeat:
+    """One repeat of one N: the task's run and the ceilings timed right after it."""
+
+    task: TaskRate
+    ceiling: float
+    mj_step_us: float
+    cpu_ceiling: float
+    all_cores: float
+
+
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
@@ -243,7 +254,7 @@ def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: 
     say("gymnasium peer")
     peer = peer_rate(xml, cfg, seconds, peer_envs, seed)
     best_peer = max(peer["sync"], peer["async"])
-    runs: dict[int, list[tuple[TaskRate, float, float, float, float]]] = {}
+    runs: dict[int, list[_Repeat]] = {}
     for r in range(repeats):
         for n in env_counts:
             say(f"task N={n}" + (f" (repeat {r + 1} of {repeats})" if repeats > 1 else ""))
@@ -251,20 +262,21 @@ def bench_sim(xml: str, cfg: TaskConfig, env_counts: Sequence[int], *, seconds: 
             say(f"ceilings (bare mj_step on the task's states, one core, then all) for N={n}")
             work = ceiling_work(task, seed)
             ceil, us, cpu_ceil = ceiling(task, work, seconds / 2)
-            measured = parallel_ceiling(task, work, seconds / 2)
+            every = parallel_ceiling(task, work, seconds / 2)
             task.close()
-            runs.setdefault(n, []).append((got, ceil, us, cpu_ceil, measured))
+            runs.setdefault(n, []).append(_Repeat(got, ceil, us, cpu_ceil, every))
     rows = []
     for n, got in runs.items():
-        fracs = tuple(g[0].env_steps_per_s / g[1] for g in got)
-        t, ceil, us, cpu_ceil, measured = got[fracs.index(statistics.median_low(fracs))]
-        rate = t.env_steps_per_s
+        fracs = tuple(g.task.env_steps_per_s / g.ceiling for g in got)
+        m = got[fracs.index(statistics.median_low(fracs))]
+        rate = m.task.env_steps_per_s
         rows.append(SimBenchRow(
-            n, rate, ceil, rate / ceil, best_peer, rate / best_peer, us, t.unstable_resets,
-            t.cpu_env_steps_per_s, cpu_ceil, fracs,
-            tuple(g[0].cpu_env_steps_per_s / g[3] for g in got),
-            t.physics_share, rate / t.physics_share / ceil, measured, rate / measured,
-            tuple(g[0].env_steps_per_s / g[4] for g in got), measured / ceil * cores()))
+            n, rate, m.ceiling, rate / m.ceiling, best_peer, rate / best_peer, m.mj_step_us,
+            m.task.unstable_resets, m.task.cpu_env_steps_per_s, m.cpu_ceiling, fracs,
+            tuple(g.task.cpu_env_steps_per_s / g.cpu_ceiling for g in got),
+            m.task.physics_share, rate / m.task.physics_share / m.ceiling, m.all_cores,
+            rate / m.all_cores, tuple(g.task.env_steps_per_s / g.all_cores for g in got),
+            m.all_cores / m.ceiling * cores()))
     return {
         "machine": {"cores": cores(), "mujoco": mujoco.__version__, "torch": torch.__version__,
                     "cpu": _cpu_name()},
