@@ -1,4 +1,5 @@
-"""One registry per kind of extension: worlds, selection strategies, fitness measures, executors.
+"""One registry per kind of extension: worlds, selection strategies, fitness measures, executors,
+networks.
 
 An entry carries its name, what builds it, its own config dataclass (defaults and checks in its
 `__post_init__`, reached from YAML and `--set` under the section that selects it, e.g.
@@ -8,7 +9,8 @@ The config sections validate names against these registries, so there is no seco
 darlei's own entries are registered by the module each registry names (`builtins`), imported on
 first use exactly as a plugin's would be; `Registry.add` registers one more from anywhere (a
 test, a script). Other packages register theirs through Python entry points, one group per
-kind (`darlei.worlds`, `darlei.selections`, `darlei.fitness`, `darlei.executors`): an entry
+kind (`darlei.worlds`, `darlei.selections`, `darlei.fitness`, `darlei.executors`,
+`darlei.networks`): an entry
 point names a module that registers its entries when imported, an `Entry`, or a function that
 registers them when called (docs/plugins.md). A plugin that fails to load is named in one line
 on stderr and kept in `broken`; every other entry works, and asking for a name it would have
@@ -167,5 +169,10 @@ FITNESS = Registry("fitness measure", "train.fitness", "darlei.rl.fitness", "dar
 EXECUTORS = Registry("executor", "--executor", "darlei.execution.catalog", "darlei.executors")
 """Executors: build(run_config, options) -> Executor (darlei/execution/executors.py)."""
 
-REGISTRIES = (WORLDS, SELECTIONS, FITNESS, EXECUTORS)
+NETWORKS = Registry("network", "ppo.network", "darlei.rl.network_catalog", "darlei.networks")
+"""Policy networks: build(obs_dim, act_dim, layouts, ppo_config) -> the actor-critic module
+(darlei/rl/network_catalog.py; `layouts` are the task's token layouts when the entry's info
+has `needs_layouts`)."""
+
+REGISTRIES = (WORLDS, SELECTIONS, FITNESS, EXECUTORS, NETWORKS)
 """Every registry, for `darlei config --list`."""

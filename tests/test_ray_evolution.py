@@ -136,6 +136,23 @@ def test_same_run_through_ray_and_local_with_one_worker(spy_dir: Path, tmp_path:
                 "result.json", "tb"} <= {f.split("/")[0] for f in files}
 
 
+def test_a_brain_run_through_ray_equals_the_local_one(spy_dir: Path, tmp_path: Path) -> None:
+    """evolution.brain=shared through Ray, one worker: the brain's versions travel out as
+    bytes in the jobs (probes included), the trained checkpoints come back as bytes, and the
+    run and its brain are byte for byte the local run's."""
+    from tests.test_brain import BRAIN, file_hashes, probes_of
+
+    config = tiny(4, *BRAIN, population=3, per_gen=2, gens=1, workers=1)
+    local = check_run(evolve_dir(tmp_path / "local", config))
+    clear(spy_dir)
+    remote = check_run(evolve_dir(tmp_path / "ray", config, through_ray))
+    assert lineage_key(remote) == lineage_key(local)
+    assert file_hashes(tmp_path / "ray") == file_hashes(tmp_path / "local")
+    assert [p.fitness for p in probes_of(tmp_path / "ray")] == \
+        [p.fitness for p in probes_of(tmp_path / "local")]
+    assert_engine_wrote_the_run_dir(tmp_path / "ray", spy_dir, len(remote))
+
+
 def test_invariants_when_the_cluster_holds_fewer_than_workers(spy_dir: Path,
                                                               tmp_path: Path) -> None:
     clear(spy_dir)

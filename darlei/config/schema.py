@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from darlei.config.checks import Checks, resolve_options
-from darlei.registry import FITNESS, SELECTIONS, WORLDS
+from darlei.registry import FITNESS, NETWORKS, SELECTIONS, WORLDS
 
 BACKENDS = ("cpu", "warp", "auto")
 """Physics backends of `task.backend`."""
@@ -32,6 +32,8 @@ CPU_BFLOAT16_MODES = ("auto", "on", "off")
 DEVICE_PATTERN = r"auto|cpu|cuda(:\d+)?"
 MAX_STEPS = 10**12
 """The most env steps a training may be given: ~12 days at 1M steps/s (the paper: 30M)."""
+BRAIN_MODES = ("none", "shared")
+"""What `evolution.brain` may name: no population brain, or one shared by every body."""
 INHERIT_MODES = ("none", "parent")
 """What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
 """The torch device names `train.device` accepts."""
@@ -275,6 +277,12 @@ class PPOConfig:
     """Bootstrap the value of time-limit truncations."""
     normalize_advantage: bool = True
     """Standardize advantages over each batch (rl_games' normalize_advantage, on for the Ant)."""
+    network: str = "mlp"
+    """The actor-critic (darlei.registry.NETWORKS, darlei/rl/network_catalog.py): 'mlp', the
+    paper's MLP over the flat observation (ppo.hidden_sizes), or 'limbs', one set of weights
+    over limb tokens that takes any body (ppo.limbs.<knob>; docs/brain.md), or a plugin's."""
+    network_options: Any = None
+    """The selected network's own config, written `ppo.<network>.<knob>`; None for the MLP."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "ppo")
@@ -291,6 +299,7 @@ class PPOConfig:
             c.fail("lr_max", f">= ppo.lr_min ({self.lr_min:g})", self.lr_max)
         c.at_least(1, "mini_epochs", "minibatch_size", "horizon")
         c.at_most(10_000, "mini_epochs")
+        resolve_options(self, "network", "network_options", NETWORKS)
 
 
 @dataclass(frozen=True)
@@ -321,12 +330,17 @@ class TrainConfig:
     inherited_steps: int = 0
     """Env steps of training for a creature that starts from its parent's policy
     (evolution.inherit = parent; a warm start needs fewer); 0: the same as total_steps."""
+    zero_shot_steps: int = 0
+    """Env steps the starting policy acts (sampling its actions, as in training) before the
+    first update, to measure its zero-shot fitness on the body (TrainResult.zero_shot_fitness);
+    not counted in total_steps. 0: none. A brain run sets it from evolution.brain_zero_shot_steps."""
 
     def __post_init__(self) -> None:
         c = Checks(self, "train")
         c.at_least(1, "total_steps", "fitness_window")
-        c.at_least(0, "torch_threads", "eval_episodes", "inherited_steps")
-        c.at_most(MAX_STEPS, "total_steps", "fitness_window", "inherited_steps")
+        c.at_least(0, "torch_threads", "eval_episodes", "inherited_steps", "zero_shot_steps")
+        c.at_most(MAX_STEPS, "total_steps", "fitness_window", "inherited_steps",
+                  "zero_shot_steps")
         c.at_most(1_000_000, "eval_episodes")
         c.at_most(4096, "torch_threads")
         c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
@@ -379,6 +393,21 @@ class EvolutionConfig:
     paper's), or 'parent', its parent's trained policy mapped onto its body (and then trains
     for train.inherited_steps)."""
 
+    brain: str = "none"
+    """A population brain (BRAIN_MODES; docs/brain.md): 'none', every child's policy is its own,
+    or 'shared', one policy of a body-agnostic network (ppo.network=limbs) kept by the run:
+    every agent starts from its current version and what it learned flows back into it."""
+    brain_rate: float = 0.5
+    """How far a finished training moves the brain: brain += rate x (trained - started from)."""
+    brain_zero_shot_steps: int = 8192
+    """Env steps each agent's starting brain acts on its body before fine-tuning, to record
+    its zero-shot fitness (0: not measured)."""
+    brain_held_out: int = 5
+    """Random bodies, never trained, that the brain is probed on (zero-shot) over the run."""
+    brain_probe_every: int = 50
+    """Brain versions between two probes on the held-out bodies (version 0 and the last one
+    are probed too)."""
+
     def __post_init__(self) -> None:
         c = Checks(self, "evolution")
         c.at_least(1, "population", "tournaments_per_generation", "participants", "workers",
@@ -398,6 +427,16 @@ class EvolutionConfig:
             c.fail("finalist_seeds", "1 unless evolution.selection is aging_tournament (only a "
                    "tournament has a runner-up to be close to)", self.finalist_seeds)
         c.one_of("inherit", INHERIT_MODES)
+        c.one_of("brain", BRAIN_MODES)
+        c.positive("brain_rate")
+        c.at_most(1, "brain_rate")
+        c.at_least(0, "brain_zero_shot_steps", "brain_held_out")
+        c.at_least(1, "brain_probe_every")
+        c.at_most(MAX_STEPS, "brain_zero_shot_steps")
+        c.at_most(10_000, "brain_held_out")
+        if self.brain == "shared" and self.inherit != "none":
+            c.fail("inherit", "'none' while evolution.brain is shared (every child starts from "
+                   "the brain)", self.inherit)
         if self.inherit == "parent" and self.selection == "random_search":
             c.fail("inherit", "'none' while evolution.selection is random_search (its children "
                    "have no parent to inherit from)", self.inherit)
@@ -419,7 +458,12 @@ class RunConfig:
     evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
 
     def __post_init__(self) -> None:
-        Checks(self, "").at_least(0, "seed")
+        c = Checks(self, "")
+        c.at_least(0, "seed")
+        if self.evolution.brain == "shared" and \
+                not NETWORKS.get(self.ppo.network).info.get("body_agnostic"):
+            c.fail("evolution.brain", "'none' unless ppo.network is one whose weights fit every "
+                   "body (ppo.network=limbs)", self.evolution.brain)
 
     def training_task(self) -> TaskConfig:
         """The task section as a training builds its task: a world's `terrain_seed` of -1 is
@@ -444,6 +488,7 @@ EXTENSIONS: dict[type, Extension] = {
     TaskConfig: Extension("world", "world_options", WORLDS),
     TrainConfig: Extension("fitness", "fitness_options", FITNESS),
     EvolutionConfig: Extension("selection", "selection_options", SELECTIONS),
+    PPOConfig: Extension("network", "network_options", NETWORKS),
 }
 """The sections whose chosen extension brings its own config, written `<section>.<name>.<knob>`
 (overrides.py reads and writes them)."""

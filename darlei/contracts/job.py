@@ -40,6 +40,12 @@ class TrainJob:
     creature by limb and joint names (`darlei.rl.inherit`); empty: train from scratch."""
     parent_id: str = ""
     """Whose checkpoint `parent_checkpoint` is (recorded in the result as `inherited_from`)."""
+    brain_version: int | None = None
+    """The population brain's version `parent_checkpoint` holds (evolution.brain=shared),
+    recorded in the result so the engine knows what the training started from."""
+    zero_shot_only: bool = False
+    """Measure the starting policy's zero-shot fitness (train.zero_shot_steps) and stop: no
+    update (the brain's probes on held-out bodies)."""
 
     def __post_init__(self) -> None:
         if not self.xml:
@@ -49,6 +55,8 @@ class TrainJob:
                               ".terrain_seed (make_job resolves the run's)")
         if self.parent_id and not self.parent_checkpoint:
             raise ConfigError("a training job names a parent but carries no parent checkpoint")
+        if self.zero_shot_only and self.config.train.zero_shot_steps < 1:
+            raise ConfigError("a zero-shot job needs train.zero_shot_steps >= 1")
 
     @property
     def seed(self) -> int:
@@ -72,7 +80,8 @@ class TrainJob:
         return {"config": cfg.to_dict(self.config), "xml": self.xml, "name": self.name,
                 "device": self.device, "out_dir": self.out_dir,
                 "parent_checkpoint": base64.b64encode(self.parent_checkpoint).decode("ascii"),
-                "parent_id": self.parent_id}
+                "parent_id": self.parent_id, "brain_version": self.brain_version,
+                "zero_shot_only": self.zero_shot_only}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainJob:

@@ -63,6 +63,13 @@ class TrainResult:
     """The chip it trained on (darlei/rl/device.py `processor`: the CPU model, or the GPU's
     name): float32 sums differ between CPU kinds, so the same seed gives the same fitness only
     on the same kind and precision. None: not recorded (results of before)."""
+    zero_shot_fitness: float = math.nan
+    """The fitness of the policy it started from, on its body, before any update
+    (`train.zero_shot_steps` of acting without learning; the population brain's zero-shot
+    fitness, docs/brain.md); NaN: not measured."""
+    brain_version: int | None = None
+    """The version of the run's population brain it started from (evolution.brain=shared);
+    None: not a brain run."""
     behaviour: str | None = None
     """The behaviour descriptor as JSON text (darlei/rl/behaviour.py): foot contact frequencies
     over the fitness window, then the torso displacement per episode; None if not measured."""

@@ -38,6 +38,7 @@ from darlei.contracts.job import TrainJob, make_job
 from darlei.contracts.result import TrainResult
 from darlei.errors import GenomeError, ModelError, RunError
 from darlei.evolution import selection, strategies
+from darlei.evolution.brain import PROBE_JOB, RunBrain
 from darlei.execution.batch import worker_config
 from darlei.execution.executors import Executor, Handle, Job, Outcome, local_executor
 from darlei.execution.worker import JobProgress
@@ -45,7 +46,7 @@ from darlei.formatting import duration
 from darlei.io import write_atomic
 from darlei.registry import SELECTIONS
 from darlei.seeding import derive_seed, rng
-from darlei.store import retrains
+from darlei.store import brains, retrains
 from darlei.store.artifacts import CRASH_LOG, TRAINING_ARTIFACTS, EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
@@ -167,6 +168,10 @@ class Engine:
         ev = config.evolution
         self.total = selection.total_agents(ev)
         self._job_config = worker_config(config, executor.threads_per_worker)
+        self.brain = RunBrain(self.layout, store, config) if ev.brain == "shared" else None
+        """The population brain of a brain run (evolution.brain=shared), else None."""
+        self.probe_jobs: dict[str, tuple[int, str]] = {}
+        """Running probes of the brain: job name -> (version, held-out body)."""
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -175,15 +180,24 @@ class Engine:
         for r in lost:  # their trainings died with the last engine: lost, not failed
             self.store.mark_pending(r.id, lost=True)
         self._emit(f"resumed ({len(lost)} lost trainings re-queued)" if resumed else "started")
+        if self.brain is not None:
+            self.brain.start(self.store.agents())
+            self._brain_events()
         trained = False
         while True:
             while self.executor.free_slots() > 0:
+                if self._submit_probe():
+                    continue
                 rec = self._next_pending() or self._make_child()
                 if rec is None:
                     break
                 self._submit(rec)
             trained = trained or bool(self.in_flight)
             if not self.in_flight:
+                if self.brain is not None and self.executor.free_slots() > 0:
+                    self.brain.finish(self.store.agents())
+                    if self.brain.pending_probes():
+                        continue  # the last version's probes, then the run is done
                 if self.executor.free_slots() > 0:
                     break  # a free slot found nothing to run or to make: the run is done
                 self.executor.wait(1.0)  # no room now (a cluster between nodes): wait for it
@@ -211,8 +225,15 @@ class Engine:
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
         parent, note = self._parent_policy(rec)
+        version = None
+        if self.brain is not None:
+            current = self.brain.current()
+            self._brain_events()
+            parent, version = current.data, current.version
+            note = f", from brain v{version:05d}"
         try:
-            job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
+            job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent,
+                                        version))
         except (GenomeError, ModelError) as e:  # its MJCF cannot be built: final, no retry
             self.store.mark_running(rec.id, "engine", time.time())
             self.store.mark_failed(rec.id, f"{type(e).__name__}: {e}")
@@ -223,14 +244,86 @@ class Engine:
         self.in_flight[rec.id] = handle
         self.event = f"{rec.id} started on {handle.worker}{note}"
 
-    def _job(self, rec: AgentRecord, seed: int, out: Path, parent: bytes) -> TrainJob:
-        """The training job of `rec` with `seed`, its artifacts in `out`."""
+    def _job(self, rec: AgentRecord, seed: int, out: Path, parent: bytes,
+             brain_version: int | None = None) -> TrainJob:
+        """The training job of `rec` with `seed`, its artifacts in `out` (a brain run's: from
+        brain version `brain_version`, whose bytes `parent` holds)."""
         from darlei.morphology.mjcf import genome_xml
 
-        return make_job(self._job_config, seed, genome_xml(rec.genome_json,
-                                                           self.config.morphology),
-                        name=rec.id, out_dir=str(out), parent_checkpoint=parent,
-                        parent_id=(rec.parent_id or "") if parent else "")
+        xml = genome_xml(rec.genome_json, self.config.morphology)
+        if brain_version is None:
+            return make_job(self._job_config, seed, xml, name=rec.id, out_dir=str(out),
+                            parent_checkpoint=parent,
+                            parent_id=(rec.parent_id or "") if parent else "")
+        self._check_body(xml)
+        return make_job(self._brain_config(), seed, xml, name=rec.id, out_dir=str(out),
+                        parent_checkpoint=parent, parent_id=f"brain v{brain_version:05d}",
+                        brain_version=brain_version)
+
+    def _brain_config(self) -> cfg.RunConfig:
+        """A brain run's job config: the zero-shot measure of the starting brain is on."""
+        train = dataclasses.replace(self._job_config.train,
+                                    zero_shot_steps=self.config.evolution.brain_zero_shot_steps)
+        return dataclasses.replace(self._job_config, train=train)
+
+    def _check_body(self, xml: str) -> None:
+        """ModelError before any training for a body the brain's network cannot take (more
+        limbs or joints per limb than it was built for)."""
+        from darlei.tasks.tokens import layout_from_xml
+
+        opts = self.config.ppo.network_options
+        layout_from_xml(xml, max_joints=getattr(opts, "max_joints", 2),
+                        max_limbs=getattr(opts, "max_limbs", None))
+
+    # -- the population brain (evolution.brain=shared) -----------------------------------------
+
+    def _brain_events(self) -> None:
+        """Show what the brain had to say (a damaged version, a merge skipped)."""
+        assert self.brain is not None
+        for line in self.brain.events:
+            self._emit(line)
+        self.brain.events.clear()
+
+    def _submit_probe(self) -> bool:
+        """Submit one pending probe of the brain on a held-out body; False when none waits."""
+        if self.brain is None:
+            return False
+        running = set(self.probe_jobs.values())
+        todo = [p for p in self.brain.pending_probes() if p not in running]
+        if not todo:
+            return False
+        version, body = todo[0]
+        data = self.brain.probe_data(version)
+        self._brain_events()
+        if data is None:
+            brains.record_probe(self.store, version, body, None, None,
+                                f"brain v{version:05d} is damaged")
+            return True
+        xml = dict(self.brain.held_out())[body]
+        name = PROBE_JOB.format(version=version, body=body)
+        job = make_job(self._brain_config(), derive_seed(self.config.seed, "probe", body), xml,
+                       name=name, parent_checkpoint=data, parent_id=f"brain v{version:05d}",
+                       brain_version=version, zero_shot_only=True)
+        self.in_flight[name] = self.executor.submit(Job(name, job))
+        self.probe_jobs[name] = (version, body)
+        self.event = f"probing brain v{version:05d} on held-out body {body}"
+        return True
+
+    def _record_probe(self, o: Outcome) -> None:
+        """Store a probe's zero-shot fitness; a machine fault stops the run (the probe stays
+        pending), any other failure is stored."""
+        self.in_flight.pop(o.agent_id, None)
+        version, body = self.probe_jobs.pop(o.agent_id)
+        if o.machine_errno:
+            raise OSError(o.machine_errno, f"{o.error} (probing the brain on {body})")
+        if o.ok:
+            brains.record_probe(self.store, version, body, float(o.result.fitness),
+                                int(o.result.env_steps))
+            self.event = (f"brain v{version:05d} on held-out {body}: zero-shot fitness "
+                          f"{o.result.fitness:.4g}")
+        else:
+            brains.record_probe(self.store, version, body, None, None, o.error or "failed")
+            self.event = f"probe of brain v{version:05d} on {body} failed: {o.error}"
 
     def _parent_policy(self, rec: AgentRecord) -> tuple[bytes, str]:
         """(the bytes of the parent's checkpoint, a note for the event line) for a child that
@@ -253,6 +346,9 @@ class Engine:
         if o.agent_id in self.finalist_jobs:
             self._record_finalist(o)
             return
+        if o.agent_id in self.probe_jobs:
+            self._record_probe(o)
+            return
         self.in_flight.pop(o.agent_id, None)
         if o.ok:
             result: TrainResult = o.result
@@ -264,6 +360,12 @@ class Engine:
                 return
             self.store.mark_done(o.agent_id, result, o.finished_at)
             self.event = f"{o.agent_id} done: fitness {result.fitness:.4g}"
+            if self.brain is not None:
+                merged = self.brain.merge(self.store.agent(o.agent_id))
+                self.brain.events = [e for e in self.brain.events if e != merged]
+                zero = result.zero_shot_fitness
+                shot = f" (zero-shot {zero:.4g})" if math.isfinite(zero) else ""
+                self.event += f"{shot}; {merged}" if merged else shot
             return
         if o.detail:
             self._log_crash(o)

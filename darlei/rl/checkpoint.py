@@ -18,7 +18,6 @@ import torch
 from darlei import config as cfg
 from darlei.errors import CheckpointError, ConfigError, one_line
 from darlei.io import write_atomic
-from darlei.rl.networks import ActorCritic
 
 FORMAT = "darlei-ppo-checkpoint"
 VERSION = 1
@@ -27,21 +26,31 @@ MAX_DIM = 100_000
 """Largest observation or action size a checkpoint may declare (a creature has under 100)."""
 
 
-def save_checkpoint(path: Path, net: ActorCritic, config: cfg.RunConfig, xml: str, *,
+def save_checkpoint(path: Path, net: torch.nn.Module, config: cfg.RunConfig, xml: str, *,
                     env_steps: int, seed: int, extra: dict[str, Any] | None = None) -> Path:
     """Write the checkpoint atomically (temporary file, then rename) and return its path.
 
     It is serialised in memory first: torch's own file writer reports a full disk as a
     RuntimeError, Python's file writes report it as the OSError (ENOSPC) it is."""
+    data = checkpoint_bytes(net.state_dict(), config, xml, obs_dim=net.obs_dim,
+                            act_dim=net.act_dim, env_steps=env_steps, seed=seed, extra=extra)
+    return write_atomic(Path(path), lambda tmp: tmp.write_bytes(data))
+
+
+def checkpoint_bytes(state: dict[str, torch.Tensor], config: cfg.RunConfig, xml: str, *,
+                     obs_dim: int, act_dim: int, env_steps: int, seed: int,
+                     extra: dict[str, Any] | None = None) -> bytes:
+    """A checkpoint of the network state `state` as bytes (what `save_checkpoint` writes; the
+    population brain's versions are these too, darlei/rl/brain.py)."""
     data = {
         "format": FORMAT, "version": VERSION,
-        "model": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
-        "config": cfg.to_dict(config), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
+        "model": {k: v.detach().cpu().clone() for k, v in state.items()},
+        "config": cfg.to_dict(config), "obs_dim": int(obs_dim), "act_dim": int(act_dim),
         "xml": xml, "env_steps": int(env_steps), "seed": int(seed), "extra": extra or {},
     }
     buffer = io.BytesIO()
     torch.save(data, buffer)
-    return write_atomic(Path(path), lambda tmp: tmp.write_bytes(buffer.getbuffer()))
+    return bytes(buffer.getbuffer())
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
@@ -101,7 +110,7 @@ def _check_types(path: Path, data: dict[str, Any]) -> None:
 
 
 def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None = None,
-                device: str | torch.device = "cpu") -> tuple[ActorCritic, cfg.RunConfig, dict]:
+                device: str | torch.device = "cpu") -> tuple[torch.nn.Module, cfg.RunConfig, dict]:
     """(network with its normalizers, the run config, the raw dict) from a checkpoint.
 
     With `obs_dim`/`act_dim` given (from the task it will drive), a checkpoint of another
@@ -116,7 +125,7 @@ def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None =
         config = cfg.from_dict(data["config"])
     except ConfigError as e:
         raise CheckpointError(f"checkpoint {path} holds a config this darlei cannot read: {e}") from None
-    net = ActorCritic(int(data["obs_dim"]), int(data["act_dim"]), config.ppo)
+    net = _network(path, data, config)
     why = state_mismatch(net.state_dict(), data["model"])
     if why is not None:
         raise CheckpointError(f"checkpoint {path} does not match the network its config "
@@ -127,6 +136,28 @@ def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None =
         raise CheckpointError(f"checkpoint {path} does not match its network: "
                               f"{describe(e)[:160]}") from None
     return net.to(device), config, data
+
+
+def _network(path: Path, data: dict[str, Any], config: cfg.RunConfig) -> torch.nn.Module:
+    """The fresh network the checkpoint's config builds for its creature (a network over limbs
+    reads the creature's limbs off the checkpoint's MJCF)."""
+    from darlei.errors import ModelError
+    from darlei.rl.network_catalog import build_network, needs_layouts
+
+    layouts = ()
+    try:
+        if needs_layouts(config.ppo):
+            from darlei.tasks.tokens import layout_from_xml
+            from darlei.worlds.registry import world_obs_size
+
+            opts = config.ppo.network_options
+            layouts = (layout_from_xml(data["xml"], config.task.full_foot_wrench,
+                                       world_obs_size(config.task),
+                                       getattr(opts, "max_joints", 2),
+                                       getattr(opts, "max_limbs", None)),)
+        return build_network(config.ppo, int(data["obs_dim"]), int(data["act_dim"]), layouts)
+    except (ConfigError, ModelError) as e:
+        raise CheckpointError(f"checkpoint {path}: its network cannot be built: {e}") from None
 
 
 def state_mismatch(want: dict[str, torch.Tensor], got: dict[str, torch.Tensor],

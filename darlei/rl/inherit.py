@@ -137,6 +137,8 @@ class ParentPolicy:
 
     state: dict[str, torch.Tensor]
     layout: Layout
+    network: str = "mlp"
+    """The parent's `ppo.network`."""
 
 
 def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPolicy:
@@ -154,19 +156,41 @@ def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPol
                                                                                  dict):
         raise CheckpointError(f"{what} is not a darlei checkpoint")
     try:
-        task = cfg.from_dict(ck["config"]).task
+        config = cfg.from_dict(ck["config"])
+        task = config.task
         return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), task.full_foot_wrench,
-                                                      world_obs_size(task)))
+                                                      world_obs_size(task)), config.ppo.network)
     except (KeyError, TypeError, ConfigError, ModelError) as e:
         raise CheckpointError(f"{what} is unusable ({describe(e)[:120]})") from None
 
 
 def warm_start(data: bytes, child_xml: str, full_foot_wrench: bool,
-               count_cap: float | None = None, world_inputs: int = 0
+               count_cap: float | None = None, world_inputs: int = 0,
+               network: str = "mlp", what: str = "the parent's checkpoint"
                ) -> Callable[[torch.nn.Module], dict]:
     """What `Runner(initial_state=...)` calls with the child's fresh network: its state with
-    the parent's policy (checkpoint bytes `data`) mapped in."""
-    parent = read_parent(data)
+    the parent's policy (checkpoint bytes `data`) mapped in.
+
+    A body-agnostic network (`network`, e.g. limbs: darlei/rl/network_catalog.py) takes the
+    parent's state whole, normaliser statistics included and uncapped: they are per token
+    feature, the same quantities for every body, and the inherited weights expect them."""
+    from darlei.registry import NETWORKS
+
+    parent = read_parent(data, what)
+    if parent.network != network:
+        raise CheckpointError(f"{what} holds a {parent.network!r} network, this training a "
+                              f"{network!r} one (ppo.network differs)")
+    if NETWORKS.get(network).info.get("body_agnostic"):
+        def whole(net: torch.nn.Module) -> dict:
+            from darlei.rl.checkpoint import state_mismatch
+
+            why = state_mismatch(net.state_dict(), parent.state)
+            if why is not None:
+                raise CheckpointError(f"{what} does not fit this network (ppo.{network} "
+                                      f"settings differ?): {why}")
+            return {k: v.detach().clone() for k, v in parent.state.items()}
+
+        return whole
     child = layout(child_xml, full_foot_wrench, world_inputs)
 
     def initial_state(net: torch.nn.Module) -> dict:

@@ -75,6 +75,12 @@ def value_targets(net: ActorCritic, values: torch.Tensor, returns: torch.Tensor
     return values_n, net.norm_value(returns)
 
 
+def per_sample(net: torch.nn.Module) -> bool:
+    """Whether `net`'s log-std is one per sample (darlei/rl/limbs.py over a shared batch of
+    bodies) rather than one vector for every sample."""
+    return bool(getattr(net, "per_sample_std", False))
+
+
 def adapt_lr(lr: float, kl: float, cfg: PPOConfig) -> float:
     """rl_games' legacy adaptive rule: /1.5 above 2x the KL threshold, x1.5 below half of it."""
     if cfg.lr_schedule != "adaptive":
@@ -111,7 +117,7 @@ class PPO:
         self.amp = cfg.mixed_precision and device.type == "cuda"
         self.bf16 = cpu_bfloat16(cfg.cpu_bfloat16, device)
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp)
-        self._log_std_old = net.log_std.detach().clone()
+        self._log_std_old = None if per_sample(net) else net.log_std.detach().clone()
 
     @property
     def precision(self) -> str:
@@ -131,7 +137,7 @@ class PPO:
             return self.net(obs_n)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             h = self.net.trunk(obs_n)
-        return self.net.heads(h.float())
+        return self.net.heads(h.float(), obs_n)
 
     def update(self, buf: RolloutBuffer) -> UpdateStats:
         """Mini-epochs of minibatch steps over the rollout in `buf` (GAE already computed)."""
@@ -156,7 +162,9 @@ class PPO:
         starts = range(0, n - mb + 1, mb)
         # the KL reference: the rollout's policy, then each minibatch's policy of its last step
         mu_ref = flat(buf.mu).clone()
-        log_std_ref = self._log_std_old.float().expand(len(starts), -1).clone()
+        per_sample = buf.log_std is not None  # a shared batch of bodies: one log-std per sample
+        log_std_ref = (flat(buf.log_std).clone() if per_sample
+                       else self._log_std_old.float().expand(len(starts), -1).clone())
         sums = torch.zeros(5, dtype=torch.float64)
         epoch_kl: list[float] = []
         clip_v = cfg.clip_ratio if cfg.clip_value else None
@@ -170,7 +178,8 @@ class PPO:
                     a_loss = actor_loss(neglogp_old[sl], nlp, adv[sl], cfg.clip_ratio)
                     c_loss = critic_loss(values_n[sl], v, returns_n[sl], clip_v)
                     b_loss = bounds_loss(mu, cfg.bounds_soft)
-                    entropy = (log_std + 0.5 * 2.8378770664093453).sum()
+                    entropy = (log_std + 0.5 * 2.8378770664093453).sum(-1).mean() if \
+                        per_sample else (log_std + 0.5 * 2.8378770664093453).sum()
                     loss = (a_loss + 0.5 * cfg.critic_coef * c_loss
                             - cfg.entropy_coef * entropy + cfg.bounds_loss_coef * b_loss)
                 self.opt.zero_grad(set_to_none=True)
@@ -182,9 +191,10 @@ class PPO:
                 self.scaler.update()
                 with torch.no_grad():
                     mu_f, log_std_f = mu.detach().float(), log_std.detach().float()
-                    kl = gaussian_kl(mu_ref[sl], log_std_ref[j], mu_f, log_std_f)
+                    ref = sl if per_sample else j
+                    kl = gaussian_kl(mu_ref[sl], log_std_ref[ref], mu_f, log_std_f)
                     mu_ref[sl] = mu_f
-                    log_std_ref[j] = log_std_f
+                    log_std_ref[ref] = log_std_f
                     stats = torch.stack([a_loss.detach().float(), c_loss.detach().float(),
                                          b_loss.detach().float(), entropy.detach().float(), kl])
                 kl_f = float(kl)
@@ -196,9 +206,16 @@ class PPO:
             epoch_kl.append(kl_sum / max(len(starts), 1))
         s = (sums / max(len(starts) * cfg.mini_epochs, 1)).tolist()
         return UpdateStats(actor_loss=s[0], critic_loss=s[1], bounds_loss=s[2], entropy=s[3],
-                           kl=s[4], lr=self.lr, sigma=float(net.log_std.detach().exp().mean()),
+                           kl=s[4], lr=self.lr, sigma=self.sigma(),
                            epoch_kl=tuple(epoch_kl))
 
+    def sigma(self) -> float:
+        """The policy's mean standard deviation (over the joint slots for a shared batch)."""
+        log_std = self.net.slot_log_std if per_sample(self.net) else self.net.log_std
+        return float(log_std.detach().exp().mean())
+
     def begin_rollout(self) -> None:
-        """Remember the state-independent log-sigma that the coming rollout is sampled with."""
-        self._log_std_old = self.net.log_std.detach().clone()
+        """Remember the state-independent log-sigma that the coming rollout is sampled with (a
+        shared batch's are per sample: the rollout buffer keeps them)."""
+        if not per_sample(self.net):
+            self._log_std_old = self.net.log_std.detach().clone()

@@ -19,8 +19,9 @@ import torch
 from darlei.config import PPOConfig, TrainConfig
 from darlei.rl.behaviour import BehaviourMeter
 from darlei.rl.footprint import check_bounds, check_training
+from darlei.rl.network_catalog import network_for
 from darlei.rl.networks import ActorCritic, neg_log_prob
-from darlei.rl.ppo import PPO
+from darlei.rl.ppo import PPO, per_sample
 from darlei.rl.storage import RolloutBuffer
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
@@ -108,14 +109,15 @@ class Runner:
             check_bounds(ppo_cfg, task.num_envs)
         with torch.random.fork_rng(devices=[]):  # seeded init without touching global RNGs
             torch.manual_seed(derive_seed(seed, "ppo", "init"))
-            self.net = ActorCritic(task.obs_dim, task.act_dim, ppo_cfg).to(self.device)
+            self.net = network_for(task, ppo_cfg).to(self.device)
         if initial_state is not None:  # before the optimizer is made from the parameters
             self.net.load_state_dict(initial_state(self.net))
         self.act_gen = torch.Generator(device=self.device)
         self.act_gen.manual_seed(derive_seed(seed, "ppo", "actions"))
         self.ppo = PPO(self.net, ppo_cfg, self.device)
         n, h = task.num_envs, ppo_cfg.horizon
-        self.buf = RolloutBuffer(h, n, task.obs_dim, task.act_dim, self.device)
+        self.buf = RolloutBuffer(h, n, task.obs_dim, task.act_dim, self.device,
+                                 per_sample_std=per_sample(self.net))
         self.episodes = EpisodeTracker(n, self.device)
         window = max(1, math.ceil(train_cfg.fitness_window / n))
         self.window_reward: deque[float] = deque(maxlen=window)
@@ -127,6 +129,8 @@ class Runner:
         self.updates = 0
         self.times = {"sim": 0.0, "learn": 0.0, "wall": 0.0}
         self.unstable = 0
+        self.zero_shot_steps = 0
+        """Env steps `zero_shot` acted before training (not in env_steps)."""
         self._obs: torch.Tensor | None = None
 
     # ---- metrics -------------------------------------------------------------------------
@@ -174,6 +178,8 @@ class Runner:
                 buf.obs[t] = obs
                 buf.actions[t] = a
                 buf.mu[t] = mu
+                if buf.log_std is not None:
+                    buf.log_std[t] = log_std
                 buf.neglogp[t] = neg_log_prob(a, mu, log_std)
                 buf.values[t] = net.denorm_value(v)
             t1 = clock()
@@ -210,6 +216,34 @@ class Runner:
         self.times["sim"] += sim
         self.times["learn"] += learn
 
+    def start(self) -> None:
+        """Reset the task and begin training (the first call only): see `train`."""
+        if self._obs is None:
+            t0 = time.perf_counter()
+            self._obs = self.task.reset()
+            begin = getattr(self.task, "begin_training", None)
+            if begin is not None:  # e.g. LocomotionTask spreads its episode clocks here
+                begin()
+            self.times["sim"] += time.perf_counter() - t0
+
+    def zero_shot(self, steps: int) -> float:
+        """The starting policy's fitness on the task, before any update: rollouts of at least
+        `steps` env steps, acting as in training (sampled actions), then the fitness window,
+        the counters and the clocks start again, so training is measured as without it (its
+        episodes go on from where the rollouts left them)."""
+        self.start()
+        rollouts = max(1, math.ceil(steps / (self.buf.horizon * self.buf.num_envs)))
+        for _ in range(rollouts):
+            self.collect()
+        fitness = self.fitness()
+        self.zero_shot_steps = self.env_steps
+        self.window_reward.clear()
+        self.window_progress.clear()
+        self.behaviour = BehaviourMeter(self.task, self.window_reward.maxlen or 1, self.device)
+        self.env_steps = 0
+        self.times = {"sim": 0.0, "learn": 0.0, "wall": 0.0}
+        return fitness
+
     def train(self, total_steps: int) -> None:
         """Collect and update until `total_steps` env steps are done (at least one update).
 
@@ -221,13 +255,7 @@ class Runner:
         """
         start = time.perf_counter()
         wall0 = self.times["wall"]
-        if self._obs is None:
-            t0 = time.perf_counter()
-            self._obs = self.task.reset()
-            begin = getattr(self.task, "begin_training", None)
-            if begin is not None:  # e.g. LocomotionTask spreads its episode clocks here
-                begin()
-            self.times["sim"] += time.perf_counter() - t0
+        self.start()
         for cb in self.callbacks:
             cb.on_start(self)
         try:

@@ -14,12 +14,15 @@ class RolloutBuffer:
     """Raw observations, actions and the old policy's outputs for one rollout."""
 
     def __init__(self, horizon: int, num_envs: int, obs_dim: int, act_dim: int,
-                 device: torch.device) -> None:
+                 device: torch.device, per_sample_std: bool = False) -> None:
+        """`per_sample_std`: keep each sample's log-std too (a network whose log-std differs
+        per sample: darlei/rl/limbs.py over a shared batch of bodies)."""
         self.horizon, self.num_envs = horizon, num_envs
         z = dict(device=device, dtype=torch.float32)
         self.obs = torch.zeros(horizon, num_envs, obs_dim, **z)
         self.actions = torch.zeros(horizon, num_envs, act_dim, **z)
         self.mu = torch.zeros(horizon, num_envs, act_dim, **z)
+        self.log_std = torch.zeros(horizon, num_envs, act_dim, **z) if per_sample_std else None
         self.neglogp = torch.zeros(horizon, num_envs, **z)
         self.values = torch.zeros(horizon, num_envs, **z)
         self.rewards = torch.zeros(horizon, num_envs, **z)

@@ -91,14 +91,18 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
                   on_progress: ProgressFn | None = None,
                   eval_task: Callable[[int], Task] | None = None,
                   initial_state: InitialState | None = None, total_steps: int | None = None,
-                  inherited_from: str | None = None) -> TrainResult:
+                  inherited_from: str | None = None, zero_shot_only: bool = False
+                  ) -> TrainResult:
     """Train a policy on `task` for `config.train.total_steps` env steps (see module).
 
     The policy is fresh, or, with `initial_state`, a warm start (darlei/rl/inherit.py) whose
     parent `inherited_from` names in the result; `total_steps` replaces the config's budget.
     With `train.eval_episodes` = K > 0, `eval_task(K)` makes a task of K envs on which the
-    trained policy's mean action runs one episode each from fresh resets. Raises
-    TrainingInterrupted (a KeyboardInterrupt) after saving the checkpoint on Ctrl-C.
+    trained policy's mean action runs one episode each from fresh resets. With
+    `train.zero_shot_steps` > 0 the starting policy first acts that long without learning and
+    its fitness is the result's `zero_shot_fitness`; `zero_shot_only` stops there (the result's
+    fitness is that zero-shot fitness, no checkpoint is written). Raises TrainingInterrupted (a
+    KeyboardInterrupt) after saving the checkpoint on Ctrl-C.
     """
     steps = config.train.total_steps if total_steps is None else total_steps
     cbs = list(callbacks)
@@ -112,6 +116,11 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
         cbs.append(_Report(on_progress, steps))
     with torch_threads(config.train.torch_threads):
         runner = Runner(task, config.ppo, config.train, seed, tuple(cbs), initial_state)
+        zero_shot = math.nan
+        if config.train.zero_shot_steps > 0:
+            zero_shot = runner.zero_shot(config.train.zero_shot_steps)
+        if zero_shot_only:
+            return _zero_shot_result(runner, task, zero_shot, inherited_from)
         interrupted = False
         try:
             runner.train(steps)
@@ -131,14 +140,23 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
         if needs_eval(key) and evaluation is None:  # interrupted before evaluating
             key, options = "mean_reward", None
         result = make_result(runner, task, checkpoint, interrupted, evaluation, key, options)
-        if inherited_from is not None:
-            result = dataclasses.replace(result, inherited_from=inherited_from)
+        result = dataclasses.replace(result, inherited_from=inherited_from,
+                                     zero_shot_fitness=zero_shot)
         if out_dir is not None:
             write_json(out_dir / "curve.json", list(result.curve))
             write_json(out_dir / "result.json", result.summary())
     if interrupted:
         raise TrainingInterrupted(checkpoint, result)
     return result
+
+
+def _zero_shot_result(runner: Runner, task: Task, fitness: float,
+                      inherited_from: str | None) -> TrainResult:
+    """The result of a zero-shot measurement alone: its fitness, its env steps, no training."""
+    result = make_result(runner, task)
+    return dataclasses.replace(result, fitness=fitness, mean_reward=fitness,
+                               zero_shot_fitness=fitness, env_steps=runner.zero_shot_steps,
+                               inherited_from=inherited_from, curve=())
 
 
 def _evaluate(runner: Runner, task: Task, config: RunConfig) -> dict[str, float]:
@@ -184,11 +202,16 @@ def train(job: TrainJob, task: Task | None = None, *, progress: bool = False,
             initial_state = warm_start(job.parent_checkpoint, job.xml,
                                        config.task.full_foot_wrench,
                                        count_cap=config.ppo.horizon * config.task.num_envs,
-                                       world_inputs=world_obs_size(config.task))
-        return train_on_task(task, config, job.seed, out_dir, xml=job.xml, progress=progress,
-                             callbacks=callbacks, on_progress=on_progress, eval_task=eval_task,
-                             initial_state=initial_state, total_steps=job.total_steps(),
-                             inherited_from=(job.parent_id or "parent") if job.inherits
-                             else None)
+                                       world_inputs=world_obs_size(config.task),
+                                       network=config.ppo.network)
+        result = train_on_task(
+            task, config, job.seed, out_dir, xml=job.xml, progress=progress,
+            callbacks=callbacks, on_progress=on_progress, eval_task=eval_task,
+            initial_state=initial_state, total_steps=job.total_steps(),
+            inherited_from=(job.parent_id or "parent") if job.inherits else None,
+            zero_shot_only=job.zero_shot_only)
+        if job.brain_version is not None:
+            result = dataclasses.replace(result, brain_version=job.brain_version)
+        return result
     finally:
         task.close()

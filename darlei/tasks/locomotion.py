@@ -43,6 +43,7 @@ from darlei.tasks.observation import (
     scale_to_unit,
 )
 from darlei.tasks.reward import reward_terms, total_reward
+from darlei.tasks.tokens import TokenLayout, layout_from_xml
 from darlei.threads import torch_threads
 from darlei.worlds.base import Frame
 from darlei.worlds.registry import make_world
@@ -69,6 +70,7 @@ class LocomotionTask:
         if cfg.substeps < 1 or cfg.episode_length < 1 or cfg.timestep <= 0:
             raise ConfigError("task needs substeps >= 1, episode_length >= 1 and timestep > 0")
         self.cfg = cfg
+        self.xml = xml
         self.device = torch.device(device)
         self.num_envs = cfg.num_envs
         body = load_task_body(xml, cfg)
@@ -99,6 +101,14 @@ class LocomotionTask:
         self._unstable_history: deque[int] = deque(maxlen=UNSTABLE_WINDOW)
         self._obs = torch.zeros(self.num_envs, self.obs_dim, dtype=torch.float32,
                                 device=self.device)
+
+    def token_layouts(self, max_joints: int = 2, max_limbs: int | None = None
+                      ) -> tuple[TokenLayout, ...]:
+        """The creature's observation as limb tokens (darlei/tasks/tokens.py), for networks over
+        limbs; ModelError in one line for a body with more than `max_joints` actuated joints on
+        a limb or more than `max_limbs` limbs."""
+        return (layout_from_xml(self.xml, self.cfg.full_foot_wrench, self.world.obs_size,
+                                max_joints, max_limbs),)
 
     # --- setup --------------------------------------------------------------------------------
 
