@@ -122,6 +122,24 @@ def test_a_brain_run_records_zero_shot_versions_and_probes(tmp_path: Path) -> No
     probed = {p.version for p in probes_of(run)}
     assert probed == {0, 3, 6, len(records)} and all(p.status == "done" for p in probes_of(run))
     assert file_hashes(run) == {Path(brains.version_file(v.version)).name: v.sha256 for v in vs}
+    # what open_run, the report and compare show of it
+    from darlei.analysis.compare_report import build_comparison
+    from darlei.analysis.report import build_report
+    from darlei.analysis.run import open_run
+    from darlei.analysis.rundata import read_run
+
+    opened = open_run(run)
+    rows = opened.measures()
+    assert all(r["brain_version"] is not None and r["zero_shot_fitness"] is not None
+               for r in rows)
+    curve = opened.brain_curve()
+    assert [c["version"] for c in curve] == [0, 3, 6, 7] and all(c["bodies"] == 2 for c in curve)
+    assert curve[0]["env_steps"] == 0 and curve[-1]["merged"] == 7
+    page = build_report(read_run(run), out_dir=tmp_path / "report", thumbnails=False).read_text()
+    assert "<h2>Population brain</h2><p>8 versions; 7 agents started from it" in page
+    assert (tmp_path / "report" / "figures" / "brain.png").is_file()
+    cmp = build_comparison([read_run(run)], tmp_path / "cmp").read_text()
+    assert "<h2>Population brains</h2><table>" in cmp
 
 
 @pytest.mark.slow

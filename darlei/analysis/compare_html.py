@@ -78,6 +78,30 @@ def _generations(c: ComparedRun) -> str:
     return f"<table>{head}{''.join(rows)}</table>"
 
 
+def _brains(runs: Sequence[ComparedRun]) -> str:
+    """The population brain of each brain run: its agents' zero-shot fitness and after, its
+    zero-shot fitness on its held-out bodies at the first and the last probe."""
+    from darlei.analysis import brain
+
+    rows = []
+    for c in runs:
+        if not c.run.brain_versions:
+            continue
+        s = brain.summary(c.run.records, c.run.brain_versions, c.run.brain_probes)
+        steps = _steps(int(s["env_steps"])) if s["env_steps"] is not None else "-"
+        rows.append(f"<tr><td>{_e(c.label)}</td><td class=num>{s['versions']}</td>"
+                    f"<td class=num>{_fmt(s['mean_zero_shot'], 3)}</td>"
+                    f"<td class=num>{_fmt(s['mean_fitness'], 3)}</td>"
+                    f"<td class=num>{_fmt(s['first_probe'], 3)}</td>"
+                    f"<td class=num>{_fmt(s['last_probe'], 3)}</td>"
+                    f"<td class=num>{steps}</td></tr>")
+    if not rows:
+        return "<p>No run has a population brain.</p>"
+    return ("<table><tr><th>run</th><th>brain versions</th><th>agents' zero-shot (mean)</th>"
+            "<th>after fine-tuning (mean)</th><th>held-out zero-shot, first probe</th>"
+            "<th>last probe</th><th>env steps merged</th></tr>" + "".join(rows) + "</table>")
+
+
 def page(runs: Sequence[ComparedRun], diffs: Sequence[tuple[str, tuple[Any, ...]]],
          figures: Sequence[Figure]) -> str:
     """The complete index.html of a comparison."""
@@ -92,6 +116,7 @@ def page(runs: Sequence[ComparedRun], diffs: Sequence[tuple[str, tuple[Any, ...]
 <h2>Runs</h2>{_runs(runs)}
 <h2>Config differences</h2>{_differences(runs, diffs)}
 <h2>Figures</h2>{_figures(tuple(figures))}
+<h2>Population brains</h2>{_brains(runs)}
 <h2>Generations</h2><p>Per run and generation, over the agents created in it. Env steps: what
 its agents trained for (failed agents record none); so far: this and the earlier generations;
 wall time so far: from the run's first agent to the last agent of this or an earlier generation

@@ -73,6 +73,15 @@ def write_figures(run: RunData, out_dir: Path, compare: Sequence[RunData] = ()) 
         (plots.diversity_figure(rows, fig_dir / "diversity"),
          "Morphological diversity of each generation."),
     ]
+    if run.brain_versions:
+        from darlei.analysis import brain
+        from darlei.analysis.brain_plots import brain_figure
+
+        made.append((brain_figure(brain.probe_curve(run.brain_versions, run.brain_probes),
+                                  brain.start_rows(recs), fig_dir / "brain"),
+                     "The population brain: its zero-shot fitness on the held-out bodies as "
+                     "trainings flow into it; each agent's zero-shot fitness and its fitness "
+                     "after fine-tuning."))
     if frames.mutation_deltas(recs):
         made.append((plots.mutation_effects_figure(recs, fig_dir / "mutation_effects"),
                      "Child minus parent fitness of every child, by mutation operator."))

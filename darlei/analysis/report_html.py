@@ -287,6 +287,33 @@ def _evaluation(d: PageData) -> str:
             f"<tr>{sub}</tr>{rows}</table>{_figures(d.evaluation_figures)}")
 
 
+def _brain(run: RunData) -> str:
+    """The population brain's figures (a brain run only)."""
+    from darlei.analysis import brain
+
+    if not run.brain_versions:
+        return "<p>No population brain (evolution.brain=none).</p>"
+    s = brain.summary(run.records, run.brain_versions, run.brain_probes)
+    rows = "".join(f"<tr><td class=num>{g.generation}</td><td class=num>{g.agents}</td>"
+                   f"<td class=num>{_fmt(g.zero_shot, 3)}</td><td class=num>{_fmt(g.fitness, 3)}"
+                   "</td></tr>" for g in brain.by_generation(brain.start_rows(run.records)))
+    curve = "".join(f"<tr><td class=num>v{p.version:05d}</td><td class=num>{p.merged}</td>"
+                    f"<td class=num>{p.env_steps / 1e6:.1f}M</td><td class=num>{_fmt(p.mean, 3)}"
+                    f"</td><td class=num>{_fmt(p.low, 3)} to {_fmt(p.high, 3)}</td>"
+                    f"<td class=num>{p.bodies}</td></tr>"
+                    for p in brain.probe_curve(run.brain_versions, run.brain_probes))
+    damaged = f"; {s['damaged']} damaged" if s["damaged"] else ""
+    return (f"<p>{s['versions']} versions{damaged}; {s['agents']} agents started from it: mean "
+            f"zero-shot fitness {_fmt(s['mean_zero_shot'], 3)}, after fine-tuning "
+            f"{_fmt(s['mean_fitness'], 3)}.</p>"
+            "<table><tr><th>generation</th><th>agents</th><th>zero-shot (mean)</th>"
+            f"<th>after fine-tuning (mean)</th></tr>{rows}</table>"
+            "<p>On the held-out bodies (random creatures that never train):</p>"
+            "<table><tr><th>version</th><th>trainings merged</th><th>env steps merged</th>"
+            "<th>zero-shot (mean)</th><th>range</th><th>bodies</th></tr>"
+            f"{curve}</table>")
+
+
 def _unfinished(recs: list[AgentRecord]) -> str:
     bad = [r for r in recs if r.status != "done"]
     if not bad:
@@ -343,6 +370,7 @@ def page(d: PageData) -> str:
 <h2>Fitness measures</h2>{_measures(recs)}
 <h2>Fitness noise</h2>{_noise(d)}
 <h2>Evaluation tasks</h2>{_evaluation(d)}
+<h2>Population brain</h2>{_brain(d.run)}
 <h2>Failed and unfinished agents</h2>{_unfinished(recs)}
 <h2>Family tree</h2><p>Initial agents at the left, each child under its parent
 (fitness, or status when not done; then the mutation that made it).</p>{_tree(d)}

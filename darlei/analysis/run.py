@@ -90,6 +90,16 @@ class Run:
             out.append(row)
         return out
 
+    def brain_curve(self) -> list[dict[str, Any]]:
+        """A brain run's zero-shot fitness on its held-out bodies, one row per probed version:
+        version, env_steps merged into it, merged trainings, mean, low, high, bodies (empty for
+        a run without a brain; each agent's own zero-shot fitness is in `measures()`)."""
+        from dataclasses import asdict
+
+        from darlei.analysis.brain import probe_curve
+
+        return [asdict(p) for p in probe_curve(self.data.brain_versions, self.data.brain_probes)]
+
     def dataframe(self) -> Any:
         """`measures()` as a pandas DataFrame indexed by agent id (needs pandas:
         `pip install pandas`)."""

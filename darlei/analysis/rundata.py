@@ -7,8 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from darlei import config as cfg
-from darlei.store import evaluations, retrains
+from darlei.store import brains, evaluations, retrains
 from darlei.store.artifacts import EngineLock, RunLayout
+from darlei.store.brains import BrainProbe, BrainVersion
 from darlei.store.evaluations import Evaluation
 from darlei.store.records import AgentRecord
 from darlei.store.retrains import Retrain
@@ -34,6 +35,10 @@ class RunData:
     """Trainings of chosen agents on evaluation tasks (`darlei evaluate`), if any."""
     held_by: str | None = None
     """The command holding the run's lock ('darlei noise (pid 4242)'), when one does."""
+    brain_versions: list[BrainVersion] = field(default_factory=list)
+    """The population brain's versions (evolution.brain=shared), if any."""
+    brain_probes: list[BrainProbe] = field(default_factory=list)
+    """The brain's zero-shot probes on the run's held-out bodies, if any."""
 
 
 def read_run(run_dir: Path) -> RunData:
@@ -45,7 +50,8 @@ def read_run(run_dir: Path) -> RunData:
         holder = EngineLock(layout).holder()
         return RunData(layout, store.config(), store.agents(), store.created_at(),
                        holder is not None, retrains.read(store), evaluations.read(store),
-                       held_by=holder)
+                       held_by=holder, brain_versions=brains.versions(store),
+                       brain_probes=brains.probes(store))
 
 
 def status_line(run: RunData) -> str:
