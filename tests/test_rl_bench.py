@@ -43,3 +43,26 @@ def test_bench_train_tiny_report(capsys, tmp_path):
         assert key in report["ours"]
     assert report["parts"]["rollouts"] == 2  # one after each of the two chunks of 128 steps
     assert report["fraction_of_limit"] > 0
+
+
+def test_bench_networks_side_by_side(capsys, tmp_path):
+    """--networks mlp,limbs: both train the same body and budget in turns; the report gives
+    each one's throughput, its ratio to the first, its size and its measured work."""
+    out = tmp_path / "networks.json"
+    assert main(["bench", "train", "--networks", "mlp,limbs", "--steps", "2048", "--repeats",
+                 "2", "--set", "task.num_envs=32", "--json", "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report == json.loads(out.read_text())
+    rows = report["networks"]
+    assert set(rows) == {"mlp", "limbs"} and report["ratio_to_first"]["mlp"] == 1.0
+    for row in rows.values():
+        assert len(row["env_steps_per_s_rounds"]) == 2 and row["parameters"] > 0
+        assert row["macs_per_env_step"] == row["forward_macs_per_sample"] * (1 + 3 * 4)
+    assert rows["limbs"]["options"]["mixer"] in ("tree", "attention")
+    assert report["ratio_to_first"]["limbs"] == pytest.approx(
+        rows["limbs"]["env_steps_per_s"] / rows["mlp"]["env_steps_per_s"])
+
+
+def test_bench_networks_needs_two_different_ones(capsys):
+    assert main(["bench", "train", "--networks", "mlp"]) == 2
+    assert "--networks needs two or more different networks" in capsys.readouterr().err

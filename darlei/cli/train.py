@@ -118,8 +118,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     def bench_train(
         json_: bool = typer.Option(False, "--json", metavar="",
                                    help="Print the report as JSON on stdout."),
-        steps: int = typer.Option(300_000, "--steps", min=1, max=10**9,
-                                  help="Env steps per trainer."),
+        steps: int | None = typer.Option(None, "--steps", min=1, max=10**9,
+                                         help="Env steps per trainer (default 300,000; with "
+                                         "--networks the preset's)."),
         envs: int = typer.Option(256, "--envs", min=1, max=16_384,
                                  help="Parallel envs of both trainers."),
         horizon: int = typer.Option(32, "--horizon", min=1, max=4096,
@@ -131,13 +132,39 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--model", help="Creature (default: the bundled quadruped).")] = None,
         vec_env: str = typer.Option("auto", "--vec-env", help="SB3 vector env: auto (probe "
                                     "both, take the faster), dummy or subproc."),
+        networks: str | None = typer.Option(
+            None, "--networks", help="Instead of SB3: these policy networks side by side "
+            "(e.g. mlp,limbs) on the preset's task and batch (docs/brain.md)."),
+        preset: str = typer.Option("population", "--preset", help="--networks: the preset "
+                                   "whose task, PPO and budget they train with."),
+        set_: list[str] | None = SetOption,
+        repeats: int = typer.Option(3, "--repeats", min=1, max=100, help="--networks: rounds "
+                                    "(the networks take turns; the median is reported)."),
+        threads: int = typer.Option(1, "--threads", min=1, max=4096, help="--networks: torch "
+                                    "and simulation threads (1: as each of 2 evolution workers "
+                                    "on 2 cores)."),
     ) -> None:
-        """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget."""
+        """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget; or,
+        with --networks, policy networks side by side."""
+        check_outputs(out and Output(out, "file", "--out"))
+        if networks is not None:
+            from darlei.bench.networks import print_network_report, run_network_bench
+
+            report = run_network_bench(tuple(n.strip() for n in networks.split(",")),
+                                       preset=preset, model=model, steps=steps, seed=seed,
+                                       threads=threads, repeats=repeats,
+                                       sets=tuple(set_ or ()), progress=not json_)
+            if out is not None:
+                out.write_text(json.dumps(report, indent=1))
+            if json_:
+                typer.echo(json.dumps(report))
+            else:
+                print_network_report(report)
+            return
         from darlei.bench.train import print_report, run_bench
 
-        check_outputs(out and Output(out, "file", "--out"))
-        report = run_bench(steps=steps, envs=envs, horizon=horizon, seed=seed, model=model,
-                           progress=not json_, vec_env=vec_env)
+        report = run_bench(steps=steps or 300_000, envs=envs, horizon=horizon, seed=seed,
+                           model=model, progress=not json_, vec_env=vec_env)
         if out is not None:
             out.write_text(json.dumps(report, indent=1))
         if json_:

@@ -30,7 +30,7 @@ class LimbsConfig:
     mixer: str = "tree"
     """How the limb tokens exchange information: 'tree' (messages between tree neighbours) or
     'attention' (every token attends to every other); docs/brain.md measured both."""
-    width: int = 64
+    width: int = 32
     """Width of every token's embedding."""
     layers: int = 3
     """Mixing blocks (for 'tree': hops a message travels along the body)."""
