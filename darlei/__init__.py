@@ -19,7 +19,8 @@ _WHERE = {
     "make_config": "darlei.api", "sample": "darlei.api", "mutate": "darlei.api",
     "body": "darlei.api", "train": "darlei.api", "evolve": "darlei.api",
     "open_run": "darlei.api", "picture": "darlei.api", "film": "darlei.api",
-    "make_vec_env": "darlei.api", "Run": "darlei.api",
+    "make_vec_env": "darlei.api", "Run": "darlei.api", "train_brain": "darlei.api",
+    "zero_shot": "darlei.api", "NETWORKS": "darlei.registry",
     "RunConfig": "darlei.config", "TrainResult": "darlei.contracts.result",
     "TrainJob": "darlei.contracts.job", "AgentRecord": "darlei.store.records",
     "Genome": "darlei.morphology.genome",
@@ -32,10 +33,10 @@ _WHERE = {
 
 __all__ = [
     "AgentRecord", "Checks", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS",
-    "Genome", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS",
-    "World", "__version__",
+    "Genome", "NETWORKS", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult",
+    "WORLDS", "World", "__version__",
     "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
-    "sample", "train",
+    "sample", "train", "train_brain", "zero_shot",
 ]
 
 

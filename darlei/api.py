@@ -9,7 +9,7 @@ drift apart. Everything heavy (torch, MuJoCo) is imported inside the functions, 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -192,3 +192,38 @@ def make_vec_env(num_envs: int = 64, source: Body = None, world: str = "flat",
     from darlei.envs.vector import make_vec_env as make
 
     return make(num_envs, source, world, **kwargs)
+
+
+def train_brain(bodies: Sequence[Body], config: cfg.RunConfig | str | None = None,
+                seed: int | None = None, out: str | Path | None = None, *,
+                progress: bool = False) -> TrainResult:
+    """Train one policy of a body-agnostic network (the config's ppo.network, which must be
+    one such as 'limbs'; the default config gets limbs) on all `bodies` at once, each with
+    task.num_envs envs, for train.total_steps env steps of all of them together; its result,
+    whose `checkpoint` (with `out`) warm-starts or drives any body (docs/brain.md)."""
+    from darlei.rl.multibody import train_shared
+
+    run = _config(config)
+    if config is None:
+        run = cfg.set_path(run, "ppo.network", "limbs")
+    if seed is not None:
+        run = dataclasses.replace(run, seed=seed)
+    xmls = [body(b, config=run)[1] for b in bodies]
+    result, _ = train_shared(xmls, run, run.seed, Path(out) if out is not None else None,
+                             progress=progress)
+    return result
+
+
+def zero_shot(checkpoint: str | Path, source: Body, *, steps: int = 8192,
+              seed: int = 0) -> float:
+    """The fitness of a trained policy (checkpoint.pt of a body-agnostic network) on a body
+    it never trained on: it acts as in training, without learning, for `steps` env steps
+    (docs/brain.md). Its config is the checkpoint's."""
+    from darlei.rl.checkpoint import read_checkpoint
+    from darlei.rl.multibody import zero_shot as measure
+
+    path = Path(checkpoint)
+    data = read_checkpoint(path)
+    run = cfg.from_dict(data["config"])
+    _, xml = body(source, config=run)
+    return measure(path.read_bytes(), xml, run, seed, steps)

@@ -13,10 +13,10 @@ import darlei
 
 PUBLIC = [
     "AgentRecord", "Checks", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS",
-    "Genome", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS",
-    "World", "__version__",
+    "Genome", "NETWORKS", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult",
+    "WORLDS", "World", "__version__",
     "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
-    "sample", "train",
+    "sample", "train", "train_brain", "zero_shot",
 ]
 SMALL = ["train.total_steps=2048", "train.fitness_window=1024", "task.num_envs=32",
          "ppo.horizon=16", "ppo.minibatch_size=512", "evolution.population=3",

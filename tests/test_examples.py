@@ -30,7 +30,7 @@ def example(script: str, tmp_path: Path, *args: str) -> str:
 
 def test_the_ladder_is_numbered_and_documented() -> None:
     scripts = sorted(p.name for p in EXAMPLES.glob("[0-9][0-9]_*.py"))
-    assert [s[:2] for s in scripts] == ["01", "02", "03", "04", "05", "06", "07"]
+    assert [s[:2] for s in scripts] == ["01", "02", "03", "04", "05", "06", "07", "08"]
     assert (EXAMPLES / "04_world_plugin" / "pyproject.toml").is_file()
     doc = (EXAMPLES.parent / "docs" / "examples.md").read_text()
     for script in scripts:
@@ -116,3 +116,11 @@ def test_07_trains_with_stable_baselines3(tmp_path) -> None:
     out = example("07_train_with_another_learner.py", tmp_path)
     assert "env_steps 256" in out and "mean_reward" in out
     assert (tmp_path / "out" / "model.zip").is_file()
+
+
+@pytest.mark.slow
+def test_08_trains_one_brain_and_drives_an_unseen_body(tmp_path) -> None:
+    out = example("08_one_brain_many_bodies.py", tmp_path)
+    assert "training bodies:" in out and out.count("trained on ") == 2
+    assert out.count("unseen     ") == 1 and "from the brain" in out and "from scratch" in out
+    assert (tmp_path / "out" / "brain" / "checkpoint.pt").is_file()

@@ -51,3 +51,35 @@ def test_quadruped_walks_towards_target_after_500k_steps():
     assert before["forward_speed"] < 0.1 and first_rollout < 0.1
     assert runner.forward_speed() > THRESHOLD, runner.curve[-1]
     assert after["forward_speed"] > THRESHOLD, after
+
+
+LIMBS_THRESHOLD = 0.3  # m/s, see the docstring
+
+
+@pytest.mark.slow
+def test_limbs_network_learns_to_walk_towards_target():
+    """The network over limb tokens (ppo.network=limbs, its defaults) on the same quadruped,
+    preset and budget as the MLP above, seed 0: measured (AMD EPYC, float32) see
+    docs/brain.md; LIMBS_THRESHOLD sits well below what seed 0 reaches and far above the
+    untrained policy's standing still (under 0.1 m/s): the test fails when the network or
+    its wiring into PPO stops learning."""
+    from darlei.tasks.locomotion import LocomotionTask
+
+    config = cfg.override(cfg.preset("demo"), ["ppo.network=limbs"])
+    xml = QUADRUPED.read_text()
+    with torch_threads(config.train.torch_threads):
+        task = LocomotionTask(xml, config.task, 0)
+        eval_task = LocomotionTask(xml, dataclasses.replace(config.task, num_envs=64), 7)
+        try:
+            runner = Runner(task, config.ppo, config.train, seed=0)
+            before = evaluate(runner.net, eval_task, max_steps=config.task.episode_length)
+            runner.train(STEPS)
+            after = evaluate(runner.net, eval_task, max_steps=config.task.episode_length)
+        finally:
+            task.close()
+            eval_task.close()
+    print(f"limbs: training speed {runner.forward_speed():.3f}, evaluation "
+          f"{after['forward_speed']:.3f} m/s")
+    assert before["forward_speed"] < 0.1 and runner.curve[0]["update_speed"] < 0.1
+    assert runner.forward_speed() > LIMBS_THRESHOLD, runner.curve[-1]
+    assert after["forward_speed"] > LIMBS_THRESHOLD, after

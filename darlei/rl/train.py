@@ -44,7 +44,7 @@ class TrainingInterrupted(KeyboardInterrupt):
         self.result = result
 
 
-class _Report(Callback):
+class ReportProgress(Callback):
     """Calls a ProgressFn after every update (the worker forwards it to the engine)."""
 
     def __init__(self, fn: ProgressFn, total: int) -> None:
@@ -113,7 +113,7 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
     if progress:
         cbs.append(ProgressBar(steps))
     if on_progress is not None:
-        cbs.append(_Report(on_progress, steps))
+        cbs.append(ReportProgress(on_progress, steps))
     with torch_threads(config.train.torch_threads):
         runner = Runner(task, config.ppo, config.train, seed, tuple(cbs), initial_state)
         zero_shot = math.nan
