@@ -83,6 +83,9 @@ def test_a_merge_steps_towards_the_child(tmp_path: Path) -> None:
 def test_a_brain_needs_a_body_agnostic_network_and_no_inheritance() -> None:
     with pytest.raises(ConfigError, match="evolution.brain must be 'none' unless ppo.network"):
         cfg.override(cfg.preset("smoke"), ["evolution.brain=shared"])
+    with pytest.raises(ConfigError, match="evolution.finalist_seeds must be 1 while"):
+        cfg.override(cfg.preset("smoke"), ["ppo.network=limbs", "evolution.brain=shared",
+                                           "evolution.finalist_seeds=3"])
     with pytest.raises(ConfigError, match="evolution.inherit must be 'none' while"):
         cfg.override(cfg.preset("smoke"), ["ppo.network=limbs", "evolution.brain=shared",
                                            "evolution.inherit=parent"])
@@ -140,6 +143,10 @@ def test_a_brain_run_records_zero_shot_versions_and_probes(tmp_path: Path) -> No
     assert (tmp_path / "report" / "figures" / "brain.png").is_file()
     cmp = build_comparison([read_run(run)], tmp_path / "cmp").read_text()
     assert "<h2>Population brains</h2><table>" in cmp
+    from darlei.evolution.status import summarize
+
+    brief = summarize(run)["brain"]
+    assert brief["versions"] == 8 and brief["current"] == 7 and brief["probed_version"] == 7
 
 
 @pytest.mark.slow

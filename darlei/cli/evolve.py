@@ -285,6 +285,13 @@ def _print_summary(s: dict[str, Any]) -> None:
                       f"per worker ({s['workers']} workers)")
     if s["hardware"]:
         console.print(f"trained on: {hardware_line(s['hardware'])}")
+    b = s.get("brain")
+    if b:
+        shot = (f"; held-out zero-shot {number(b['held_out_zero_shot'])} at "
+                f"v{b['probed_version']:05d}" if b["held_out_zero_shot"] is not None else "")
+        damaged = f" ({b['damaged']} damaged)" if b["damaged"] else ""
+        console.print(f"brain: {b['versions']} versions{damaged}, current v{b['current']:05d} "
+                      f"({(b['env_steps'] or 0) / 1e6:.1f}M env steps merged){shot}")
     gens = Table(title="generations")
     for col in ("generation", "agents", "done", "failed", "best fitness"):
         gens.add_column(col, justify="right")

@@ -434,6 +434,9 @@ class EvolutionConfig:
         c.at_least(1, "brain_probe_every")
         c.at_most(MAX_STEPS, "brain_zero_shot_steps")
         c.at_most(10_000, "brain_held_out")
+        if self.brain == "shared" and self.finalist_seeds > 1:
+            c.fail("finalist_seeds", "1 while evolution.brain is shared (a finalist's extra "
+                   "trainings would not start from the brain)", self.finalist_seeds)
         if self.brain == "shared" and self.inherit != "none":
             c.fail("inherit", "'none' while evolution.brain is shared (every child starts from "
                    "the brain)", self.inherit)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from darlei.evolution import selection
-from darlei.store import health
+from darlei.store import brains, health
 from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord, hardware, lineage_of
@@ -32,6 +32,7 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
         counts = store.counts()
         created_at = store.created_at()
         live = store.live()
+        versions, probes = brains.versions(store), brains.probes(store)
     holder = EngineLock(RunLayout(run_dir)).holder()
     running = holder is not None
     slots = int(live["max_slots"]) if "max_slots" in live else None
@@ -41,7 +42,24 @@ def summarize(run_dir: Path, top: int = 5) -> dict[str, Any]:
         "held_by": holder,
         "slots_now": int(live["slots"]) if running and "slots" in live else None,
         "nodes": nodes(records), "hardware": hardware(records),
+        "brain": brain_status(versions, probes),
     }
+
+
+def brain_status(versions: Sequence[brains.BrainVersion], probes: Sequence[brains.BrainProbe]
+                 ) -> dict[str, Any] | None:
+    """A brain run's brain in brief: versions, the last good one, its env steps, and the mean
+    zero-shot fitness on the held-out bodies at the last version probed; None without one."""
+    if not versions:
+        return None
+    good = [v for v in versions if v.status == "ok"]
+    done = [p for p in probes if p.status == "done" and p.fitness is not None]
+    last = max((p.version for p in done), default=None)
+    at = [p.fitness for p in done if p.version == last]
+    return {"versions": len(versions), "damaged": len(versions) - len(good),
+            "current": good[-1].version if good else None,
+            "env_steps": good[-1].env_steps if good else None, "probed_version": last,
+            "held_out_zero_shot": sum(at) / len(at) if at else None}
 
 
 def node_of(worker: str | None) -> str:
