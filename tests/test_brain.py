@@ -221,3 +221,15 @@ def test_a_brain_run_resumed_without_the_networks_plugin_says_what_is_missing(
     assert proc.returncode == 2, proc.stderr
     line = proc.stderr.strip().splitlines()[-1]
     assert "ppo.network must be one of mlp, limbs, got 'plugin_limbs'" in line, proc.stderr
+
+
+@pytest.mark.slow
+def test_inheritance_copies_a_limbs_policy_whole_across_bodies(tmp_path: Path) -> None:
+    """evolution.inherit=parent with the limbs network: a child starts from its parent's whole
+    policy, whatever its body (the MLP maps it by joint names instead)."""
+    run = tmp_path / "run"
+    evolve(run, tiny(4, *BRAIN[:4], "evolution.inherit=parent", population=3, per_gen=2,
+                     gens=1))
+    records = check_run(run)
+    children = [r for r in records if r.parent_id is not None]
+    assert children and all(r.measured("inherited_from") == r.parent_id for r in children)
