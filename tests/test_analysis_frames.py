@@ -52,6 +52,36 @@ def test_mutation_effects_are_child_minus_parent_by_operator():
     assert frames.mutation_effects([r for r in pop if r.parent_id is None]) == []
 
 
+def test_parents_count_their_done_children():
+    # d: g and h; a: d (f failed, not counted); b: e; c: j; the most children first
+    assert frames.parents(population()) == {"d": 2, "a": 1, "b": 1, "c": 1}
+    assert list(frames.parents(population())) == ["d", "a", "b", "c"]
+
+
+def test_the_best_of_the_most_distinct_lineages():
+    pop = population()
+
+    def ids(k: int) -> list[str]:
+        return [r.id for r in frames.distinct_lineage_bests(pop, k)]
+
+    # three initial lines: a's (a d f g h), b's (b e), c's (c j); the best of each
+    assert ids(2) == ["g", "b"]
+    assert ids(3) == ["g", "b", "j"]
+    # four: the oldest line, a's, is split into a alone, d's line and f's (no done agent)
+    assert ids(4) == ["g", "b", "a", "j"]
+    # five: then b's, into b alone and e's line (e ties a at 10: the older first)
+    assert ids(5) == ["g", "b", "a", "e", "j"]
+    # more than the tree can give: every line split down to single agents, each done one chosen
+    assert ids(20) == [r.id for r in frames.best_agents(pop, 20)]
+    assert len(ids(20)) == sum(r.status == "done" for r in pop) == 8
+
+
+def test_random_search_agents_are_each_a_lineage_of_their_own():
+    fresh = [dataclasses.replace(r, parent_id=None, mutation=None) for r in population()]
+    assert [r.id for r in frames.distinct_lineage_bests(fresh, 4)] \
+        == [r.id for r in frames.best_agents(fresh, 4)]
+
+
 def test_agents_per_cycle_counts_done_agents_by_default():
     pop = population()
     assert frames.agents_per_cycle(pop) == {0: 3, 1: 3, 2: 2}

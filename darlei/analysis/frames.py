@@ -12,7 +12,15 @@ built by hand. Definitions (also in docs/analysis.md):
 - surviving initial ancestors of generation g: the number of distinct initial ancestors among the
   agents created in generation g (failed ones included: they were still bred from that line);
 - mutation effect of a child: its fitness minus its parent's, for done children whose parent is
-  in the population and done (the paper's finding: the average mutation is harmful).
+  in the population and done (the paper's finding: the average mutation is harmful);
+- parents: the done agents with at least one done child, and how many (the bodies whose
+  retraining turns child minus parent into child minus the parent's unselected fitness);
+- distinct lineages: the initial ancestors' lines (an initial agent and all its descendants;
+  for random search every agent is a line of its own); while fewer than k lines hold a done
+  agent, the line whose root was created first is split into its root alone and its
+  children's lines. The best agent of each of the k lines whose best is fittest are the
+  "best of the k most distinct lineages": any two of them have their most recent common
+  ancestor as early as the family tree allows, so they are k evolutionary outcomes, not one.
 """
 
 from __future__ import annotations
@@ -169,6 +177,55 @@ def children(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
         if r.parent_id is not None and r.parent_id in out:
             out[r.parent_id].append(r.id)
     return out
+
+
+def parents(records: Sequence[AgentRecord]) -> dict[str, int]:
+    """Each done agent with done children -> how many (see module), most children first, ties
+    by creation order."""
+    index = by_id(records)
+    counts: Counter[str] = Counter()
+    for r in records:
+        parent = index.get(r.parent_id) if r.parent_id is not None else None
+        if (parent is not None and r.status == "done" and r.fitness is not None
+                and parent.status == "done" and parent.fitness is not None):
+            counts[parent.id] += 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], index[kv[0]].created)))
+
+
+def distinct_lineage_bests(records: Sequence[AgentRecord], k: int) -> list[AgentRecord]:
+    """The best agent of each of the k most distinct lineages (see module), fittest first."""
+    index = by_id(records)
+    kids = children(records)
+    done = {r.id for r in records if r.status == "done" and r.fitness is not None}
+
+    def subtree(root: str) -> list[str]:
+        out, stack = [], [root]
+        while stack:
+            i = stack.pop()
+            out.append(i)
+            stack.extend(kids[i])
+        return out
+
+    roots = [r.id for r in sorted(records, key=lambda r: r.created)
+             if r.parent_id is None or r.parent_id not in index]
+    lines: list[tuple[str, bool]] = [(root, True) for root in roots]  # (root, whole subtree?)
+
+    def members(line: tuple[str, bool]) -> list[str]:
+        return subtree(line[0]) if line[1] else [line[0]]
+
+    while sum(any(i in done for i in members(line)) for line in lines) < k:
+        splittable = [line for line in lines if line[1] and kids[line[0]]]
+        if not splittable:
+            break
+        oldest = min(splittable, key=lambda line: index[line[0]].created)
+        at = lines.index(oldest)
+        lines[at:at + 1] = [(oldest[0], False), *((c, True) for c in kids[oldest[0]])]
+    bests = []
+    for line in lines:
+        scored = [index[i] for i in members(line) if i in done]
+        if scored:
+            bests.append(best_agents(scored, 1)[0])
+    return sorted(bests, key=lambda r: (-r.fitness, r.created))[:k]  # type: ignore[operator]
 
 
 def mutation_deltas(records: Sequence[AgentRecord]) -> list[tuple[str, float]]:
