@@ -35,6 +35,13 @@ against the initial creatures, and the `--initial-from` run (the tournament) aga
     python benchmarks/exp_population.py verdict aging=runs/population-aging \
         random_search=runs/population-random fitness_sharing=runs/population-sharing
         [--best 5] [--seeds 3] [--workers 2] [--initial-from aging]
+
+`tables` prints the docs' tables of the repeated runs (issue #27) from the committed verdict
+that the queue of benchmarks/exp_repeats.py writes, as markdown ready to paste: per seed each
+group's retrained mean and the differences aging minus random search, across seeds the mean
+difference, its SE between seeds and a paired t-test (`darlei.analysis.verdict`):
+
+    python benchmarks/exp_population.py tables docs/data/population/verdict.json
 """
 
 from __future__ import annotations
@@ -341,7 +348,18 @@ def main() -> None:
                    help="the run whose generation 0 gives the initial group (and the evolution "
                         "the others are compared with)")
     v.add_argument("--json", type=Path, default=VERDICT)
+    t = sub.add_parser("tables", help="the docs' tables of the repeated runs, from their JSON")
+    t.add_argument("verdict_json", type=Path)
     args = parser.parse_args()
+    if args.command == "tables":
+        from darlei.analysis.verdict import load, markdown
+        from darlei.errors import DarleiError
+
+        try:
+            print(markdown(load(args.verdict_json)))
+        except DarleiError as e:
+            raise SystemExit(f"tables: {e}") from None
+        return
     if args.command == "verdict":
         verdict(args)
         return
