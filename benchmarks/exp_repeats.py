@@ -15,22 +15,48 @@ nothing left). Every item resumes: an evolution with `darlei evolve --resume`, a
 through the run's store (`darlei.experiments.noise.measure`). A killed queue starts again with
 the same command and skips what is done. The runs live under `--runs` (not committed: a
 store with its checkpoints is tens of MB); what the docs need of them is exported into
-committed data by the analysis items.
+committed data under `--data` (docs/data/population/, its README.md says what each file holds):
+
+- `evolve ARM seed S`: the evolution, then its run table `runs/ARM-sS.json.gz` (every agent's
+  lineage, mutation, status, order, fitness, env steps and genome, and the store's
+  retrainings: `darlei.analysis.export`);
+- `parents aging seed S` (seeds of `--parents`, after that seed's aging run): every parent of
+  a done child retrained with 2 new seeds (`darlei noise`'s seeds), for mutation effects
+  against the parent's unselected fitness; then the run table again;
+- `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
+  its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
+  best initial bodies retrained with 3 new seeds each, an initial body once, in the aging
+  run's store (generation 0 is the same in both arms: checked, genome and fitness); then the
+  seed's entry of `verdict.json` and both run tables. `python benchmarks/exp_population.py
+  tables docs/data/population/verdict.json` prints the docs' tables from it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 RUNS = Path("runs/repeats")
+DATA = Path("docs/data/population")
+"""Where the committed data go (relative to the repository root the queue runs in)."""
 SEEDS = (1, 2, 3, 4, 0)
 """Seed 0's runs of the earlier sittings were lost with their machine: it runs again, last."""
+PARENTS = (1, 0)
+"""Seeds whose aging run's parents are retrained (seed 1 stands in for seed 0 until it runs)."""
+BEST = 5
+"""Bodies per verdict group."""
+VERDICT_SEEDS = 3
+"""New seeds per verdict body."""
+PARENT_SEEDS = 2
+"""New seeds per parent: with every parent (about 100-250 in a 600-agent run) at ~15 s per
+training per worker, 0.5-1 h on 2 workers, so all are retrained rather than a sample."""
+WORKERS = 2
 
 ARMS = {
     "aging": (),
@@ -39,24 +65,48 @@ ARMS = {
 
 
 @dataclass(frozen=True)
+class Settings:
+    """Where the queue runs and what it runs (the defaults are the experiment's)."""
+
+    runs: Path = RUNS
+    data: Path = DATA
+    preset: str = "population"
+    seeds: tuple[int, ...] = SEEDS
+    parents: tuple[int, ...] = PARENTS
+    workers: int = WORKERS
+    sets: tuple[str, ...] = ()
+    """`--set` overrides of every evolution (a test's shorter trainings)."""
+
+
+@dataclass(frozen=True)
 class Item:
     """One unit of the queue: what to do, and how to tell it is done."""
 
     name: str
-    kind: str  # "evolve"
+    kind: str  # "evolve", "parents" or "verdict"
     arm: str
     seed: int
 
-    def run_dir(self, root: Path) -> Path:
-        return root / f"{self.arm}-s{self.seed}"
+    def run_dir(self, root: Path, arm: str | None = None) -> Path:
+        return root / run_name(arm or self.arm, self.seed)
 
 
-def queue() -> list[Item]:
-    """The items in order: per seed the two arms' evolutions (so paired verdicts accumulate)."""
+def run_name(arm: str, seed: int) -> str:
+    return f"{arm}-s{seed}"
+
+
+def queue(settings: Settings = Settings()) -> list[Item]:
+    """The items in order: per seed the aging run (then its parents' retraining, for the
+    seeds of `parents`), the random-search run and the seed's verdict, so paired verdicts
+    accumulate seed by seed."""
     items = []
-    for seed in SEEDS:
-        for arm in ARMS:
-            items.append(Item(f"evolve {arm} seed {seed}", "evolve", arm, seed))
+    for seed in settings.seeds:
+        items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
+        if seed in settings.parents:
+            items.append(Item(f"parents aging seed {seed}", "parents", "aging", seed))
+        items += [Item(f"evolve {arm} seed {seed}", "evolve", arm, seed)
+                  for arm in ARMS if arm != "aging"]
+        items.append(Item(f"verdict seed {seed}", "verdict", "both", seed))
     return items
 
 
@@ -79,20 +129,269 @@ def evolution_state(run_dir: Path) -> str:
     return f"partial ({ended} of {total})"
 
 
-def state(item: Item, root: Path) -> str:
-    return evolution_state(item.run_dir(root))
+# --- what the retraining items train -----------------------------------------------------
 
 
-def do(item: Item, root: Path) -> None:
-    run_dir = item.run_dir(root)
-    command = [sys.executable, "-m", "darlei", "evolve", "--run-dir", str(run_dir),
-               "--preset", "population", "--seed", str(item.seed), *ARMS[item.arm]]
-    if state(item, root) != "new":
-        command.append("--resume")
-    print(" ".join(command), flush=True)
-    code = subprocess.call(command)
-    if code != 0:
-        raise SystemExit(f"{item.name}: darlei evolve exited with {code}")
+@dataclass(frozen=True)
+class Retraining:
+    """The bodies one item retrains, per run directory, and the seeds each gets."""
+
+    seeds: int
+    per_run: dict[str, list[str]] = field(default_factory=dict)
+    """Run name -> agent ids retrained in its store."""
+
+
+def same_body(a, b) -> bool:
+    """One body in two runs: the same genome and the same fitness (the same training)."""
+    return (a.fitness == b.fitness and a.genome_json and b.genome_json
+            and json.loads(a.genome_json) == json.loads(b.genome_json))
+
+
+def verdict_groups(aging: list, random: list, best: int = BEST) -> dict[str, dict[str, list]]:
+    """Arm -> group -> the chosen records (fittest first): each run's `best` best and best of
+    its `best` most distinct lineages, and the `best` best initial bodies (of the aging run)."""
+    from darlei.analysis import frames
+
+    return {"aging": {"best": frames.best_agents(aging, best),
+                      "lineages": frames.distinct_lineage_bests(aging, best)},
+            "random": {"best": frames.best_agents(random, best),
+                       "lineages": frames.distinct_lineage_bests(random, best)},
+            "initial": {"best": frames.best_agents([r for r in aging if r.generation == 0],
+                                                   best)}}
+
+
+def home_of(arm: str, record, aging_by_id: dict, seed: int) -> tuple[str, str]:
+    """(the run whose store retrains `record`, its body key): an initial body of the random
+    run that is the aging run's one is retrained there, once, under its id as key."""
+    aging = run_name("aging", seed)
+    if arm in ("aging", "initial"):
+        return aging, record.id if record.generation == 0 else f"{aging}/{record.id}"
+    twin = aging_by_id.get(record.id)
+    if record.generation == 0 and twin is not None and same_body(record, twin):
+        return aging, record.id
+    own = run_name(arm, seed)
+    return own, f"{own}/{record.id}"
+
+
+def verdict_retraining(groups: dict[str, dict[str, list]], aging: list,
+                       seed: int) -> Retraining:
+    by_id = {r.id: r for r in aging}
+    out: dict[str, list[str]] = {}
+    for arm, by_group in groups.items():
+        for records in by_group.values():
+            for r in records:
+                home, _ = home_of(arm, r, by_id, seed)
+                if r.id not in out.setdefault(home, []):
+                    out[home].append(r.id)
+    return Retraining(VERDICT_SEEDS, out)
+
+
+def parents_retraining(aging: list, seed: int) -> Retraining:
+    from darlei.analysis import frames
+
+    return Retraining(PARENT_SEEDS, {run_name("aging", seed): list(frames.parents(aging))})
+
+
+def _records(run_dir: Path) -> list:
+    from darlei.store.db import Store
+
+    with Store.open(run_dir, readonly=True) as store:
+        return store.agents()
+
+
+def _retrains(run_dir: Path) -> list:
+    from darlei.store import retrains
+    from darlei.store.db import Store
+
+    with Store.open(run_dir, readonly=True) as store:
+        return retrains.read(store)
+
+
+def retraining_of(item: Item, root: Path) -> Retraining:
+    aging = _records(item.run_dir(root, "aging"))
+    if item.kind == "parents":
+        return parents_retraining(aging, item.seed)
+    return verdict_retraining(verdict_groups(aging, _records(item.run_dir(root, "random"))),
+                              aging, item.seed)
+
+
+def trainings(plan: Retraining, root: Path) -> tuple[int, int]:
+    """(retrainings ended, retrainings asked) of a plan, from the stores."""
+    from darlei.experiments.noise import seeds_for
+    from darlei.store.db import Store
+
+    ended = asked = 0
+    for name, ids in plan.per_run.items():
+        with Store.open(root / name, readonly=True) as store:
+            seed = store.config().seed
+        rows = {(r.agent_id, r.seed): r.status for r in _retrains(root / name)}
+        for agent in ids:
+            for s in seeds_for(seed, agent, plan.seeds):
+                asked += 1
+                ended += rows.get((agent, s)) in ("done", "failed")
+    return ended, asked
+
+
+# --- the committed data ------------------------------------------------------------------
+
+
+def table_path(data: Path, name: str) -> Path:
+    return data / "runs" / f"{name}.json.gz"
+
+
+def table_current(run_dir: Path, data: Path) -> bool:
+    """The run's exported table holds what its store holds now (agents and retrainings)."""
+    from darlei.analysis.export import read_run_table
+    from darlei.errors import RunError
+
+    path = table_path(data, run_dir.name)
+    if not path.is_file():
+        return False
+    try:
+        table = read_run_table(path)
+    except RunError:
+        return False
+    stored = _records(run_dir)
+    return ([(r.id, r.status, r.fitness) for r in table.records]
+            == [(r.id, r.status, r.fitness) for r in stored]
+            and sorted((r.agent_id, r.seed, r.status) for r in table.retrains)
+            == sorted((r.agent_id, r.seed, r.status) for r in _retrains(run_dir)))
+
+
+def export(run_dir: Path, data: Path) -> Path:
+    from darlei.analysis.export import write_run_table
+    from darlei.analysis.rundata import read_run
+
+    path = write_run_table(read_run(run_dir), table_path(data, run_dir.name))
+    print(f"exported {path} ({path.stat().st_size / 1000:.0f} kB)", flush=True)
+    return path
+
+
+def seed_verdict(seed: int, root: Path):
+    """The seed's groups with their retrainings, as `darlei.analysis.verdict` holds them."""
+    from darlei.analysis import verdict as vd
+    from darlei.experiments.noise import seeds_for
+    from darlei.store.db import Store
+
+    runs = {arm: root / run_name(arm, seed) for arm in ARMS}
+    records = {arm: _records(d) for arm, d in runs.items()}
+    groups = verdict_groups(records["aging"], records["random"])
+    aging_by_id = {r.id: r for r in records["aging"]}
+    done: dict[str, dict[tuple[str, int], float]] = {}
+    run_seed = {}
+    for d in runs.values():
+        with Store.open(d, readonly=True) as store:
+            run_seed[d.name] = store.config().seed
+        done[d.name] = {(r.agent_id, r.seed): float(r.fitness) for r in _retrains(d)
+                        if r.status == "done" and r.fitness is not None}
+    arms = {}
+    for arm, by_group in groups.items():
+        source = records["aging" if arm == "initial" else arm]
+        out = {}
+        for group, chosen in by_group.items():
+            bodies = []
+            for r in chosen:
+                home, key = home_of(arm, r, aging_by_id, seed)
+                got = [(s, done[home][(r.id, s)]) for s in seeds_for(run_seed[home], r.id,
+                                                                     VERDICT_SEEDS)
+                       if (r.id, s) in done[home]]
+                bodies.append(vd.Body(r.id, key, r.generation, float(r.fitness),
+                                      tuple(s for s, _ in got), tuple(f for _, f in got), home))
+            out[group] = vd.Group(tuple(bodies))
+        name = run_name("aging" if arm == "initial" else arm, seed)
+        arms[arm] = vd.Arm(name, out, agents=len(source) if arm != "initial" else
+                           sum(r.generation == 0 for r in source),
+                           env_steps=sum(r.env_steps or 0 for r in source
+                                         if arm != "initial" or r.generation == 0))
+    return vd.SeedVerdict(seed, arms)
+
+
+def verdict_path(data: Path) -> Path:
+    return data / "verdict.json"
+
+
+def verdict_has(seed: int, data: Path, root: Path, preset: str) -> bool:
+    """verdict.json holds this seed as the stores give it now."""
+    from darlei.analysis import verdict as vd
+    from darlei.errors import RunError
+
+    path = verdict_path(data)
+    if not path.is_file():
+        return False
+    try:
+        v = vd.load(path)
+    except RunError:
+        return False
+    return v.preset == preset and v.seeds.get(seed) == seed_verdict(seed, root)
+
+
+# --- the items ---------------------------------------------------------------------------
+
+
+def state(item: Item, settings: Settings) -> str:
+    root = settings.runs
+    if item.kind == "evolve":
+        return evolution_state(item.run_dir(root))
+    needs = ["aging"] if item.kind == "parents" else list(ARMS)
+    waiting = [a for a in needs if evolution_state(item.run_dir(root, a)) != "finished"]
+    if waiting:
+        return "waiting for " + ", ".join(f"evolve {a} seed {item.seed}" for a in waiting)
+    try:
+        ended, asked = trainings(retraining_of(item, root), root)
+    except Exception as e:  # noqa: BLE001 - the plan shows any state, a broken one too
+        return f"unreadable ({type(e).__name__}: {e})"
+    if ended < asked:
+        return f"{'new' if ended == 0 else 'partial'} ({ended} of {asked} retrainings)"
+    exported = all(table_current(item.run_dir(root, a), settings.data) for a in needs)
+    if item.kind == "verdict":
+        exported = exported and verdict_has(item.seed, settings.data, root, settings.preset)
+    return "finished" if exported else f"to export ({asked} retrainings ended)"
+
+
+def do(item: Item, settings: Settings) -> None:
+    root = settings.runs
+    if item.kind == "evolve":
+        run_dir = item.run_dir(root)
+        command = [sys.executable, "-m", "darlei", "evolve", "--run-dir", str(run_dir),
+                   "--preset", settings.preset, "--seed", str(item.seed), *ARMS[item.arm],
+                   *(a for kv in settings.sets for a in ("--set", kv))]
+        if evolution_state(run_dir) != "new":
+            command.append("--resume")
+        print(" ".join(command), flush=True)
+        code = subprocess.call(command)
+        if code != 0:
+            raise SystemExit(f"{item.name}: darlei evolve exited with {code}")
+        export(run_dir, settings.data)
+        return
+    if state(item, settings).startswith("waiting"):
+        raise SystemExit(f"{item.name}: {state(item, settings)}")
+    retrain(item, settings)
+    needs = ["aging"] if item.kind == "parents" else list(ARMS)
+    for arm in needs:
+        export(item.run_dir(root, arm), settings.data)
+    if item.kind == "verdict":
+        from darlei.analysis import verdict as vd
+
+        path = verdict_path(settings.data)
+        old = vd.load(path) if path.is_file() else None
+        v = vd.with_seed(old, seed_verdict(item.seed, root), preset=settings.preset, best=BEST,
+                         seeds_per_body=VERDICT_SEEDS)
+        vd.save(v, path)
+        print(f"wrote seed {item.seed} into {path}", flush=True)
+        print(vd.per_seed_table(v), flush=True)
+
+
+def retrain(item: Item, settings: Settings) -> None:
+    """Retrain the item's bodies, store by store (resumable: measure skips what is done)."""
+    from darlei.experiments.noise import measure
+
+    plan = retraining_of(item, settings.runs)
+    for name, ids in plan.per_run.items():
+        if not ids:
+            continue
+        print(f"{item.name}: {len(ids)} bodies x {plan.seeds} seeds in {name}", flush=True)
+        measure(settings.runs / name, ",".join(ids), plan.seeds, workers=settings.workers,
+                on_event=lambda line: print(f"  {line}", flush=True))
 
 
 def signal_queue(root: Path, command: str) -> None:
@@ -105,15 +404,29 @@ def signal_queue(root: Path, command: str) -> None:
     print(f"queue {'paused' if command == 'pause' else 'resumed'} (process group {pgid})")
 
 
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in text.split(",") if x.strip())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("command", choices=["plan", "next", "loop", "pause", "resume"])
     parser.add_argument("--runs", type=Path, default=RUNS, help="where the runs live")
+    parser.add_argument("--data", type=Path, default=DATA, help="where the committed data go")
+    parser.add_argument("--preset", default="population", help="the evolutions' preset")
+    parser.add_argument("--seeds", type=_ints, default=SEEDS, help="seeds, in queue order")
+    parser.add_argument("--parents", type=_ints, default=PARENTS,
+                        help="seeds whose aging run's parents are retrained")
+    parser.add_argument("--workers", type=int, default=WORKERS, help="retraining workers")
+    parser.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
+                        help="a config override of every evolution (repeatable)")
     args = parser.parse_args()
-    items = queue()
+    settings = Settings(args.runs, args.data, args.preset, args.seeds, args.parents,
+                        args.workers, tuple(args.sets))
+    items = queue(settings)
     if args.command == "plan":
         for item in items:
-            print(f"{item.name:<32} {state(item, args.runs)}")
+            print(f"{item.name:<32} {state(item, settings)}")
         return
     if args.command in ("pause", "resume"):
         signal_queue(args.runs, args.command)
@@ -121,18 +434,19 @@ def main() -> None:
     if args.command == "loop":
         args.runs.mkdir(parents=True, exist_ok=True)
         (args.runs / "queue.pgid").write_text(f"{os.getpgid(0)}\n")
+        passed = sys.argv[2:]  # the loop's own options, for every item
         while True:
-            code = subprocess.call([sys.executable, __file__, "next", "--runs", str(args.runs)])
+            code = subprocess.call([sys.executable, __file__, "next", *passed])
             if code == 3:
                 print("queue: nothing left", flush=True)
                 return
             if code != 0:
                 raise SystemExit(f"queue: an item failed (exit {code}); fix it and start again")
-    todo = [i for i in items if state(i, args.runs) != "finished"]
+    todo = [i for i in items if state(i, settings) != "finished"]
     if not todo:
         raise SystemExit(3)
     args.runs.mkdir(parents=True, exist_ok=True)
-    do(todo[0], args.runs)
+    do(todo[0], settings)
 
 
 if __name__ == "__main__":
