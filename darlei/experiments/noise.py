@@ -17,15 +17,14 @@ from darlei.errors import ConfigError, RunError
 from darlei.execution.batch import Planned, Progress, run_batch, worker_config
 from darlei.execution.executors import Executor, LocalExecutor, Outcome
 from darlei.experiments.choice import choose, models
-from darlei.seeding import derive_seed
 from darlei.store import retrains
 from darlei.store.artifacts import EngineLock
 from darlei.store.db import Store
 
 
 def seeds_for(run_seed: int, agent_id: str, count: int) -> list[int]:
-    """The retraining seeds of one agent."""
-    return [derive_seed(run_seed, "noise", agent_id, k) for k in range(1, count + 1)]
+    """The retraining seeds of one agent (`darlei.store.retrains.noise_seeds`)."""
+    return retrains.noise_seeds(run_seed, agent_id, count)
 
 
 def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: bool = False,

@@ -14,7 +14,15 @@ import sqlite3
 from dataclasses import dataclass, fields
 
 from darlei.contracts.result import TrainResult
+from darlei.seeding import derive_seed
 from darlei.store.db import Store
+
+
+def noise_seeds(run_seed: int, agent_id: str, count: int) -> list[int]:
+    """The seeds of an agent's first `count` retrainings by `darlei noise`:
+    `derive_seed(run seed, "noise", agent, k)`, k = 1, 2, ... (a second measurement with more
+    seeds keeps the first ones)."""
+    return [derive_seed(run_seed, "noise", agent_id, k) for k in range(1, count + 1)]
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,18 @@ def read(store: Store) -> list[Retrain]:
             return []
         raise
     return [Retrain(**{k: row[k] for k in _COLUMNS}) for row in rows]
+
+
+def fresh(rows: list[Retrain], run_seed: int) -> list[Retrain]:
+    """The finished retrainings of `darlei noise` (by their seeds), without the evolution's
+    finalist trainings: those decided tournaments, so their fitness is selected like the run's
+    own, while a noise retraining is an independent draw of the body's training luck."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r.agent_id] = counts.get(r.agent_id, 0) + 1
+    seeds = {a: set(noise_seeds(run_seed, a, n)) for a, n in counts.items()}
+    return [r for r in rows if r.status == "done" and r.fitness is not None
+            and r.seed in seeds[r.agent_id]]
 
 
 def add_pending(store: Store, pairs: list[tuple[str, int]]) -> None:
