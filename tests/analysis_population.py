@@ -18,6 +18,7 @@ phi 135; "down" = an in-plane torso limb pointing straight down):
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from darlei.morphology.genome import Genome, Hinge, Limb
@@ -90,11 +91,12 @@ def population() -> list[AgentRecord]:
     return out
 
 
-def write_run(run: Path) -> Path:
+def write_run(run: Path, fresh: bool = False) -> Path:
     """A run directory holding the population above in a real store, as a crashed run leaves it.
 
     The hand-built lineage gets real random UNIMAL bodies (so every agent can be drawn), plus an
-    agent k (a child of g) that was still training when the engine died.
+    agent k (a child of g) that was still training when the engine died. `fresh`: as random
+    search would have made it (the same bodies and fitness, no parents).
     """
     from darlei import config as cfg
     from darlei.morphology.sample import initial_pool
@@ -106,6 +108,10 @@ def write_run(run: Path) -> Path:
     pool = initial_pool(config.morphology, len(hand) + 1, seed=5)
     extra = AgentRecord(id="k", created=len(hand), generation=2, parent_id="g",
                         mutation="grow_limb", genome_json="", status="pending")
+    if fresh:
+        hand, extra = ([r if r.parent_id is None else dataclasses.replace(
+            r, parent_id=None, mutation="random") for r in hand],
+            dataclasses.replace(extra, parent_id=None, mutation="random"))
     with Store.create(run, config) as store:
         records = []
         for r, g in zip([*hand, extra], pool, strict=True):

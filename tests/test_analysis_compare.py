@@ -134,7 +134,7 @@ def test_the_page_is_self_contained(page):
     for section in ("Runs", "Config differences", "Figures", "Generations"):
         assert f"<h2>{section}</h2>" in text
     refs = re.findall(r'(?:src|href)="([^"#][^"]*)"', text)
-    assert len(refs) == 4  # two figures, PNG shown and SVG linked
+    assert len(refs) == 6  # three figures, PNG shown and SVG linked
     for ref in refs:
         assert not re.match(r"^[a-z]+:|^/", ref), f"non-relative link {ref}"
         assert (page.parent / ref).is_file(), f"missing {ref}"
@@ -153,7 +153,8 @@ def test_the_page_opens_in_headless_chromium(page, tmp_path):
     probe = probe_in_chromium(page, tmp_path / "profile")
     assert probe["errors"] == []
     assert [src for src, _, _ in probe["imgs"]] == ["figures/budget.png",
-                                                    "figures/generations.png"]
+                                                    "figures/generations.png",
+                                                    "figures/cycles.png"]
     assert all(complete and width > 300 for _, complete, width in probe["imgs"])
 
 
@@ -169,6 +170,16 @@ def test_cli_writes_the_page_and_refuses_a_directory_that_is_no_run(runs, tmp_pa
     assert "note: one run given: compare sets two or more side by side" in capsys.readouterr().err
     page = (tmp_path / "one" / "index.html").read_text()
     assert "Only one run is shown" in page and "configs are identical" not in page
+
+
+def test_random_search_beside_the_mutation_cycles(tmp_path):
+    from tests.analysis_population import write_run
+
+    runs = [read_run(write_run(tmp_path / "aging")), read_run(write_run(tmp_path / "random",
+                                                                        fresh=True))]
+    text = compare_report.build_comparison(runs, tmp_path / "cmp").read_text()
+    assert "random (no parents: every agent at 0 cycles) is drawn as the reference" in text
+    assert (tmp_path / "cmp" / "figures" / "cycles.png").is_file()
 
 
 @pytest.mark.slow

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from darlei.analysis import frames
+from darlei.analysis import frames, mutations
 from darlei.analysis.export import read_run_table, write_run_table
 from darlei.analysis.rundata import read_run
 from darlei.errors import RunError
@@ -45,7 +45,8 @@ def test_the_table_holds_every_agent_and_retraining(run_dir, tmp_path):
             assert json.loads(got.genome_json) == json.loads(stored.genome_json)
     # every table of the analysis is the same on the exported records
     assert frames.generation_stats(table.records) == frames.generation_stats(run.records)
-    assert frames.mutation_effects(table.records) == frames.mutation_effects(run.records)
+    assert mutations.analyse(table.records, table.retrains, table.config) \
+        == mutations.analyse(run.records, run.retrains, run.config)
 
 
 def test_the_same_run_writes_the_same_bytes(run_dir, tmp_path):

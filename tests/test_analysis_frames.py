@@ -34,24 +34,6 @@ def test_improvements_against_the_oldest_ancestor():
     assert imp["f"] is None  # failed: no fitness
 
 
-def test_mutation_effects_are_child_minus_parent_by_operator():
-    pop = [dataclasses.replace(r, mutation={"d": "dof", "h": "dof", "j": None}.get(r.id, r.mutation))
-           for r in population()]
-    # d-a = 5 (dof), e-b = -10, g-d = 15, h-d = -3 (dof), j-c = 2.5 (no operator recorded);
-    # f failed and has no effect
-    assert frames.mutation_deltas(pop) == [
-        ("dof", 5.0), ("grow_limb", -10.0), ("grow_limb", 15.0), ("dof", -3.0), ("unknown", 2.5)]
-    rows = {m.operator: m for m in frames.mutation_effects(pop)}
-    assert list(rows) == ["dof", "grow_limb", "unknown", "all"]
-    assert rows["dof"].children == 2 and rows["dof"].mean == pytest.approx(1.0)
-    assert rows["dof"].se == pytest.approx(4.0)  # sd sqrt(32), over sqrt(2)
-    assert rows["dof"].worse == 0.5 and rows["unknown"].se is None
-    assert rows["all"].children == 5 and rows["all"].mean == pytest.approx(9.5 / 5)
-    assert rows["all"].median == 2.5 and rows["all"].worse == pytest.approx(0.4)
-    # initial agents alone have no effects
-    assert frames.mutation_effects([r for r in pop if r.parent_id is None]) == []
-
-
 def test_parents_count_their_done_children():
     # d: g and h; a: d (f failed, not counted); b: e; c: j; the most children first
     assert frames.parents(population()) == {"d": 2, "a": 1, "b": 1, "c": 1}

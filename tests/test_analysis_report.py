@@ -104,7 +104,9 @@ def test_a_report_without_pictures_has_every_figure_and_table_and_says_why(run_d
         assert (index.parent / "figures" / f"{stem}.png").is_file()
     effects = text.split("<h2>Mutation effects</h2>")[1].split("</table>")[0]
     assert "<td>grow_limb</td><td class=num>5</td>" in effects  # d, e, g, h, j (f failed)
-    assert "<td>all</td><td class=num>5</td><td class=num>1.900</td>" in effects
+    # 5 children of 4 parents (a, b, c, d), child minus parent 1.9 on average
+    assert "<td>all</td><td class=num>5</td><td class=num>4</td><td class=num>1.900</td>" \
+        in effects
     assert "<img class=" not in text and not (index.parent / "thumbs").exists()
     assert text.count("(no picture)") >= 10  # every agent in the tree, each saying why
     # the film an agent's folder holds is a file, not a picture to draw: it is still linked
@@ -122,6 +124,37 @@ def test_a_report_without_films_says_why_and_names_the_chips(tmp_path):
     with_film = build_report(read_run(_with_film(tmp_path / "run")), out_dir=tmp_path / "f",
                              thumbnails=False).read_text()
     assert "No videos in this report" not in with_film and 'href="videos/g.mp4"' in with_film
+
+
+def test_the_null_models_beside_the_figures(tmp_path):
+    from darlei.store import retrains
+    from darlei.store.db import Store
+    from tests.results import train_result
+
+    run_dir = write_run(tmp_path / "run")
+    fresh = read_run(write_run(tmp_path / "random", fresh=True))
+    text = build_report(read_run(run_dir), out_dir=tmp_path / "r", thumbnails=False,
+                        compare=[fresh]).read_text()
+    # surviving ancestors beside random parents; random search beside the mutation cycles
+    assert "<th>with random parents (95 %)</th>" in text and "replayed 200 times" in text
+    assert "random (1) (no parents: every agent at 0 cycles) is drawn as the reference" in text
+    # no retraining: no noise, no band, and the way to get the retrained comparison
+    assert "No neutral band" in text and "The parents are not retrained" in text
+    with Store.open(run_dir) as store:  # the parents retrained with 2 seeds each
+        seed = store.config().seed
+        pairs = [(a, s) for a in ("a", "b", "c", "d") for s in retrains.noise_seeds(seed, a, 2)]
+        retrains.add_pending(store, pairs)
+        for k, (a, s) in enumerate(pairs):
+            fit = {"a": 10.0, "b": 20.0, "c": -5.0, "d": 15.0}[a] + (0.5 if k % 2 else -0.5)
+            retrains.record(store, a, s, train_result(fitness=fit))
+    text = build_report(read_run(run_dir), out_dir=tmp_path / "r2", thumbnails=False).read_text()
+    effects = text.split("<h2>Mutation effects</h2>")[1].split("<h2>")[0]
+    assert "<h3>Against the retrained parent</h3>" in effects
+    assert "<th>neutral: mean (95 %)</th>" in effects and "from 4 bodies retrained" in effects
+    # against the retrained parents (a 10, b 20, c -5, d 15): the same as in the run here
+    assert "<td>all</td><td class=num>5</td><td class=num>4</td><td class=num><b>1.900</b>" \
+        in effects.split("<h3>")[1]
+    assert "left band simulates the tournaments" in text
 
 
 def _with_film(run: Path) -> Path:

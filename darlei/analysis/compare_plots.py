@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure as MplFigure
 
-from darlei.analysis import plots
+from darlei.analysis import nulls, plots
 from darlei.analysis.compare import ComparedRun
 from darlei.analysis.report_html import Figure
 
@@ -62,14 +62,22 @@ def generations_figure(runs: Sequence[ComparedRun], stem: Path) -> list[Path]:
 
 
 def write_figures(runs: Sequence[ComparedRun], out_dir: Path) -> list[Figure]:
-    """Both figures under out_dir/figures/, as the page links them."""
+    """The figures under out_dir/figures/, as the page links them."""
     fig_dir = Path(out_dir) / "figures"
+    fresh = [r.label for r in runs if not nulls.has_parents(r.run.records)]
     made = [
         (budget_figure(runs, fig_dir / "budget"),
          "Best fitness so far against env steps spent so far: every done agent in completion "
          "order adds its steps (the fair axis when runs spend different budgets)."),
         (generations_figure(runs, fig_dir / "generations"),
          "Fitness and diversity of each generation, one line per run."),
+        (plots.cycles_figure({r.label: r.run.records for r in runs}, fig_dir / "cycles"),
+         "Fitness, improvement over the initial ancestor and agents, by mutation cycles, one "
+         "series per run"
+         + (f"; {', '.join(fresh)} (no parents: every agent at 0 cycles) is drawn as the "
+            "reference of the first evolved run instead: its mean fitness (dashed) and the "
+            "expected best of as many random bodies as that run has at each cycle count "
+            "(dotted)." if fresh and len(fresh) < len(runs) else ".")),
     ]
     return [Figure(png.relative_to(out_dir).as_posix(), svg.relative_to(out_dir).as_posix(),
                    caption) for (png, svg), caption in made]

@@ -12,7 +12,8 @@ built by hand. Definitions (also in docs/analysis.md):
 - surviving initial ancestors of generation g: the number of distinct initial ancestors among the
   agents created in generation g (failed ones included: they were still bred from that line);
 - mutation effect of a child: its fitness minus its parent's, for done children whose parent is
-  in the population and done (the paper's finding: the average mutation is harmful);
+  in the population and done (the paper's finding: the average mutation is harmful;
+  `darlei.analysis.mutations` computes it, against the parent's retrainings too);
 - parents: the done agents with at least one done child, and how many (the bodies whose
   retraining turns child minus parent into child minus the parent's unselected fitness);
 - distinct lineages: the initial ancestors' lines (an initial agent and all its descendants;
@@ -226,52 +227,6 @@ def distinct_lineage_bests(records: Sequence[AgentRecord], k: int) -> list[Agent
         if scored:
             bests.append(best_agents(scored, 1)[0])
     return sorted(bests, key=lambda r: (-r.fitness, r.created))[:k]  # type: ignore[operator]
-
-
-def mutation_deltas(records: Sequence[AgentRecord]) -> list[tuple[str, float]]:
-    """(operator, child fitness - parent fitness) of every child that has both (see module)."""
-    index = by_id(records)
-    out = []
-    for r in sorted(records, key=lambda r: r.created):
-        parent = index.get(r.parent_id) if r.parent_id is not None else None
-        if (parent is not None and r.status == "done" and r.fitness is not None
-                and parent.status == "done" and parent.fitness is not None):
-            out.append((r.mutation or "unknown", r.fitness - parent.fitness))
-    return out
-
-
-@dataclass(frozen=True)
-class MutationEffect:
-    """How the children made by one mutation operator did against their parents."""
-
-    operator: str
-    """The operator's name, or "all" for every child."""
-    children: int
-    """Children with a fitness whose parent has one."""
-    mean: float
-    """Mean of child minus parent fitness."""
-    se: float | None
-    """Standard error of that mean (None with one child)."""
-    median: float
-    """Median of child minus parent fitness."""
-    worse: float
-    """Share of the children below their parent (0 to 1)."""
-
-
-def mutation_effects(records: Sequence[AgentRecord]) -> list[MutationEffect]:
-    """One row per operator (by name), then "all"; empty when no child has a scored parent."""
-    deltas = mutation_deltas(records)
-    groups: dict[str, list[float]] = {}
-    for op, d in deltas:
-        groups.setdefault(op, []).append(d)
-    rows = [(op, groups[op]) for op in sorted(groups)]
-    if deltas:
-        rows.append(("all", [d for _, d in deltas]))
-    return [MutationEffect(
-        operator=op, children=len(ds), mean=statistics.fmean(ds),
-        se=statistics.stdev(ds) / math.sqrt(len(ds)) if len(ds) > 1 else None,
-        median=statistics.median(ds), worse=sum(d < 0 for d in ds) / len(ds))
-        for op, ds in rows]
 
 
 MEASURES = ("fitness", "mean_reward", "mean_return", "forward_speed", "eval_return",

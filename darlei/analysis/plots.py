@@ -14,7 +14,7 @@ from matplotlib import colormaps
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from darlei.analysis import evaluation, frames
+from darlei.analysis import evaluation, frames, mutations, nulls
 from darlei.store.records import AgentRecord
 
 FORMATS = ("png", "svg")
@@ -37,19 +37,36 @@ def _colours(n: int) -> list[tuple[float, float, float, float]]:
 
 
 def cycles_figure(runs: Mapping[str, Sequence[AgentRecord]], stem: Path) -> list[Path]:
-    """Fitness, % improvement and agent count against mutation cycles; one series per run."""
+    """Fitness, % improvement and agent count against mutation cycles; one series per run. A
+    run without parents (random search) is drawn as the reference of the first evolved run in
+    the fitness panel (`nulls.random_reference`): its mean, and the expected best of as many
+    random bodies as the evolved run has at each cycle count."""
     fig = Figure(figsize=(13, 3.8), layout="constrained")
     ax_fit, ax_imp, ax_cnt = fig.subplots(1, 3)
     colours = _colours(len(runs))
-    width = 0.8 / max(1, len(runs))
-    for k, ((name, records), colour) in enumerate(zip(runs.items(), colours, strict=True)):
-        points = frames.cycle_points(records)
+    evolved = {n: r for n, r in runs.items() if nulls.has_parents(r)}
+    fresh = {n: r for n, r in runs.items() if n not in evolved}
+    first = next(iter(evolved.values()), None)
+    width = 0.8 / max(1, len(evolved) if first is not None else len(runs))
+    shown = [n for n in runs if first is None or n in evolved]
+    for (name, records), colour in zip(runs.items(), colours, strict=True):
         label = name if len(runs) > 1 else None
+        if first is not None and name in fresh:
+            ref = nulls.random_reference(first, records)
+            if ref is not None:
+                ax_fit.axhline(ref.mean, color=colour, ls="--", lw=1.2,
+                               label=f"{name}: mean of random bodies")
+                xs = sorted(ref.best_of)
+                ax_fit.plot(xs, [ref.best_of[c] for c in xs], ":^", color=colour, ms=4,
+                            label=f"{name}: best of as many random bodies")
+            continue
+        k = shown.index(name)
+        points = frames.cycle_points(records)
         _cycle_series(ax_fit, [(p.cycles, p.fitness) for p in points], colour, label)
         _cycle_series(ax_imp, [(p.cycles, p.improvement) for p in points
                                if p.improvement is not None], colour, label)
         counts = frames.agents_per_cycle(records)
-        xs = np.array(list(counts), dtype=float) + (k - (len(runs) - 1) / 2) * width
+        xs = np.array(list(counts), dtype=float) + (k - (len(shown) - 1) / 2) * width
         ax_cnt.bar(xs, list(counts.values()), width=width, color=colour, label=label)
     ax_fit.set(xlabel="mutation cycles", ylabel="fitness", title="Fitness")
     ax_imp.set(xlabel="mutation cycles", ylabel="improvement over initial ancestor (%)",
@@ -61,7 +78,7 @@ def cycles_figure(runs: Mapping[str, Sequence[AgentRecord]], stem: Path) -> list
         ax.xaxis.get_major_locator().set_params(integer=True)
         ax.grid(alpha=0.3)
     if len(runs) > 1:
-        ax_fit.legend(fontsize=8)
+        ax_fit.legend(fontsize=7)
     return save(fig, stem)
 
 
@@ -92,8 +109,10 @@ def _positions(records: Sequence[AgentRecord]) -> dict[str, tuple[float, float]]
     return pos
 
 
-def lineage_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
-    """Every agent's fitness by generation, parent->child lines coloured by initial ancestor."""
+def lineage_figure(records: Sequence[AgentRecord], stem: Path,
+                   null: Sequence[nulls.AncestorBand] = ()) -> list[Path]:
+    """Every agent's fitness by generation, parent->child lines coloured by initial ancestor;
+    below, the surviving initial ancestors, beside the range random parents give (`null`)."""
     fig = Figure(figsize=(10, 6.5), layout="constrained")
     ax, ax_anc = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
     roots = frames.initial_ancestors(records)
@@ -119,13 +138,26 @@ def lineage_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     ax.autoscale_view()
     rows = frames.generation_stats(records, descriptor=lambda _: None)
-    ax_anc.plot([s.generation for s in rows], [s.surviving_ancestors for s in rows], "-o", ms=4)
+    ax_anc.plot([s.generation for s in rows], [s.surviving_ancestors for s in rows], "-o", ms=4,
+                label="this run")
+    _null_band(ax_anc, null)
     ax_anc.set(xlabel="generation", ylabel="surviving\ninitial ancestors")
     ax_anc.set_ylim(bottom=0)
     ax_anc.yaxis.get_major_locator().set_params(integer=True)
     ax_anc.xaxis.get_major_locator().set_params(integer=True)
     ax_anc.grid(alpha=0.3)
     return save(fig, stem)
+
+
+def _null_band(ax, null: Sequence[nulls.AncestorBand]) -> None:
+    """The random-parents range of surviving ancestors (central 95 %, dashed: median)."""
+    if not null:
+        return
+    gens = [b.generation for b in null]
+    ax.fill_between(gens, [b.low for b in null], [b.high for b in null], color="0.5",
+                    alpha=0.25, lw=0, label="random parents (95 % of simulated runs)")
+    ax.plot(gens, [b.median for b in null], "--", color="0.4", lw=1)
+    ax.legend(fontsize=7)
 
 
 def generations_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list[Path]:
@@ -143,8 +175,10 @@ def generations_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> li
     return save(fig, stem)
 
 
-def diversity_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list[Path]:
-    """Surviving ancestors, distinct topologies and mean genome distance per generation."""
+def diversity_figure(rows: Sequence[frames.GenerationStats], stem: Path,
+                     null: Sequence[nulls.AncestorBand] = ()) -> list[Path]:
+    """Surviving ancestors (beside random parents' range, `null`), distinct topologies and
+    mean genome distance per generation."""
     fig = Figure(figsize=(12, 3.6), layout="constrained")
     axes = fig.subplots(1, 3, sharex=True)
     gens = [s.generation for s in rows]
@@ -155,7 +189,9 @@ def diversity_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list
          "mean pairwise distance", "Genome distance (0 = identical)"),
     ]
     for ax, (ys, ylabel, title) in zip(axes, series, strict=True):
-        ax.plot(gens, ys, "-o", ms=4)
+        ax.plot(gens, ys, "-o", ms=4, label="this run")
+        if ylabel == "initial ancestors":
+            _null_band(ax, null)
         ax.set(xlabel="generation", ylabel=ylabel, title=title)
         ax.set_ylim(bottom=0)
         ax.xaxis.get_major_locator().set_params(integer=True)
@@ -165,22 +201,37 @@ def diversity_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list
     return save(fig, stem)
 
 
-def mutation_effects_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
-    """Child minus parent fitness of every scored child, one column of points per operator,
-    with each operator's mean: the paper's "most mutations are harmful" as a picture."""
-    deltas = frames.mutation_deltas(records)
-    ops = sorted({op for op, _ in deltas})
-    fig = Figure(figsize=(max(5.0, 1.1 * len(ops) + 2), 4), layout="constrained")
-    ax = fig.subplots()
-    rng = np.random.default_rng(0)  # a fixed jitter: the same run draws the same picture
-    for x, op in enumerate(ops):
-        ys = np.array([d for o, d in deltas if o == op])
-        ax.scatter(x + rng.uniform(-0.25, 0.25, len(ys)), ys, s=9, alpha=0.5)
-        ax.plot([x - 0.35, x + 0.35], [ys.mean()] * 2, color="k", lw=2)
-    ax.axhline(0.0, color="0.6", lw=0.8)
-    ax.set_xticks(range(len(ops)), ops, rotation=30, ha="right")
-    ax.set(ylabel="child - parent fitness", title="Mutation effects (bar: mean)")
-    ax.grid(alpha=0.3, axis="y")
+def mutation_effects_figure(analysis: mutations.MutationAnalysis, stem: Path) -> list[Path]:
+    """Child minus parent of every scored child, one column of points per operator with its
+    mean (bar) and, where the run's noise was measured, the band neutral mutations give
+    (grey): against the parent's run fitness, and against its retrained mean when the
+    parents were retrained (a second panel). The paper's "most mutations are harmful"."""
+    panels = [("child - parent's run fitness", analysis.run_deltas, analysis.against_run)]
+    if analysis.retrained_deltas:
+        panels.append(("child - parent's retrained mean", analysis.retrained_deltas,
+                       analysis.against_retrained))
+    ops = sorted({d.operator for d in analysis.run_deltas})
+    fig = Figure(figsize=(max(5.0, 1.1 * len(ops) + 2) * len(panels), 4), layout="constrained")
+    axes = fig.subplots(1, len(panels), squeeze=False, sharey=True).ravel()
+    for ax, (title, deltas, effects) in zip(axes, panels, strict=True):
+        rng = np.random.default_rng(0)  # a fixed jitter: the same run draws the same picture
+        by = {e.operator: e for e in effects}
+        for x, op in enumerate(ops):
+            ys = np.array([d.value for d in deltas if d.operator == op])
+            band = by[op].band if op in by else None
+            if band is not None:
+                ax.fill_between([x - 0.4, x + 0.4], band.low, band.high, color="0.5", alpha=0.3,
+                                lw=0, label="neutral: 95 % of the mean" if x == 0 else None)
+            if len(ys):
+                ax.scatter(x + rng.uniform(-0.25, 0.25, len(ys)), ys, s=9, alpha=0.5)
+                ax.plot([x - 0.35, x + 0.35], [ys.mean()] * 2, color="k", lw=2)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.set_xticks(range(len(ops)), ops, rotation=30, ha="right")
+        ax.set(title=f"{title} (bar: mean)")
+        ax.grid(alpha=0.3, axis="y")
+        if any(e.band is not None for e in effects):
+            ax.legend(fontsize=7)
+    axes[0].set(ylabel="fitness difference")
     return save(fig, stem)
 
 

@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from darlei.analysis import evaluation, frames, plots
+from darlei.analysis import evaluation, frames, mutations, nulls, plots
 from darlei.analysis.report_html import Figure, PageData, page
 from darlei.analysis.rundata import RunData
 from darlei.io import write_text
@@ -55,27 +55,63 @@ def _run_name(run: RunData, i: int) -> str:
     return f"{run.layout.run_dir.name}" if i == 0 else f"{run.layout.run_dir.name} ({i})"
 
 
-def write_figures(run: RunData, out_dir: Path, compare: Sequence[RunData] = ()) -> list[Figure]:
+@dataclass(frozen=True)
+class Nulls:
+    """What the run's figures are set against, computed once for the figures and the page."""
+
+    ancestors: list[nulls.AncestorBand]
+    """Surviving initial ancestors with random parents, per generation (empty: no parents)."""
+    mutations: mutations.MutationAnalysis
+    """Mutation effects against the parents' run and retrained fitness, with neutral bands."""
+
+
+def null_models(run: RunData) -> Nulls:
+    """The null models of a run, from its records, retrainings and seed."""
+    return Nulls(nulls.random_parent_ancestors(
+        run.records, run.config.evolution.tournaments_per_generation, run.config.seed),
+        mutations.analyse(run.records, run.retrains, run.config))
+
+
+def write_figures(run: RunData, out_dir: Path, compare: Sequence[RunData] = (),
+                  null: Nulls | None = None) -> list[Figure]:
     """Every figure as PNG and SVG under out_dir/figures/; runs in `compare` add series."""
     recs = run.records
+    null = null or null_models(run)
     fig_dir = Path(out_dir) / "figures"
     rows = frames.generation_stats(recs)
     runs = {_run_name(r, i): r.records for i, r in enumerate([run, *compare])}
+    fresh = [name for name, r in runs.items() if not nulls.has_parents(r)]
+    band = (" The grey band: the same schedule with parents drawn uniformly from each child's "
+            f"aging window (95 % of {nulls.NULL_RUNS} simulated runs)." if null.ancestors else "")
     made = [
         (plots.cycles_figure(runs, fig_dir / "cycles"),
          "Fitness, improvement over the initial ancestor and agents, by mutation cycles"
-         + (" (one series per run)." if compare else ".")),
-        (plots.lineage_figure(recs, fig_dir / "lineages"),
+         + (" (one series per run)." if compare else ".")
+         + (f" {', '.join(fresh)} (no parents: every agent at 0 cycles) is drawn as the "
+            "reference instead: its mean fitness (dashed) and the expected best of as many "
+            "random bodies as the evolved run has at each cycle count (dotted)."
+            if fresh and len(fresh) < len(runs) else "")),
+        (plots.lineage_figure(recs, fig_dir / "lineages", null.ancestors),
          "Every agent by generation, lines from parent to child, coloured by initial "
-         "ancestor; below, the surviving initial ancestors of each generation."),
+         "ancestor; below, the surviving initial ancestors of each generation." + band),
         (plots.generations_figure(rows, fig_dir / "generations"),
          "Best and median fitness of each generation."),
-        (plots.diversity_figure(rows, fig_dir / "diversity"),
-         "Morphological diversity of each generation."),
+        (plots.diversity_figure(rows, fig_dir / "diversity", null.ancestors),
+         "Morphological diversity of each generation." + band),
     ]
-    if frames.mutation_deltas(recs):
-        made.append((plots.mutation_effects_figure(recs, fig_dir / "mutation_effects"),
-                     "Child minus parent fitness of every child, by mutation operator."))
+    m = null.mutations
+    if m.run_deltas:
+        made.append((plots.mutation_effects_figure(m, fig_dir / "mutation_effects"),
+                     "Child minus parent fitness of every child, by mutation operator"
+                     + (": against the parent's fitness in the run (left) and against the mean "
+                        f"of its retrainings ({m.retrained_parents} parents retrained, right)"
+                        if m.retrained_deltas else "")
+                     + (". Grey: where an operator's mean falls if every mutation is neutral "
+                        f"and only the run's training luck acts (sd {m.noise.sd:.3f}, from "
+                        f"{m.noise.bodies} retrained bodies; the left band simulates the "
+                        "tournaments that chose the parents)." if m.noise is not None else
+                        ". No band: no agent was retrained twice, so the run's training noise "
+                        "is not measured (darlei noise).")))
     return [Figure(_rel(png, out_dir), _rel(svg, out_dir), caption)
             for (png, svg), caption in made]
 
@@ -130,9 +166,12 @@ def build_report(run: RunData, *, out_dir: Path | None = None, best_k: int = 10,
     out.mkdir(parents=True, exist_ok=True)
     pictures = pictures or Pictures()
     evals = run.evaluations
+    null = null_models(run)
     data = PageData(
         run=run,
-        figures=tuple(write_figures(run, out, compare)),
+        figures=tuple(write_figures(run, out, compare, null)),
+        ancestors=tuple(null.ancestors),
+        mutations=null.mutations,
         best_k=best_k,
         thumbs=found_thumbs(run, out) if thumbnails else {},
         videos=found_videos(run, out),

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from darlei import config as cfg
-from darlei.analysis import evaluation, frames
+from darlei.analysis import evaluation, frames, mutations, nulls
 from darlei.analysis.noise import flip_rate, fresh_lottery, lottery_rate, spreads
 from darlei.analysis.rundata import RunData, status_line
 from darlei.formatting import number
@@ -57,6 +57,10 @@ class PageData:
     """Trainings of chosen agents on evaluation tasks (`darlei evaluate`), if any."""
     evaluation_figures: tuple[Figure, ...] = ()
     """Their learning curves."""
+    ancestors: tuple[nulls.AncestorBand, ...] = ()
+    """Surviving initial ancestors with random parents, per generation (none: no parents)."""
+    mutations: mutations.MutationAnalysis | None = None
+    """Mutation effects with their neutral bands (None: computed from the records alone)."""
 
 
 CSS = """
@@ -140,35 +144,94 @@ def _figures(figures: tuple[Figure, ...]) -> str:
         f'(<a href="{_e(f.svg)}">SVG</a>)</figcaption></figure>' for f in figures)
 
 
-def _generations(recs: list[AgentRecord]) -> str:
+def _generations(recs: list[AgentRecord],
+                 ancestors: tuple[nulls.AncestorBand, ...] = ()) -> str:
+    null = {b.generation: b for b in ancestors}
     head = ("<tr><th>generation</th><th>agents</th><th>done</th><th>failed</th><th>best</th>"
-            "<th>median</th><th>surviving initial ancestors</th><th>distinct topologies</th>"
-            "<th>mean genome distance</th></tr>")
+            "<th>median</th><th>surviving initial ancestors</th>"
+            + ("<th>with random parents (95 %)</th>" if null else "")
+            + "<th>distinct topologies</th><th>mean genome distance</th></tr>")
+
+    def band(g: int) -> str:
+        if not null:
+            return ""
+        b = null.get(g)
+        return (f"<td class=num>{b.low:.0f}–{b.high:.0f} (median {b.median:.0f})</td>"
+                if b is not None else "<td class=num>–</td>")
+
     body = "".join(
         f"<tr><td class=num>{s.generation}</td><td class=num>{s.agents}</td>"
         f"<td class=num>{s.done}</td><td class=num>{s.failed}</td>"
         f"<td class=num>{_fmt(s.best)}</td><td class=num>{_fmt(s.median)}</td>"
-        f"<td class=num>{s.surviving_ancestors}</td><td class=num>{s.topologies}</td>"
-        f"<td class=num>{_fmt(s.mean_distance, 3)}</td></tr>"
+        f"<td class=num>{s.surviving_ancestors}</td>{band(s.generation)}"
+        f"<td class=num>{s.topologies}</td><td class=num>{_fmt(s.mean_distance, 3)}</td></tr>"
         for s in frames.generation_stats(recs))
+    note = (f"<p>With random parents: the run's schedule (its aging windows, children and "
+            f"generations) replayed {nulls.NULL_RUNS} times with each child's parent drawn "
+            "uniformly from its window instead of by tournament (seeded from the run's seed); "
+            "fewer surviving ancestors than that range is selection's doing, not the "
+            "schedule's.</p>" if null else "")
+    return f"<table>{head}{body}</table>{note}"
+
+
+def _effects_table(rows: list[mutations.Effect]) -> str:
+    banded = any(m.band is not None for m in rows)
+    head = ("<tr><th>mutation</th><th>children</th><th>parents</th><th>mean child - parent</th>"
+            "<th>standard error (clustered by parent)</th><th>median</th>"
+            "<th>worse than the parent</th>"
+            + ("<th>neutral: mean (95 %)</th><th>neutral: worse (95 %)</th>" if banded else "")
+            + "</tr>")
+
+    def band(b: mutations.Band | None, pct: bool = False) -> str:
+        if b is None:
+            return "<td class=num>–</td>"
+        if pct:
+            return f"<td class=num>{100 * b.low:.0f}–{100 * b.high:.0f} %</td>"
+        return f"<td class=num>{_fmt(b.low, 3)} to {_fmt(b.high, 3)}</td>"
+
+    def mean(m: mutations.Effect) -> str:
+        outside = m.band is not None and not m.band.holds(m.mean)
+        return f"<b>{_fmt(m.mean, 3)}</b>" if outside else _fmt(m.mean, 3)
+
+    body = "".join(
+        f"<tr><td>{_e(m.operator)}</td><td class=num>{m.children}</td>"
+        f"<td class=num>{m.parents}</td><td class=num>{mean(m)}</td>"
+        f"<td class=num>{_fmt(m.se, 3)}</td><td class=num>{_fmt(m.median, 3)}</td>"
+        f"<td class=num>{100 * m.worse:.0f} %</td>"
+        + ((band(m.band) + band(m.worse_band, True)) if banded else "") + "</tr>"
+        for m in rows)
     return f"<table>{head}{body}</table>"
 
 
-def _mutation_effects(recs: list[AgentRecord]) -> str:
-    rows = frames.mutation_effects(recs)
-    if not rows:
+def _mutation_effects(d: PageData) -> str:
+    m = d.mutations or mutations.analyse(d.run.records, d.run.retrains, d.run.config)
+    if not m.run_deltas:
         return ("<p>No child with a fitness has a parent with one (random search makes no "
                 "children of parents; an evolution shows them once its first children train).</p>")
-    head = ("<tr><th>mutation</th><th>children</th><th>mean child - parent</th>"
-            "<th>standard error</th><th>median</th><th>worse than the parent</th></tr>")
-    body = "".join(
-        f"<tr><td>{_e(m.operator)}</td><td class=num>{m.children}</td>"
-        f"<td class=num>{_fmt(m.mean, 3)}</td><td class=num>{_fmt(m.se, 3)}</td>"
-        f"<td class=num>{_fmt(m.median, 3)}</td><td class=num>{100 * m.worse:.0f} %</td></tr>"
-        for m in rows)
-    return (f"<table>{head}{body}</table><p>Fitness of each child minus its parent's, by the "
-            "mutation that made it (the paper: the average mutation is harmful, and evolution "
-            "advances through the few that help).</p>")
+    noise = (f"The run's training noise, from {m.noise.bodies} bodies retrained twice or more: "
+             f"sd {_fmt(m.noise.sd, 3)} per training. The neutral columns: where each figure "
+             "falls if every mutation were neutral (the child's true fitness its parent's) and "
+             f"only that luck acted, 95 % of {mutations.NEUTRAL_RUNS} simulated runs; a mean in "
+             "bold lies outside it." if m.noise is not None else
+             "No neutral band: no body was retrained twice, so the run's training noise is not "
+             "measured (<code>darlei noise RUN_DIR --agents best:10 --seeds 2</code>).")
+    out = ("<p>Fitness of each child minus its parent's fitness in the run, by the mutation that "
+           "made it (the paper: the average mutation is harmful, and evolution advances through "
+           "the few that help). A parent is a tournament winner, so its one training was luckier "
+           "than its body: this comparison leans towards \"harmful\" even for neutral "
+           "mutations; its neutral band simulates the tournaments that chose the parents "
+           "(aging tournament only).</p>" + _effects_table(m.against_run))
+    if m.against_retrained:
+        out += ("<h3>Against the retrained parent</h3><p>Each child minus the mean of its "
+                f"parent's retrainings with new seeds ({m.retrained_parents} parents, "
+                "<code>darlei noise</code>): unselected, so the tournament's luck is out of it. "
+                "Children of one parent share its retrained mean, hence the standard errors "
+                "clustered by parent.</p>" + _effects_table(m.against_retrained))
+    else:
+        out += ("<p>The parents are not retrained: <code>darlei noise RUN_DIR --agents "
+                "ID,ID,... --seeds 2</code> with the parents' ids adds the comparison against "
+                "their retrained fitness.</p>")
+    return out + f"<p>{noise}</p>"
 
 
 def _best(d: PageData) -> str:
@@ -337,9 +400,9 @@ def page(d: PageData) -> str:
 {_note(d)}
 <h2>Summary</h2>{_summary(d.run)}
 <h2>Figures</h2>{_figures(d.figures)}
-<h2>Generations</h2>{_generations(recs)}
+<h2>Generations</h2>{_generations(recs, d.ancestors)}
 <h2>Best agents</h2>{_best(d)}
-<h2>Mutation effects</h2>{_mutation_effects(recs)}
+<h2>Mutation effects</h2>{_mutation_effects(d)}
 <h2>Fitness measures</h2>{_measures(recs)}
 <h2>Fitness noise</h2>{_noise(d)}
 <h2>Evaluation tasks</h2>{_evaluation(d)}
