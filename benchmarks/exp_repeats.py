@@ -20,9 +20,10 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
 - `evolve ARM seed S`: the evolution, then its run table `runs/ARM-sS.json.gz` (every agent's
   lineage, mutation, status, order, fitness, env steps and genome, and the store's
   retrainings: `darlei.analysis.export`);
-- `parents aging seed S` (seeds of `--parents`, after that seed's aging run): every parent of
-  a done child retrained with 2 new seeds (`darlei noise`'s seeds), for mutation effects
-  against the parent's unselected fitness; then the run table again;
+- `parents aging seed S` (seeds of `--parents`: the first right after its aging run, the
+  others at the end of the queue): every parent of a done child retrained with 2 new seeds
+  (`darlei noise`'s seeds), for mutation effects against the parent's unselected fitness;
+  then the run table again;
 - `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
   its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
   best initial bodies retrained with 3 new seeds each, an initial body once, in the aging
@@ -54,8 +55,9 @@ BEST = 5
 VERDICT_SEEDS = 3
 """New seeds per verdict body."""
 PARENT_SEEDS = 2
-"""New seeds per parent: with every parent (about 100-250 in a 600-agent run) at ~15 s per
-training per worker, 0.5-1 h on 2 workers, so all are retrained rather than a sample."""
+"""New seeds per parent. All parents are retrained, not a sample: aging seed 1 had 51 parents
+for its first 75 children, so about 200-250 for 500 (a simulated run of the schedule: 237),
+400-500 trainings at 15-19 s per training per worker, 1 h to 1 h 15 on 2 workers."""
 WORKERS = 2
 
 ARMS = {
@@ -96,18 +98,23 @@ def run_name(arm: str, seed: int) -> str:
 
 
 def queue(settings: Settings = Settings()) -> list[Item]:
-    """The items in order: per seed the aging run (then its parents' retraining, for the
-    seeds of `parents`), the random-search run and the seed's verdict, so paired verdicts
-    accumulate seed by seed."""
-    items = []
+    """The items in order: per seed the aging run, the random-search run and the seed's
+    verdict, so paired verdicts accumulate seed by seed. The parents' retraining (an hour)
+    of the first seed of `parents` follows its aging run, so the mutation effects come early;
+    the others come after every verdict, so as not to hold up the paired verdict."""
+    items, later = [], []
     for seed in settings.seeds:
         items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
         if seed in settings.parents:
-            items.append(Item(f"parents aging seed {seed}", "parents", "aging", seed))
+            parents = Item(f"parents aging seed {seed}", "parents", "aging", seed)
+            if seed == settings.parents[0]:
+                items.append(parents)
+            else:
+                later.append(parents)
         items += [Item(f"evolve {arm} seed {seed}", "evolve", arm, seed)
                   for arm in ARMS if arm != "aging"]
         items.append(Item(f"verdict seed {seed}", "verdict", "both", seed))
-    return items
+    return items + later
 
 
 def evolution_state(run_dir: Path) -> str:

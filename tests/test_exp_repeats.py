@@ -29,8 +29,9 @@ def test_the_queue_pairs_each_seed_then_judges_it():
     names = [i.name for i in exp.queue()]
     assert names[:5] == ["evolve aging seed 1", "parents aging seed 1", "evolve random seed 1",
                          "verdict seed 1", "evolve aging seed 2"]
-    assert names[-4:] == ["evolve aging seed 0", "parents aging seed 0", "evolve random seed 0",
-                          "verdict seed 0"]
+    # seed 0's parents after the last verdict: they do not hold up the paired verdict
+    assert names[-4:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
+                          "parents aging seed 0"]
     assert sum(n.startswith("verdict") for n in names) == 5 == len(exp.SEEDS)
 
 
@@ -118,6 +119,20 @@ def test_a_whole_queue_on_the_smoke_preset(tmp_path):
     done = {(r.agent_id, r.seed) for r in aging.retrains if r.status == "done"}
     for parent in frames.parents(aging.records):
         assert all((parent, s) in done for s in seeds_for(aging.config.seed, parent, 2))
+    # the report of the real aging run: its windows hold each child's parent, and it shows the
+    # mutation effects against the retrained parents with their neutral bands
+    from darlei.analysis import nulls
+    from darlei.analysis.report import build_report
+    from darlei.analysis.rundata import read_run
+
+    run = read_run(tmp_path / "runs" / "aging-s3")
+    wins = nulls.windows(run.records, run.config.evolution.tournaments_per_generation)
+    assert wins and all(r.parent_id in wins[r.id] for r in run.records if r.parent_id)
+    page = build_report(run, out_dir=tmp_path / "report", thumbnails=False,
+                        compare=[read_run(tmp_path / "runs" / "random-s3")]).read_text()
+    assert "<h3>Against the retrained parent</h3>" in page
+    assert "<th>neutral: mean (95 %)</th>" in page and "with random parents (95 %)" in page
+    assert "is drawn as the reference" in page
     printed = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "exp_population.py"),
                               "tables", str(tmp_path / "data" / "verdict.json")], check=True,
                              capture_output=True, text=True).stdout
