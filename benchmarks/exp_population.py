@@ -42,6 +42,12 @@ group's retrained mean and the differences aging minus random search, across see
 difference, its SE between seeds and a paired t-test (`darlei.analysis.verdict`):
 
     python benchmarks/exp_population.py tables docs/data/population/verdict.json
+
+`run` prints one run's tables (per generation beside random parents, mutation effects against
+the parents' run and retrained fitness with their neutral bands: `darlei.analysis.markdown`)
+from its committed table or its run directory:
+
+    python benchmarks/exp_population.py run docs/data/population/runs/aging-s1.json.gz
 """
 
 from __future__ import annotations
@@ -324,6 +330,25 @@ def verdict(args: argparse.Namespace) -> None:
     print(verdict_table(groups, diffs), flush=True)
 
 
+def run_tables(source: Path) -> None:
+    """Print one run's markdown tables (see the module's `run`)."""
+    from darlei.analysis.export import read_run_table
+    from darlei.analysis.markdown import run_tables as tables
+    from darlei.analysis.rundata import read_run
+    from darlei.errors import DarleiError
+
+    try:
+        if source.is_dir():
+            run = read_run(source)
+            name, config, records, rows = (source.name, run.config, run.records, run.retrains)
+        else:
+            t = read_run_table(source)
+            name, config, records, rows = t.name, t.config, t.records, t.retrains
+    except DarleiError as e:
+        raise SystemExit(f"run: {e}") from None
+    print(tables(name, config, records, rows))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -350,7 +375,12 @@ def main() -> None:
     v.add_argument("--json", type=Path, default=VERDICT)
     t = sub.add_parser("tables", help="the docs' tables of the repeated runs, from their JSON")
     t.add_argument("verdict_json", type=Path)
+    r = sub.add_parser("run", help="one run's tables, from its exported table or directory")
+    r.add_argument("source", type=Path, help="a runs/*.json.gz table or a run directory")
     args = parser.parse_args()
+    if args.command == "run":
+        run_tables(args.source)
+        return
     if args.command == "tables":
         from darlei.analysis.verdict import load, markdown
         from darlei.errors import DarleiError

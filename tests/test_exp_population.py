@@ -75,3 +75,23 @@ def test_verdict_groups_use_the_retrained_fitness_alone():
     table = exp.verdict_table([evolved, initial], [d])
     assert "| aging | c1, c2 | 9.000 | 4.500 ± 1.500 | 4 |" in table
     assert "| aging - initial | +3.000 ± 1.581 | +1.9 |" in table
+
+
+def test_run_tables_print_from_an_exported_run(tmp_path):
+    import subprocess
+    import sys
+
+    from darlei.analysis.export import write_run_table
+    from darlei.analysis.rundata import read_run
+    from tests.analysis_population import write_run
+
+    table = write_run_table(read_run(write_run(tmp_path / "run")), tmp_path / "run.json.gz")
+    root = Path(__file__).parent.parent
+    out = subprocess.run([sys.executable, "benchmarks/exp_population.py", "run", str(table)],
+                         cwd=root, capture_output=True, text=True, check=True).stdout
+    # generation 0: a 10, b 20, c -5; best 20, median 10, 3 ancestors, itself under any parents
+    assert "| 0 | 3 | 20.000 | 10.000 | 3 | 3 (3-3) |" in out
+    # children d-a 5, e-b -10, g-d 15, h-d -3, j-c 2.5: mean 1.9; residual sums per parent
+    # a 3.1, b -11.9, d 8.2, c 0.6: SE sqrt(4/3 x 218.82 / 25) = 3.416
+    assert "| all | 5 | 4 | +1.900 ± 3.416 | +2.500 | 40 % | – | – |" in out
+    assert "Against the parent's retrained mean" not in out  # no retraining in this run
