@@ -1,6 +1,6 @@
 """Mutation effects measured without the tournament's bias, and the band neutral mutations give.
 
-Child minus parent, as `frames.mutation_effects` takes it, compares the child's one training
+Child minus parent, as the paper takes it (`run_deltas`), compares the child's one training
 with the parent's one training; but a parent is a tournament winner, and a winner's one
 training is luckier than its body (selected upward), so even a neutral mutation looks harmful.
 Two ways out, both computed here from the store's records and retrainings:
@@ -122,7 +122,8 @@ class Delta:
 
 
 def run_deltas(records: Sequence[AgentRecord]) -> list[Delta]:
-    """Child minus the parent's run fitness, for every child `frames.mutation_deltas` takes."""
+    """Child minus the parent's run fitness, for every done child whose parent is in the
+    population and done (in creation order)."""
     index = frames.by_id(records)
     return [Delta(r.mutation or "unknown", r.parent_id, r.id,  # type: ignore[arg-type]
                   r.fitness - index[r.parent_id].fitness)  # type: ignore[operator]
