@@ -42,6 +42,12 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from darlei.analysis.verdict import SeedVerdict
+    from darlei.store.records import AgentRecord
+    from darlei.store.retrains import Retrain
 
 RUNS = Path("runs/repeats")
 DATA = Path("docs/data/population")
@@ -148,13 +154,14 @@ class Retraining:
     """Run name -> agent ids retrained in its store."""
 
 
-def same_body(a, b) -> bool:
+def same_body(a: AgentRecord, b: AgentRecord) -> bool:
     """One body in two runs: the same genome and the same fitness (the same training)."""
     return (a.fitness == b.fitness and a.genome_json and b.genome_json
             and json.loads(a.genome_json) == json.loads(b.genome_json))
 
 
-def verdict_groups(aging: list, random: list, best: int = BEST) -> dict[str, dict[str, list]]:
+def verdict_groups(aging: list[AgentRecord], random: list[AgentRecord], best: int = BEST
+                   ) -> dict[str, dict[str, list[AgentRecord]]]:
     """Arm -> group -> the chosen records (fittest first): each run's `best` best and best of
     its `best` most distinct lineages, and the `best` best initial bodies (of the aging run)."""
     from darlei.analysis import frames
@@ -167,7 +174,8 @@ def verdict_groups(aging: list, random: list, best: int = BEST) -> dict[str, dic
                                                    best)}}
 
 
-def home_of(arm: str, record, aging_by_id: dict, seed: int) -> tuple[str, str]:
+def home_of(arm: str, record: AgentRecord, aging_by_id: dict[str, AgentRecord],
+            seed: int) -> tuple[str, str]:
     """(the run whose store retrains `record`, its body key): an initial body of the random
     run that is the aging run's one is retrained there, once, under its id as key."""
     aging = run_name("aging", seed)
@@ -180,8 +188,8 @@ def home_of(arm: str, record, aging_by_id: dict, seed: int) -> tuple[str, str]:
     return own, f"{own}/{record.id}"
 
 
-def verdict_retraining(groups: dict[str, dict[str, list]], aging: list,
-                       seed: int) -> Retraining:
+def verdict_retraining(groups: dict[str, dict[str, list[AgentRecord]]],
+                       aging: list[AgentRecord], seed: int) -> Retraining:
     by_id = {r.id: r for r in aging}
     out: dict[str, list[str]] = {}
     for arm, by_group in groups.items():
@@ -193,20 +201,20 @@ def verdict_retraining(groups: dict[str, dict[str, list]], aging: list,
     return Retraining(VERDICT_SEEDS, out)
 
 
-def parents_retraining(aging: list, seed: int) -> Retraining:
+def parents_retraining(aging: list[AgentRecord], seed: int) -> Retraining:
     from darlei.analysis import frames
 
     return Retraining(PARENT_SEEDS, {run_name("aging", seed): list(frames.parents(aging))})
 
 
-def _records(run_dir: Path) -> list:
+def _records(run_dir: Path) -> list[AgentRecord]:
     from darlei.store.db import Store
 
     with Store.open(run_dir, readonly=True) as store:
         return store.agents()
 
 
-def _retrains(run_dir: Path) -> list:
+def _retrains(run_dir: Path) -> list[Retrain]:
     from darlei.store import retrains
     from darlei.store.db import Store
 
@@ -274,7 +282,7 @@ def export(run_dir: Path, data: Path) -> Path:
     return path
 
 
-def seed_verdict(seed: int, root: Path):
+def seed_verdict(seed: int, root: Path) -> SeedVerdict:
     """The seed's groups with their retrainings, as `darlei.analysis.verdict` holds them."""
     from darlei.analysis import verdict as vd
     from darlei.experiments.noise import seeds_for
