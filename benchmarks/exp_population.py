@@ -35,6 +35,19 @@ against the initial creatures, and the `--initial-from` run (the tournament) aga
     python benchmarks/exp_population.py verdict aging=runs/population-aging \
         random_search=runs/population-random fitness_sharing=runs/population-sharing
         [--best 5] [--seeds 3] [--workers 2] [--initial-from aging]
+
+`tables` prints the docs' tables of the repeated runs (issue #27) from the committed verdict
+that the queue of benchmarks/exp_repeats.py writes, as markdown ready to paste: per seed each
+group's retrained mean and the differences aging minus random search, across seeds the mean
+difference, its SE between seeds and a paired t-test (`darlei.analysis.verdict`):
+
+    python benchmarks/exp_population.py tables docs/data/population/verdict.json
+
+`run` prints one run's tables (per generation beside random parents, mutation effects against
+the parents' run and retrained fitness with their neutral bands: `darlei.analysis.markdown`)
+from its committed table or its run directory:
+
+    python benchmarks/exp_population.py run docs/data/population/runs/aging-s1.json.gz
 """
 
 from __future__ import annotations
@@ -317,6 +330,25 @@ def verdict(args: argparse.Namespace) -> None:
     print(verdict_table(groups, diffs), flush=True)
 
 
+def run_tables(source: Path) -> None:
+    """Print one run's markdown tables (see the module's `run`)."""
+    from darlei.analysis.export import read_run_table
+    from darlei.analysis.markdown import run_tables as tables
+    from darlei.analysis.rundata import read_run
+    from darlei.errors import DarleiError
+
+    try:
+        if source.is_dir():
+            run = read_run(source)
+            name, config, records, rows = (source.name, run.config, run.records, run.retrains)
+        else:
+            t = read_run_table(source)
+            name, config, records, rows = t.name, t.config, t.records, t.retrains
+    except DarleiError as e:
+        raise SystemExit(f"run: {e}") from None
+    print(tables(name, config, records, rows))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -341,7 +373,23 @@ def main() -> None:
                    help="the run whose generation 0 gives the initial group (and the evolution "
                         "the others are compared with)")
     v.add_argument("--json", type=Path, default=VERDICT)
+    t = sub.add_parser("tables", help="the docs' tables of the repeated runs, from their JSON")
+    t.add_argument("verdict_json", type=Path)
+    r = sub.add_parser("run", help="one run's tables, from its exported table or directory")
+    r.add_argument("source", type=Path, help="a runs/*.json.gz table or a run directory")
     args = parser.parse_args()
+    if args.command == "run":
+        run_tables(args.source)
+        return
+    if args.command == "tables":
+        from darlei.analysis.verdict import load, markdown
+        from darlei.errors import DarleiError
+
+        try:
+            print(markdown(load(args.verdict_json)))
+        except DarleiError as e:
+            raise SystemExit(f"tables: {e}") from None
+        return
     if args.command == "verdict":
         verdict(args)
         return

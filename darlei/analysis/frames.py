@@ -12,7 +12,16 @@ built by hand. Definitions (also in docs/analysis.md):
 - surviving initial ancestors of generation g: the number of distinct initial ancestors among the
   agents created in generation g (failed ones included: they were still bred from that line);
 - mutation effect of a child: its fitness minus its parent's, for done children whose parent is
-  in the population and done (the paper's finding: the average mutation is harmful).
+  in the population and done (the paper's finding: the average mutation is harmful;
+  `darlei.analysis.mutations` computes it, against the parent's retrainings too);
+- parents: the done agents with at least one done child, and how many (the bodies whose
+  retraining turns child minus parent into child minus the parent's unselected fitness);
+- distinct lineages: the initial ancestors' lines (an initial agent and all its descendants;
+  for random search every agent is a line of its own); while fewer than k lines hold a done
+  agent, the line whose root was created first is split into its root alone and its
+  children's lines. The best agent of each of the k lines whose best is fittest are the
+  "best of the k most distinct lineages": any two of them have their most recent common
+  ancestor as early as the family tree allows, so they are k evolutionary outcomes, not one.
 """
 
 from __future__ import annotations
@@ -171,50 +180,53 @@ def children(records: Sequence[AgentRecord]) -> dict[str, list[str]]:
     return out
 
 
-def mutation_deltas(records: Sequence[AgentRecord]) -> list[tuple[str, float]]:
-    """(operator, child fitness - parent fitness) of every child that has both (see module)."""
+def parents(records: Sequence[AgentRecord]) -> dict[str, int]:
+    """Each done agent with done children -> how many (see module), most children first, ties
+    by creation order."""
     index = by_id(records)
-    out = []
-    for r in sorted(records, key=lambda r: r.created):
+    counts: Counter[str] = Counter()
+    for r in records:
         parent = index.get(r.parent_id) if r.parent_id is not None else None
         if (parent is not None and r.status == "done" and r.fitness is not None
                 and parent.status == "done" and parent.fitness is not None):
-            out.append((r.mutation or "unknown", r.fitness - parent.fitness))
-    return out
+            counts[parent.id] += 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], index[kv[0]].created)))
 
 
-@dataclass(frozen=True)
-class MutationEffect:
-    """How the children made by one mutation operator did against their parents."""
+def distinct_lineage_bests(records: Sequence[AgentRecord], k: int) -> list[AgentRecord]:
+    """The best agent of each of the k most distinct lineages (see module), fittest first."""
+    index = by_id(records)
+    kids = children(records)
+    done = {r.id for r in records if r.status == "done" and r.fitness is not None}
 
-    operator: str
-    """The operator's name, or "all" for every child."""
-    children: int
-    """Children with a fitness whose parent has one."""
-    mean: float
-    """Mean of child minus parent fitness."""
-    se: float | None
-    """Standard error of that mean (None with one child)."""
-    median: float
-    """Median of child minus parent fitness."""
-    worse: float
-    """Share of the children below their parent (0 to 1)."""
+    def subtree(root: str) -> list[str]:
+        out, stack = [], [root]
+        while stack:
+            i = stack.pop()
+            out.append(i)
+            stack.extend(kids[i])
+        return out
 
+    roots = [r.id for r in sorted(records, key=lambda r: r.created)
+             if r.parent_id is None or r.parent_id not in index]
+    lines: list[tuple[str, bool]] = [(root, True) for root in roots]  # (root, whole subtree?)
 
-def mutation_effects(records: Sequence[AgentRecord]) -> list[MutationEffect]:
-    """One row per operator (by name), then "all"; empty when no child has a scored parent."""
-    deltas = mutation_deltas(records)
-    groups: dict[str, list[float]] = {}
-    for op, d in deltas:
-        groups.setdefault(op, []).append(d)
-    rows = [(op, groups[op]) for op in sorted(groups)]
-    if deltas:
-        rows.append(("all", [d for _, d in deltas]))
-    return [MutationEffect(
-        operator=op, children=len(ds), mean=statistics.fmean(ds),
-        se=statistics.stdev(ds) / math.sqrt(len(ds)) if len(ds) > 1 else None,
-        median=statistics.median(ds), worse=sum(d < 0 for d in ds) / len(ds))
-        for op, ds in rows]
+    def members(line: tuple[str, bool]) -> list[str]:
+        return subtree(line[0]) if line[1] else [line[0]]
+
+    while sum(any(i in done for i in members(line)) for line in lines) < k:
+        splittable = [line for line in lines if line[1] and kids[line[0]]]
+        if not splittable:
+            break
+        oldest = min(splittable, key=lambda line: index[line[0]].created)
+        at = lines.index(oldest)
+        lines[at:at + 1] = [(oldest[0], False), *((c, True) for c in kids[oldest[0]])]
+    bests = []
+    for line in lines:
+        scored = [index[i] for i in members(line) if i in done]
+        if scored:
+            bests.append(best_agents(scored, 1)[0])
+    return sorted(bests, key=lambda r: (-r.fitness, r.created))[:k]  # type: ignore[operator]
 
 
 MEASURES = ("fitness", "mean_reward", "mean_return", "forward_speed", "eval_return",
