@@ -24,6 +24,9 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
   others at the end of the queue): every parent of a done child retrained with 2 new seeds
   (`darlei noise`'s seeds), for mutation effects against the parent's unselected fitness;
   then the run table again;
+- `evolve brain seed S` (seeds of `--brains`, right after the seed's aging run): the
+  population-brain arm (`BRAIN_ARM`), then `brain experiment seed S`: benchmarks/exp_brain.py
+  against the aging run of the seed, its figures into docs/data/brain/exp_brain-sS.json;
 - `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
   its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
   best initial bodies retrained with 3 new seeds each, an initial body once, in the aging
@@ -70,6 +73,12 @@ ARMS = {
     "aging": (),
     "random": ("--set", "evolution.selection=random_search"),
 }
+BRAIN_ARM = ("--set", "ppo.network=limbs", "--set", "evolution.brain=shared")
+"""The population-brain arm (issue #28, docs/brain.md): evolved like the aging arm, every agent
+starting from the run's brain; its experiment (benchmarks/exp_brain.py) sets it against the
+aging run of the same seed."""
+BRAIN_SEEDS = (1,)
+"""Seeds of the brain arm; each runs right after its seed's aging run."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +90,7 @@ class Settings:
     preset: str = "population"
     seeds: tuple[int, ...] = SEEDS
     parents: tuple[int, ...] = PARENTS
+    brains: tuple[int, ...] = BRAIN_SEEDS
     workers: int = WORKERS
     sets: tuple[str, ...] = ()
     """`--set` overrides of every evolution (a test's shorter trainings)."""
@@ -91,7 +101,7 @@ class Item:
     """One unit of the queue: what to do, and how to tell it is done."""
 
     name: str
-    kind: str  # "evolve", "parents" or "verdict"
+    kind: str  # "evolve", "parents", "verdict" or "brain" (the brain experiment)
     arm: str
     seed: int
 
@@ -111,6 +121,9 @@ def queue(settings: Settings = Settings()) -> list[Item]:
     items, later = [], []
     for seed in settings.seeds:
         items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
+        if seed in settings.brains:
+            items += [Item(f"evolve brain seed {seed}", "evolve", "brain", seed),
+                      Item(f"brain experiment seed {seed}", "brain", "brain", seed)]
         if seed in settings.parents:
             parents = Item(f"parents aging seed {seed}", "parents", "aging", seed)
             if seed == settings.parents[0]:
@@ -343,10 +356,26 @@ def verdict_has(seed: int, data: Path, root: Path, preset: str) -> bool:
 # --- the items ---------------------------------------------------------------------------
 
 
+def brain_data(settings: Settings, seed: int) -> Path:
+    """Where the brain experiment of `seed` writes its committed figures."""
+    return settings.data.parent / "brain" / f"exp_brain-s{seed}.json"
+
+
+def brain_results(settings: Settings, seed: int) -> Path:
+    """Its resumable per-training file (under the runs: not committed)."""
+    return settings.runs / f"exp_brain-s{seed}.json"
+
+
 def state(item: Item, settings: Settings) -> str:
     root = settings.runs
     if item.kind == "evolve":
         return evolution_state(item.run_dir(root))
+    if item.kind == "brain":
+        waiting = [a for a in ("aging", "brain")
+                   if evolution_state(item.run_dir(root, a)) != "finished"]
+        if waiting:
+            return "waiting for " + ", ".join(f"evolve {a} seed {item.seed}" for a in waiting)
+        return "finished" if brain_data(settings, item.seed).is_file() else "new or partial"
     needs = ["aging"] if item.kind == "parents" else list(ARMS)
     waiting = [a for a in needs if evolution_state(item.run_dir(root, a)) != "finished"]
     if waiting:
@@ -365,10 +394,24 @@ def state(item: Item, settings: Settings) -> str:
 
 def do(item: Item, settings: Settings) -> None:
     root = settings.runs
+    if item.kind == "brain":
+        script = str(Path(__file__).resolve().parent / "exp_brain.py")
+        results = str(brain_results(settings, item.seed))
+        for command in ([sys.executable, script, "retrain", "--brain",
+                         str(item.run_dir(root, "brain")), "--independent",
+                         str(item.run_dir(root, "aging")), "--workers", str(settings.workers),
+                         "--json", results],
+                        [sys.executable, script, "report", "--json", results, "--data",
+                         str(brain_data(settings, item.seed))]):
+            print(" ".join(command), flush=True)
+            if subprocess.call(command) != 0:
+                raise SystemExit(f"{item.name}: {' '.join(command[1:3])} failed")
+        return
     if item.kind == "evolve":
         run_dir = item.run_dir(root)
+        arm = BRAIN_ARM if item.arm == "brain" else ARMS[item.arm]
         command = [sys.executable, "-m", "darlei", "evolve", "--run-dir", str(run_dir),
-                   "--preset", settings.preset, "--seed", str(item.seed), *ARMS[item.arm],
+                   "--preset", settings.preset, "--seed", str(item.seed), *arm,
                    *(a for kv in settings.sets for a in ("--set", kv))]
         if evolution_state(run_dir) != "new":
             command.append("--resume")
@@ -432,12 +475,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=_ints, default=SEEDS, help="seeds, in queue order")
     parser.add_argument("--parents", type=_ints, default=PARENTS,
                         help="seeds whose aging run's parents are retrained")
+    parser.add_argument("--brains", type=_ints, default=BRAIN_SEEDS,
+                        help="seeds of the population-brain arm (empty: none)")
     parser.add_argument("--workers", type=int, default=WORKERS, help="retraining workers")
     parser.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                         help="a config override of every evolution (repeatable)")
     args = parser.parse_args()
     settings = Settings(args.runs, args.data, args.preset, args.seeds, args.parents,
-                        args.workers, tuple(args.sets))
+                        args.brains, args.workers, tuple(args.sets))
     items = queue(settings)
     if args.command == "plan":
         for item in items:

@@ -27,8 +27,11 @@ _SPEC.loader.exec_module(exp)
 
 def test_the_queue_pairs_each_seed_then_judges_it():
     names = [i.name for i in exp.queue()]
-    assert names[:5] == ["evolve aging seed 1", "parents aging seed 1", "evolve random seed 1",
-                         "verdict seed 1", "evolve aging seed 2"]
+    # the population-brain arm of seed 1 right after its aging run, then its experiment
+    assert names[:7] == ["evolve aging seed 1", "evolve brain seed 1", "brain experiment seed 1",
+                         "parents aging seed 1", "evolve random seed 1", "verdict seed 1",
+                         "evolve aging seed 2"]
+    assert sum("brain" in n for n in names) == 2
     # seed 0's parents after the last verdict: they do not hold up the paired verdict
     assert names[-4:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
                           "parents aging seed 0"]
@@ -137,3 +140,18 @@ def test_a_whole_queue_on_the_smoke_preset(tmp_path):
                               "tables", str(tmp_path / "data" / "verdict.json")], check=True,
                              capture_output=True, text=True).stdout
     assert "| 3 |" in printed and json.loads((tmp_path / "data" / "verdict.json").read_text())
+
+
+def test_the_brain_experiment_waits_for_both_runs_and_ends_with_its_data(tmp_path):
+    settings = exp.Settings(runs=tmp_path / "runs", data=tmp_path / "data" / "population",
+                            preset="smoke", seeds=(4,), parents=(), brains=(4,))
+    item = next(i for i in exp.queue(settings) if i.kind == "brain")
+    assert exp.state(item, settings) == ("waiting for evolve aging seed 4, evolve brain seed 4")
+    write_run(settings.runs / "aging-s4")
+    write_run(settings.runs / "brain-s4")
+    assert exp.state(item, settings) == "new or partial"
+    data = exp.brain_data(settings, 4)
+    assert data == tmp_path / "data" / "brain" / "exp_brain-s4.json"
+    data.parent.mkdir(parents=True)
+    data.write_text("{}")
+    assert exp.state(item, settings) == "finished"
