@@ -4,18 +4,17 @@ Both are built from the same config (`darlei.envs.build.build_task`), body, env 
 and step the same pre-drawn random actions (the task gets them as torch tensors, the
 VectorEnv as NumPy arrays); the repeats interleave the two, alternating which goes first, so
 other load on the machine falls on both alike. The goal: the VectorEnv within 10 % of the task
-alone (ratio >= 0.9). Usage:
+alone (ratio >= 0.9). The VectorEnv autoresets as the task does (SAME_STEP) unless
+`--autoreset` says otherwise (benchmarks/bench_autoreset.py compares the modes). Usage:
 
     python benchmarks/bench_vecenv.py [--envs 256] [--steps 200] [--repeats 6] [--model FILE]
-                                      [--world flat] [--out benchmarks/results/bench_vecenv.json]
+                                      [--world flat] [--autoreset same_step]
+                                      [--out benchmarks/results/bench_vecenv.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import statistics
 import sys
 import time
@@ -24,20 +23,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from darlei.bench.sim import cores
+from darlei.bench.sim import machine
 from darlei.envs import make_vec_env
 from darlei.envs.build import build_task
+from darlei.io import write_json
 from darlei.seeding import rng
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def timed(step, actions) -> tuple[float, float]:
@@ -58,9 +48,9 @@ class TimedTask:
     def __getattr__(self, name: str):
         return getattr(self.task, name)
 
-    def step(self, actions):
+    def step(self, actions, **modes):
         t0 = time.perf_counter()
-        out = self.task.step(actions)
+        out = self.task.step(actions, **modes)
         self.inside += time.perf_counter() - t0
         return out
 
@@ -74,9 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", type=Path, default=None, help="MJCF or genome JSON file")
     ap.add_argument("--world", default="flat")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--autoreset", default="same_step", choices=("next_step", "same_step"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_vecenv.json"))
     args = ap.parse_args(argv)
-    env = make_vec_env(args.envs, args.model, args.world, seed=args.seed)
+    env = make_vec_env(args.model, args.envs, args.world, seed=args.seed,
+                       autoreset_mode=args.autoreset)
     task = build_task(env.xml, env.config, args.seed)
     shape = (args.warmup + args.steps, *env.action_space.shape)
     acts = rng(args.seed, "bench", "vecenv").uniform(-1, 1, shape).astype(np.float32)
@@ -110,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     task_med, vec_med = statistics.median(rates["task"]), statistics.median(rates["vecenv"])
     result = {
         "model": args.model.stem if args.model else "quadruped", "world": args.world,
+        "autoreset_mode": env.mode.name,
         "num_envs": args.envs, "steps_per_repeat": args.steps, "repeats": args.repeats,
         "task_env_steps_per_s": rates["task"], "vecenv_env_steps_per_s": rates["vecenv"],
         "task_median": task_med, "vecenv_median": vec_med, "ratio_of_medians": vec_med / task_med,
@@ -120,11 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         "added_us_per_step_median": statistics.median(added) * 1e6,
         "added_fraction_of_task_step": statistics.median(added) * task_med / args.envs,
         "meets_target": statistics.median(ratios) >= 0.9,
-        "machine": {"cpu": cpu_name(), "cores": cores(), "load_average": os.getloadavg(),
-                    "python": platform.python_version(), "torch": torch.__version__},
+        "machine": machine(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_json(args.out, result)
     print(f"task {task_med:,.0f}  vecenv {vec_med:,.0f} env steps/s  ratio "
           f"{result['ratio_median']:.3f} (median of {args.repeats} interleaved repeats; per "
           f"CPU-second {result['cpu_ratio_median']:.3f}); the VectorEnv adds "

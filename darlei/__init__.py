@@ -11,6 +11,7 @@ measures and executors (docs/architecture.md). Names are imported on first use, 
 from __future__ import annotations
 
 import importlib
+import sys
 from typing import Any
 
 __version__ = "0.1.0"
@@ -50,3 +51,7 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(__all__)
+
+
+if "gymnasium" in sys.modules:  # free then; gymnasium has no plugin entry points to use instead
+    importlib.import_module("darlei.envs.registration").register()

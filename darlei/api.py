@@ -185,10 +185,14 @@ def film(checkpoint: str | Path, out: str | Path, *, seconds: float = 8.0, fps: 
                            height=height, seed=seed)
 
 
-def make_vec_env(num_envs: int = 64, source: Body = None, world: str = "flat",
+def make_vec_env(body: Body = None, num_envs: int = 64, world: str = "flat",
                  **kwargs: Any) -> Any:
-    """Any body and world as a gymnasium VectorEnv over darlei's batched task (needs gymnasium;
-    `darlei.envs.make_vec_env` documents the arguments, docs/gymnasium.md the rest)."""
+    """`num_envs` envs of any body in any world as a gymnasium VectorEnv over darlei's batched
+    task, the body first as in `gymnasium.make_vec` (needs gymnasium; `darlei.envs.make_vec_env`
+    documents the arguments, docs/gymnasium.md the rest)."""
+    from darlei.envs.vector import current_arguments
     from darlei.envs.vector import make_vec_env as make
 
-    return make(num_envs, source, world, **kwargs)
+    legacy = {k: kwargs.pop(k) for k in ("source",) if k in kwargs}
+    body, num_envs = current_arguments(body, num_envs, legacy)
+    return make(body, num_envs, world, **kwargs)

@@ -45,6 +45,11 @@ class SimulationError(DarleiError):
     """A simulation that went unstable beyond what the task can absorb by resetting."""
 
 
+class EnvError(DarleiError):
+    """A gymnasium env used out of turn: after `close()`, or an ended env stepped without the
+    reset its autoreset mode asks for."""
+
+
 class CheckpointError(DarleiError):
     """A checkpoint file that is truncated, foreign or from an incompatible version."""
 

@@ -4,8 +4,10 @@ darlei's batched task is a gymnasium VectorEnv (`darlei.envs.make_vec_env`, docs
 so any learner that speaks gymnasium's vector API can train a creature on exactly what darlei's
 own PPO sees: the same MJCF completion, world, observation, reward and episode ends, all N envs
 stepped at once by MuJoCo's thread pool. Stable-Baselines3 has its own older VecEnv API (a list
-of info dicts, `terminal_observation`, `TimeLimit.truncated`), so a thin adapter below maps
-gymnasium's SAME_STEP autoreset onto it; observations are normalized by SB3's VecNormalize.
+of info dicts, `terminal_observation`, `TimeLimit.truncated`) that resets an env in the step
+that ends its episode, so the env is asked for gymnasium's SAME_STEP autoreset (darlei's
+default is NEXT_STEP, gymnasium's) and a thin adapter below maps it onto SB3's; observations
+are normalized by SB3's VecNormalize.
 The body is the packaged quadruped, or any MJCF or genome JSON file (`--body`); `--world`
 names a `task.world`. The SB3 model is saved as `--out`/model.zip (or to `--out` itself when
 it ends in .zip). `--small` is a run of a few seconds (what the tests run). Usage:
@@ -83,7 +85,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     args = ap.parse_args(argv)
     envs, steps, horizon = (8, 256, 16) if args.small else (args.envs, args.steps, 128)
     config = darlei.make_config("smoke" if args.small else None)
-    vec = darlei.make_vec_env(envs, args.body, args.world, config=config, seed=args.seed)
+    vec = darlei.make_vec_env(args.body, envs, args.world, config=config, seed=args.seed,
+                              autoreset_mode="same_step")
     venv = VecNormalize(SB3Adapter(vec), norm_obs=True, norm_reward=False, clip_obs=5.0)
     venv.seed(args.seed)
     model = PPO("MlpPolicy", venv, n_steps=horizon, batch_size=min(4096, envs * horizon),

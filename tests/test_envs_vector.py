@@ -1,17 +1,15 @@
 """darlei's task as a gymnasium 1.x VectorEnv: spaces, seeding, SAME_STEP autoreset, info,
-render, registration, gymnasium's own checks, zero copy, and the other-learner example."""
+render, registration, zero copy, and the benchmark (the other modes: test_envs_autoreset.py;
+the single env and gymnasium's checker: test_envs_single.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
@@ -19,11 +17,12 @@ from gymnasium.wrappers.vector import RecordEpisodeStatistics
 from darlei import config as cfg
 from darlei.envs import ENV_ID, make_vec_env
 from darlei.envs.build import build_task
-from darlei.errors import ConfigError, ModelError
+from darlei.errors import ConfigError, EnvError, ModelError
 from darlei.morphology.mjcf import to_xml
 from darlei.morphology.sample import initial_pool
 from darlei.tasks.body import QUADRUPED_PATH, quadruped_xml
 from darlei.worlds.registry import world_obs_size
+from tests.bench_support import benchmark
 from tests.render_support import needs_gl
 
 SMOKE = cfg.preset("smoke")
@@ -36,9 +35,9 @@ def actions(env, steps: int, seed: int = 0) -> np.ndarray:
 
 
 def test_spaces_dtypes_and_shapes():
-    env = make_vec_env(3, config=SMOKE)
+    env = make_vec_env(num_envs=3, config=SMOKE)
     try:
-        assert env.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+        assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP  # gymnasium's default
         single = env.single_observation_space
         assert single.shape == (env.task.obs_dim,) and single.dtype == np.float32
         assert env.single_action_space.shape == (env.task.act_dim,)
@@ -64,18 +63,18 @@ def test_every_kind_of_body_gives_the_same_creature(tmp_path):
     (tmp_path / "c.xml").write_text(xml)
     firsts = []
     for body in (genome, genome.to_json(), tmp_path / "g.json", xml, str(tmp_path / "c.xml")):
-        env = make_vec_env(2, body, config=SMOKE)
+        env = make_vec_env(body, 2, config=SMOKE)
         firsts.append(env.reset(seed=5)[0].copy())
         env.close()
     assert all(np.array_equal(firsts[0], f) for f in firsts[1:])
-    quad = make_vec_env(2, QUADRUPED_PATH, config=SMOKE)
+    quad = make_vec_env(QUADRUPED_PATH, 2, config=SMOKE)
     assert quad.xml == quadruped_xml() and quad.single_action_space.shape == (8,)
     quad.close()
 
 
 def test_a_world_adds_its_observation():
     over = ["task.terrain_instances=2"]
-    env = make_vec_env(2, world="variable", config=SMOKE, overrides=over)
+    env = make_vec_env(num_envs=2, world="variable", config=SMOKE, overrides=over)
     try:
         extra = world_obs_size(cfg.override(SMOKE, [*over, "task.world=variable"]).task)
         assert env.config.task.world == "variable" and extra > 0  # its height map
@@ -89,11 +88,11 @@ def test_a_world_adds_its_observation():
 
 def test_bad_world_and_body_are_one_line_errors(tmp_path):
     with pytest.raises(ConfigError, match="task.world"):
-        make_vec_env(2, world="moon", config=SMOKE)
+        make_vec_env(num_envs=2, world="moon", config=SMOKE)
     with pytest.raises(ModelError, match="does not exist"):
-        make_vec_env(2, tmp_path / "none.xml", config=SMOKE)
+        make_vec_env(tmp_path / "none.xml", 2, config=SMOKE)
     with pytest.raises(ConfigError, match="render_mode"):
-        make_vec_env(2, config=SMOKE, render_mode="human")
+        make_vec_env(num_envs=2, config=SMOKE, render_mode="human")
 
 
 def rollout(env, acts, seed):
@@ -105,8 +104,8 @@ def rollout(env, acts, seed):
 
 
 def test_reset_seed_is_deterministic_and_seeds_differ():
-    env = make_vec_env(3, config=SMOKE)
-    other = make_vec_env(3, config=SMOKE, seed=9)
+    env = make_vec_env(num_envs=3, config=SMOKE)
+    other = make_vec_env(num_envs=3, config=SMOKE, seed=9)
     try:
         acts = actions(env, 8)
         a = rollout(env, acts, seed=3)
@@ -123,7 +122,7 @@ def test_reset_seed_is_deterministic_and_seeds_differ():
 def test_same_step_autoreset_follows_the_task_exactly():
     """At the step that ends an episode the obs is the new episode's first, final_obs the
     last one of the old; the next step is an ordinary one (not a reset step as in NEXT_STEP)."""
-    env = make_vec_env(3, config=SMOKE, overrides=SHORT)
+    env = make_vec_env(num_envs=3, config=SMOKE, overrides=SHORT, autoreset_mode="same_step")
     config = cfg.override(SMOKE, [*SHORT, "task.num_envs=3"])
     task = build_task(env.xml, config, seed=7)
     try:
@@ -156,7 +155,7 @@ def test_same_step_autoreset_follows_the_task_exactly():
 
 
 def test_one_env_ends_and_only_it_is_marked():
-    env = make_vec_env(3, config=SMOKE, overrides=SHORT)
+    env = make_vec_env(num_envs=3, config=SMOKE, overrides=SHORT, autoreset_mode="same_step")
     try:
         env.reset(seed=0)
         env.step(np.zeros(env.action_space.shape, np.float32))
@@ -172,7 +171,8 @@ def test_one_env_ends_and_only_it_is_marked():
 
 
 def test_gymnasium_statistics_wrapper_counts_episodes_in_same_step_mode():
-    env = RecordEpisodeStatistics(make_vec_env(2, config=SMOKE, overrides=SHORT))
+    env = RecordEpisodeStatistics(make_vec_env(num_envs=2, config=SMOKE, overrides=SHORT,
+                                               autoreset_mode=AutoresetMode.SAME_STEP))
     env.reset(seed=0)
     for a in actions(env, 5):
         *_, info = env.step(a)
@@ -180,45 +180,21 @@ def test_gymnasium_statistics_wrapper_counts_episodes_in_same_step_mode():
     env.close()
 
 
-class OneEnv(gym.Env):
-    """A one-env view of the VectorEnv, so gymnasium's single-env checker can run on it."""
-
-    def __init__(self, vec) -> None:
-        self.vec = vec
-        self.observation_space = vec.single_observation_space
-        self.action_space = vec.single_action_space
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        obs, info = self.vec.reset(seed=seed, options=options)
-        return obs[0], info
-
-    def step(self, action):
-        obs, rew, term, trunc, info = self.vec.step(action[None])
-        return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), {"progress": info["progress"][0]}
-
-
-@pytest.mark.filterwarnings("ignore:.*Box observation space m")  # unbounded, by design
-def test_gymnasium_env_checker_passes_on_a_one_env_view():
-    vec = make_vec_env(1, config=SMOKE)
-    try:
-        check_env(OneEnv(vec), skip_render_check=True, skip_close_check=True)
-    finally:
-        vec.close()
-
-
-def test_close_is_idempotent():
-    env = make_vec_env(2, config=SMOKE)
+def test_close_is_idempotent_and_a_closed_env_says_so_in_one_line():
+    env = make_vec_env(num_envs=2, config=SMOKE)
     env.reset(seed=0)
     env.close()
     env.close()
     assert env.closed
+    for use in (lambda: env.step(env.action_space.sample()), env.reset, env.render):
+        with pytest.raises(EnvError, match=r"^this env is closed \(close\(\) was called\)"):
+            use()
 
 
 @needs_gl
 def test_render_returns_one_frame_per_env():
-    env = make_vec_env(2, config=SMOKE, render_mode="rgb_array", width=96, height=64)
-    plain = make_vec_env(2, config=SMOKE)
+    env = make_vec_env(num_envs=2, config=SMOKE, render_mode="rgb_array", width=96, height=64)
+    plain = make_vec_env(num_envs=2, config=SMOKE)
     try:
         env.reset(seed=0)
         before = env.render()
@@ -239,8 +215,9 @@ def test_render_shows_the_creature_in_a_terrain_world():
     """A terrain's extent scales MuJoCo's clipping planes (the default preset's variable world,
     ~800 m wide, put the near one 8 m out, beyond the creature): the frames hold them at
     2 cm and 200 m whatever the world's size."""
-    env = make_vec_env(1, world="variable", config=SMOKE, overrides=["task.terrain_instances=2"],
-                       render_mode="rgb_array", width=96, height=64)
+    env = make_vec_env(num_envs=1, world="variable", config=SMOKE,
+                       overrides=["task.terrain_instances=2"], render_mode="rgb_array",
+                       width=96, height=64)
     try:
         env.reset(seed=0)
         frame = env.render()[0].astype(int)
@@ -276,13 +253,13 @@ class Recording:
     def __getattr__(self, name):
         return getattr(self.task, name)
 
-    def step(self, actions):
-        self.last = self.task.step(actions)
+    def step(self, actions, **modes):
+        self.last = self.task.step(actions, **modes)
         return self.last
 
 
 def test_arrays_are_views_of_the_tasks_tensors():
-    env = make_vec_env(2, config=SMOKE)
+    env = make_vec_env(num_envs=2, config=SMOKE)
     try:
         env.reset(seed=0)
         env.task = Recording(env.task)
@@ -296,10 +273,7 @@ def test_arrays_are_views_of_the_tasks_tensors():
 
 
 def test_benchmark_writes_both_rates(tmp_path):
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_vecenv.py"
-    spec = importlib.util.spec_from_file_location("bench_vecenv", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = benchmark("bench_vecenv")
     out = tmp_path / "b.json"
     assert module.main(["--envs", "2", "--steps", "3", "--repeats", "2", "--warmup", "1",
                         "--out", str(out)]) == 0

@@ -3,10 +3,8 @@ training is the shorter training itself, and the spreads are computed as documen
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import statistics
-from pathlib import Path
 
 import pytest
 
@@ -16,11 +14,9 @@ from darlei.morphology.mjcf import to_xml
 from darlei.morphology.sample import sample_genome
 from darlei.rl.train import train
 from darlei.seeding import rng
+from tests.bench_support import benchmark
 
-_SPEC = importlib.util.spec_from_file_location(
-    "exp_population", Path(__file__).parent.parent / "benchmarks" / "exp_population.py")
-exp = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(exp)
+exp = benchmark("exp_population")
 
 
 def test_a_budget_read_off_a_longer_curve_is_the_shorter_training():

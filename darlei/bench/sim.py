@@ -23,6 +23,7 @@ a ratio alike instead of one N's figures.
 from __future__ import annotations
 
 import os
+import platform
 import statistics
 import threading
 import time
@@ -77,6 +78,15 @@ class SimBenchRow:
 def cores() -> int:
     """CPU cores this process may use."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def machine() -> dict[str, object]:
+    """What a benchmark's figures were measured on (its JSON's "machine"): CPU kind, cores, the
+    load average then (other jobs), Python and torch."""
+    from darlei.rl.device import cpu_name
+
+    return {"cpu": cpu_name(), "cores": cores(), "load_average": list(os.getloadavg()),
+            "python": platform.python_version(), "torch": torch.__version__}
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,9 @@ everything a (N, ...) torch tensor and nothing looping over envs in Python. Envs
 reset inside `step`; the returned observation of a reset env is computed from the state actually
 applied, `info["final_obs"]` holds the observation that ended the episode, and `truncated` is set
 on the very transition that hit the time limit (upstream set it one step late; docs/task.md).
+For gymnasium's other autoreset modes (darlei/envs/vector.py) `step(..., autoreset=False)`
+leaves ended envs as they are, `step(..., restart=mask)` resets envs after that step's physics
+(their transition void) and `reset_envs(mask)` resets some envs between steps.
 
 Simulation and learning must not overlap on a small CPU: `step` returns only after the physics
 threads are idle. For the same reason the task's own tensor math runs with one torch thread
@@ -272,6 +275,26 @@ class LocomotionTask:
         self._obs.copy_(obs)
         return self._obs.clone()
 
+    def reset_envs(self, mask: torch.Tensor) -> torch.Tensor:
+        """Reset the envs where the (N,) bool `mask` is set, between steps (the others keep
+        their state); (N, obs_dim) float32 observations of every env."""
+        with self._task_threads():
+            mask = mask.to(device=self.device, dtype=torch.bool)
+            self._obs.copy_(self._restart(mask))
+            return self._obs.clone()
+
+    def _restart(self, done: torch.Tensor) -> torch.Tensor:
+        """Reset the envs of the (N,) bool `done` (at least one) after a step; the (N, obs_dim)
+        float64 observation of every env from the state now applied."""
+        ids = done.nonzero().squeeze(-1)
+        self._reset_envs(ids)
+        self._read_state()
+        if not self._flat:
+            self.world.start(self._frame(), ids)
+        pot = self._potential_now()
+        self._potential = torch.where(done, pot, self._potential)
+        return self._observe(None if self._flat else ids)[0]
+
     def begin_training(self) -> None:
         """Called by the trainer once, after its first `reset()`: with `task.random_episode_start`
         every env's episode clock (steps towards the time limit) is drawn uniformly from
@@ -282,16 +305,27 @@ class LocomotionTask:
                                    generator=self._gen)
             self._ep_len.copy_(clocks.to(self.device))
 
-    def step(self, actions: torch.Tensor
+    def step(self, actions: torch.Tensor, *, autoreset: bool = True,
+             restart: torch.Tensor | None = None
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
-        """Apply clipped actions for `substeps` physics steps; see the module docstring."""
+        """Apply clipped actions for `substeps` physics steps; see the module docstring.
+
+        `autoreset=False`: envs that end are not reset; their returned observation is the one
+        that ended the episode (`info["final_obs"]`). `restart` (with autoreset=False): a (N,)
+        bool mask of envs to reset after this step's physics (those that ended in the step
+        before, for gymnasium's NEXT_STEP): their transition is void (reward 0, neither flag
+        set, never unstable) and their returned observation is their new episode's first.
+        """
         if actions.shape != (self.num_envs, self.act_dim):
             raise ValueError(f"actions must be ({self.num_envs}, {self.act_dim}), got "
                              f"{tuple(actions.shape)}")
+        if restart is not None and autoreset:
+            raise ValueError("restart needs autoreset=False")
         with self._task_threads():
-            return self._step(actions)
+            return self._step(actions, autoreset, restart)
 
-    def _step(self, actions: torch.Tensor
+    def _step(self, actions: torch.Tensor, autoreset: bool = True,
+              restart: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg
         self._actions.copy_(actions.detach()).clamp_(-1.0, 1.0)
@@ -299,6 +333,9 @@ class LocomotionTask:
         bad_worlds = self.physics.step(cfg.substeps).to(self.device)
         # the backend reuses its tensor: a copy, expanded to the envs when worlds are shared
         unstable = bad_worlds.clone() if self._k == 1 else bad_worlds[self._world_of_env]
+        if restart is not None:  # a stale ended state stepped once more says nothing
+            restart = restart.to(device=self.device, dtype=torch.bool)
+            unstable &= ~restart
         n_unstable = int(unstable.sum())
         self._read_state()
         potential = self._potential_now()
@@ -337,17 +374,20 @@ class LocomotionTask:
             self.unstable_resets += n_unstable
         else:
             terminated, truncated = fallen, timeout & ~fallen
+        if restart is not None:
+            terminated, truncated = terminated & ~restart, truncated & ~restart
+            reward = torch.where(restart, torch.zeros_like(reward), reward)
+            progress = torch.where(restart, torch.zeros_like(progress), progress)
         done = terminated | truncated
         self._check_unstable(n_unstable)
-        if bool(done.any()):
-            ids = done.nonzero().squeeze(-1)
-            self._reset_envs(ids)
-            self._read_state()
-            if not self._flat:
-                self.world.start(self._frame(), ids)
-            pot = self._potential_now()
-            self._potential = torch.where(done, pot, self._potential)
-            obs = self._observe(None if self._flat else ids)[0]
+        if autoreset:
+            if bool(done.any()):
+                obs = self._restart(done)
+        else:
+            if restart is not None and bool(restart.any()):
+                obs = self._restart(restart)
+            if n_unstable:  # an env that blew up shows its last sound observation
+                obs = torch.where(unstable.unsqueeze(-1), final_obs, obs)
         self._obs.copy_(obs)
         info = {"final_obs": final_obs.to(torch.float32), "progress": progress.to(torch.float32),
                 "unstable": unstable, "terms": terms}
