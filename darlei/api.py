@@ -90,12 +90,16 @@ def train(source: Body, config: cfg.RunConfig | str | None = None, seed: int | N
     `darlei.rl.train.TrainingInterrupted` (a KeyboardInterrupt) after saving the checkpoint.
     """
     from darlei.contracts.job import make_job
+    from darlei.morphology.model_file import read_body
     from darlei.rl.train import train as train_job
+    from darlei.tasks.body import warn_if_retimed
 
     run = _config(config)
     if seed is not None:
         run = dataclasses.replace(run, seed=seed)
-    name, xml = body(source, config=run)
+    name, xml, mjcf = read_body(source, run.morphology)
+    if mjcf:
+        warn_if_retimed(xml, run.task, name)
     parent = _parent_checkpoint(Path(init)) if init is not None else b""
     job = make_job(run, run.seed, xml, name=name, device=device,
                    out_dir=str(out) if out is not None else None, parent_checkpoint=parent,

@@ -56,6 +56,7 @@ def test_spaces_dtypes_and_shapes():
         env.close()
 
 
+@pytest.mark.filterwarnings("ignore::darlei.tasks.body.RetimedWarning")  # the genome's MJCF
 def test_every_kind_of_body_gives_the_same_creature(tmp_path):
     genome = initial_pool(SMOKE.morphology, 1, seed=11)[0]
     xml = to_xml(genome, SMOKE.morphology)

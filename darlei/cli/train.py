@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -22,6 +23,19 @@ from darlei.formatting import number
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
                             "(default: train.device of the config).")
+
+
+def _notes_in_one_line(show):
+    """warnings.showwarning that prints darlei's RetimedWarning as `darlei: note: ...` on
+    stderr (one line, no source location) and leaves the others to `show`."""
+    from darlei.tasks.body import RetimedWarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, RetimedWarning):
+            typer.echo(f"darlei: note: {message}", err=True)
+        else:
+            show(message, category, filename, lineno, file, line)
+    return showwarning
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -59,8 +73,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         out_dir = out if out is not None else Path(f"train-{name}")
         check_outputs(Output(out_dir, "dir", "--out" if out is not None else "the output folder"))
         try:
-            result = api.train(model, run, out=out_dir, init=init,
-                               progress=not json_)  # --json: the JSON alone
+            with warnings.catch_warnings():
+                warnings.showwarning = _notes_in_one_line(warnings.showwarning)
+                result = api.train(model, run, out=out_dir, init=init,
+                                   progress=not json_)  # --json: the JSON alone
         except TrainingInterrupted as e:
             raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
                               f"checkpoint saved to {e.checkpoint}") from None

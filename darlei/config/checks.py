@@ -12,6 +12,7 @@ import difflib
 import functools
 import math
 import re
+import types
 import typing
 from collections.abc import Iterable
 from typing import Any, NoReturn
@@ -48,6 +49,16 @@ def _type_error(value: Any, tp: Any) -> str | None:
         return None if isinstance(value, tp) else f"a {tp.__name__}"  # type: ignore[union-attr]
     if typing.get_origin(tp) is tuple:
         return None if isinstance(value, tuple) else "a list"
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        wrong = [_type_error(value, arg) for arg in args]
+        if None in wrong:
+            return None
+        # a value of one member's kind (a number for float) hears that member's rule alone
+        kinds = [(int, float) if arg is float else arg for arg in args]
+        near = [w for k, w in zip(kinds, wrong, strict=True)
+                if isinstance(k, (type, tuple)) and isinstance(value, k)]
+        return near[0] if near else " or ".join(w for w in wrong if w)
     return None
 
 

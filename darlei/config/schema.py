@@ -23,6 +23,8 @@ FALL_REFERENCES = ("auto", "initial", "settled")
 """Values of `task.fall_reference`."""
 FILTER_PARENT_MODES = ("model", "on", "off")
 """Values of `task.filter_parent`."""
+MODEL_TIMESTEP = "model"
+"""`task.timestep` that keeps each body's own MJCF timestep."""
 ACTIVATIONS = ("elu", "relu", "tanh")
 """Hidden activations of `ppo.activation`."""
 LR_SCHEDULES = ("adaptive", "fixed")
@@ -107,8 +109,10 @@ class TaskConfig:
     """Parallel environments (copies of one creature); the paper's 8192 is the `paper` preset."""
     nthread: int = 0
     """Simulation threads of the CPU backend (0: all cores)."""
-    timestep: float = 1.0 / 240.0
-    """MuJoCo timestep (s)."""
+    timestep: float | str = 1.0 / 240.0
+    """MuJoCo timestep (s) the task gives every body, or 'model': each body keeps its MJCF's own
+    (darlei's genomes are written with DERL's 0.005 s; docs/task.md). The task never changes a
+    body's integrator."""
     substeps: int = 4
     """Physics steps per control step: 4 x 1/240 s gives control at 60 Hz, as the original."""
     episode_length: int = 1000
@@ -197,7 +201,12 @@ class TaskConfig:
         c.at_most(1000, "substeps")
         c.at_most(10_000_000, "episode_length")
         c.at_most(4096, "nthread")
-        c.positive("timestep", "env_radius", "target_distance", "max_velocity")
+        if isinstance(self.timestep, str):
+            if self.timestep != MODEL_TIMESTEP:
+                c.fail("timestep", f"a number of seconds or {MODEL_TIMESTEP!r}", self.timestep)
+        else:
+            c.positive("timestep")
+        c.positive("env_radius", "target_distance", "max_velocity")
         c.within(0, 1, "termination_fraction", "joint_limit_threshold", "max_unstable_fraction")
         c.within(-1, 1, "up_threshold", "heading_threshold")
         c.at_least(0, "reset_joint_noise", "reset_velocity_noise", "dof_velocity_scale",

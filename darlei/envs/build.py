@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from darlei.config import MorphologyConfig, RunConfig
+from darlei.config import RunConfig
 from darlei.rl.device import resolve_device
 from darlei.threads import torch_threads
 
@@ -18,12 +18,17 @@ if TYPE_CHECKING:
     from darlei.morphology.genome import Genome
     from darlei.tasks.locomotion import LocomotionTask
 
-def body_xml(body: Genome | str | Path | None, morphology: MorphologyConfig) -> str:
-    """The MJCF of `body`: a UNIMAL genome (built with `morphology`), MJCF or genome JSON
-    text, a path to an MJCF or genome JSON file, or None (the packaged quadruped)."""
-    from darlei.morphology.model_file import load_body
+def body_xml(body: Genome | str | Path | None, config: RunConfig) -> str:
+    """The MJCF of `body`: a UNIMAL genome (built with the config's morphology), MJCF or genome
+    JSON text, a path to an MJCF or genome JSON file, or None (the packaged quadruped). A body
+    brought as MJCF whose own timestep the task replaces gets a `RetimedWarning` saying so."""
+    from darlei.morphology.model_file import read_body
+    from darlei.tasks.body import warn_if_retimed
 
-    return load_body(body, morphology)[1]
+    name, xml, mjcf = read_body(body, config.morphology)
+    if mjcf:
+        warn_if_retimed(xml, config.task, name, stacklevel=3)  # the caller of make_vec_env
+    return xml
 
 
 def build_task(xml: str, config: RunConfig, seed: int, device: str | None = None

@@ -284,5 +284,5 @@ def make_vec_env(body: Genome | str | Path | None = None, num_envs: int = 64,
     body, num_envs = current_arguments(body, num_envs, legacy)
     base = config if config is not None else cfg.preset(cfg.DEFAULT_PRESET)
     run = cfg.override(base, [*overrides, f"task.num_envs={num_envs}", f"task.world={world}"])
-    return LocomotionVectorEnv(body_xml(body, run.morphology), run, seed, device, render_mode,
+    return LocomotionVectorEnv(body_xml(body, run), run, seed, device, render_mode,
                                width, height, to_autoreset_mode(autoreset_mode))

@@ -26,37 +26,40 @@ def is_genome_text(path: Path, text: str) -> bool:
 
 def load_model_file(path: Path, morphology: MorphologyConfig) -> tuple[str, str]:
     """(name, MJCF text) of a genome JSON or an MJCF file; ModelError otherwise."""
-    path = Path(path)
-    text = read_model_file(path)
-    if is_genome_text(path, text):
-        from darlei.morphology.genome import Genome
-        from darlei.morphology.mjcf import to_xml
-
-        genome = Genome.from_json(text)
-        return genome.id, to_xml(genome, morphology)
-    if "<mujoco" in text.lstrip()[:2000]:
-        return path.stem, text
-    raise ModelError(f"model file {path} is neither a genome JSON nor an MJCF (<mujoco>) file")
+    return read_body(Path(path), morphology)[:2]
 
 
-def load_body(source: object, morphology: MorphologyConfig) -> tuple[str, str]:
-    """(name, MJCF text) of any body: a UNIMAL `Genome`, MJCF or genome JSON text, a path to an
-    MJCF or genome JSON file, or None (the packaged quadruped); ModelError otherwise."""
+def read_body(source: object, morphology: MorphologyConfig) -> tuple[str, str, bool]:
+    """(name, MJCF text, whether it came as MJCF) of any body (`load_body`): the task re-times
+    darlei's own bodies by design, and says so of one brought as MJCF."""
     from darlei.morphology.genome import Genome
     from darlei.morphology.mjcf import to_xml
 
     if source is None:
         from importlib.resources import files
 
-        return "quadruped", files("darlei").joinpath("assets/quadruped.xml").read_text()
+        return "quadruped", files("darlei").joinpath("assets/quadruped.xml").read_text(), False
     if isinstance(source, Genome):
-        return source.id, to_xml(source, morphology)
+        return source.id, to_xml(source, morphology), False
     if isinstance(source, str) and source.lstrip().startswith("<"):
-        return "model", source
+        return "model", source, True
     if isinstance(source, str) and source.lstrip().startswith("{"):
         genome = Genome.from_json(source)
-        return genome.id, to_xml(genome, morphology)
-    if isinstance(source, (str, Path)):
-        return load_model_file(Path(source), morphology)
-    raise ModelError(f"a body is a Genome, MJCF or genome JSON text, or a path to one, got "
-                     f"{type(source).__name__}")
+        return genome.id, to_xml(genome, morphology), False
+    if not isinstance(source, (str, Path)):
+        raise ModelError(f"a body is a Genome, MJCF or genome JSON text, or a path to one, got "
+                         f"{type(source).__name__}")
+    path = Path(source)
+    text = read_model_file(path)
+    if is_genome_text(path, text):
+        genome = Genome.from_json(text)
+        return genome.id, to_xml(genome, morphology), False
+    if "<mujoco" in text.lstrip()[:2000]:
+        return path.stem, text, True
+    raise ModelError(f"model file {path} is neither a genome JSON nor an MJCF (<mujoco>) file")
+
+
+def load_body(source: object, morphology: MorphologyConfig) -> tuple[str, str]:
+    """(name, MJCF text) of any body: a UNIMAL `Genome`, MJCF or genome JSON text, a path to an
+    MJCF or genome JSON file, or None (the packaged quadruped); ModelError otherwise."""
+    return read_body(source, morphology)[:2]

@@ -13,6 +13,7 @@ parent filtering DERL trained with and DARLEI's ground friction (docs/task.md).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from darlei.config.schema import FALL_REFERENCES, FILTER_PARENT_MODES, TaskConfig
+from darlei.config.schema import (
+    FALL_REFERENCES,
+    FILTER_PARENT_MODES,
+    MODEL_TIMESTEP,
+    TaskConfig,
+)
 from darlei.errors import ConfigError, ModelError, one_line
 from darlei.tasks import rest
 
@@ -92,12 +98,13 @@ def load_task_body(xml: str, cfg: TaskConfig) -> Body:
                      filter_parent=cfg.filter_parent, floor_friction=cfg.floor_friction)
 
 
-def load_body(xml: str, timestep: float, friction_cone: str = "model", *,
+def load_body(xml: str, timestep: float | str, friction_cone: str = "model", *,
               fall_reference: str = "auto", filter_parent: str = "model",
               floor_friction: float = 0.0) -> Body:
     """Parse, check and complete a creature MJCF; ModelError (one line) when it does not fit.
 
-    The arguments after `friction_cone` are the `task.` fields of the same names (docs/task.md).
+    `timestep` (s) replaces the MJCF's own, unless it is 'model'. The arguments after
+    `friction_cone` are the `task.` fields of the same names (docs/task.md).
     """
     _check_choice("fall_reference", fall_reference, FALL_REFERENCES)
     _check_choice("filter_parent", filter_parent, FILTER_PARENT_MODES)
@@ -165,7 +172,8 @@ def load_body(xml: str, timestep: float, friction_cone: str = "model", *,
     if not planes:
         spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
                                 size=[0.0, 0.0, 0.1], rgba=[0.8, 0.8, 0.8, 1.0])
-    spec.option.timestep = timestep
+    if timestep != MODEL_TIMESTEP:
+        spec.option.timestep = timestep
     if friction_cone != "model":
         if friction_cone not in _CONES:
             raise ConfigError(f"task.friction_cone must be model, pyramidal or elliptic, got "
@@ -186,6 +194,37 @@ def load_body(xml: str, timestep: float, friction_cone: str = "model", *,
     check = _compile(spec, "MJCF with the task's sites and sensors")
     _check_sensors(check, feet)
     return _at_rest(spec, check, root, feet, init_height, fall_reference)
+
+
+class RetimedWarning(UserWarning):
+    """The task gives a body from another MJCF a timestep other than the file's own."""
+
+
+def retiming(xml: str, cfg: TaskConfig, name: str = "MJCF") -> str | None:
+    """One line saying what the task changes of the MJCF's own stepping (its timestep; the
+    integrator is always kept) and how to keep the file's, or None when it changes nothing.
+    For bodies brought from elsewhere: darlei's genomes are re-timed by design."""
+    if cfg.timestep == MODEL_TIMESTEP:
+        return None
+    try:
+        option = mujoco.MjSpec.from_string(xml).option
+    except ValueError:
+        return None  # the task says why in its own error
+    if math.isclose(option.timestep, cfg.timestep, rel_tol=1e-6):  # as written to 7 digits
+        return None
+    integrator = mujoco.mjtIntegrator(option.integrator).name.removeprefix("mjINT_")
+    return (f"{name}: the task steps it at task.timestep {cfg.timestep:.6g} s, not the file's "
+            f"{option.timestep:.6g} s (its {integrator} integrator is kept), {cfg.substeps} "
+            f"substeps per action ({cfg.substeps * cfg.timestep:.4g} s); set "
+            f"task.timestep={MODEL_TIMESTEP} to keep the file's")
+
+
+def warn_if_retimed(xml: str, cfg: TaskConfig, name: str, stacklevel: int = 2) -> None:
+    """A RetimedWarning with `retiming`'s line, if any (`stacklevel` as warnings.warn's, from
+    the caller)."""
+    note = retiming(xml, cfg, name)
+    if note is not None:
+        warnings.warn(note, RetimedWarning, stacklevel=stacklevel + 1)
 
 
 def _check_choice(name: str, value: str, options: tuple[str, ...]) -> None:

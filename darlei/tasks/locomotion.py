@@ -69,8 +69,8 @@ class LocomotionTask:
 
     def __init__(self, xml: str, cfg: TaskConfig, seed: int,
                  device: str | torch.device = "cpu") -> None:
-        if cfg.substeps < 1 or cfg.episode_length < 1 or cfg.timestep <= 0:
-            raise ConfigError("task needs substeps >= 1, episode_length >= 1 and timestep > 0")
+        if cfg.substeps < 1 or cfg.episode_length < 1:
+            raise ConfigError("task needs substeps >= 1 and episode_length >= 1")
         self.cfg = cfg
         self.device = torch.device(device)
         self.num_envs = cfg.num_envs
@@ -88,7 +88,7 @@ class LocomotionTask:
         self.act_dim = m.nu
         self.num_feet = len(body.feet)
         self.obs_dim = obs_dim(m.nu, self.num_feet, cfg.full_foot_wrench) + world.obs_size
-        self.dt = cfg.substeps * cfg.timestep
+        self.dt = cfg.substeps * float(m.opt.timestep)  # the config's, or the MJCF's own
         self._flat = world.name == "flat"
         self._reach = 0.0 if self._flat else horizontal_reach(m)
         world.bind(cfg.num_envs, self.dt, self._reach, self.device)
