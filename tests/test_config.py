@@ -1,6 +1,6 @@
 """The typed config: presets, defaults, range checks, YAML round-trip, overrides and their errors."""
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import pytest
 import yaml
@@ -8,6 +8,7 @@ import yaml
 from darlei import config as cfg
 from darlei.cli import main
 from darlei.errors import ConfigError
+from darlei.registry import FITNESS, Entry
 
 
 @pytest.mark.parametrize("name", sorted(cfg.PRESETS))
@@ -278,3 +279,46 @@ def test_first_difference_in_schema_order():
 ])
 def test_show_writes_values_as_set_takes_them(value, text):
     assert cfg.show(value) == text
+
+
+@dataclass(frozen=True)
+class _Asserting:
+    """Knobs checked with a bare assert."""
+
+    share: float = 0.5
+
+    def __post_init__(self) -> None:
+        assert 0 <= self.share <= 1
+
+
+@dataclass(frozen=True)
+class _BadDefault:
+    """Knobs whose defaults fail their own plain check."""
+
+    count: int = -1
+
+    def __post_init__(self) -> None:
+        if self.count < 0:
+            raise TypeError("count must be a natural number")
+
+
+def test_a_plugins_plain_checks_and_failing_defaults_are_one_line() -> None:
+    FITNESS.add(Entry("asserting", lambda m, o: 0.0, "a test's", _Asserting))
+    FITNESS.add(Entry("bad_default", lambda m, o: 0.0, "a test's", _BadDefault))
+    try:
+        # (pytest's assert rewriting gives the bare assert a message; without it, "AssertionError
+        # (no message)")
+        with pytest.raises(ConfigError, match=r"^train.asserting: [^\n]+ \(the knob check of the "
+                                              r"fitness measure 'asserting', from \S+\)$"):
+            cfg.override(cfg.preset("smoke"), ["train.fitness=asserting",
+                                               "train.asserting.share=2"])
+        run = cfg.override(cfg.preset("smoke"), ["train.fitness=asserting",
+                                                 "train.asserting.share=0.25"])
+        assert run.train.fitness_options == _Asserting(0.25)
+        with pytest.raises(ConfigError, match=r"^train.bad_default: count must be a natural "
+                                              r"number \(the knob check of the fitness measure "
+                                              r"'bad_default', from \S+\)$"):
+            cfg.override(cfg.preset("smoke"), ["train.fitness=bad_default"])
+    finally:
+        FITNESS.remove("asserting")
+        FITNESS.remove("bad_default")

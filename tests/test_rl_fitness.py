@@ -9,8 +9,11 @@ import math
 import pytest
 import torch
 
+import darlei
 from darlei import config as cfg
 from darlei.errors import ConfigError
+from darlei.registry import FITNESS, Entry
+from darlei.rl.fitness import check_measure
 from darlei.rl.train import train_on_task
 
 REWARD, SPEED, EPISODE = 0.7, 0.3, 10
@@ -82,3 +85,59 @@ def test_no_evaluation_unless_asked_and_eval_keys_need_one() -> None:
     assert result.fitness == result.mean_reward and math.isnan(result.eval_return)
     with pytest.raises(ConfigError, match="train.eval_episodes is 0"):
         config(**{"train.fitness": "eval_speed"})
+
+
+@pytest.fixture
+def measure():
+    """Registers a measure for the test (name, build, **info); removed after."""
+    added = []
+
+    def add(name, build, **info):
+        FITNESS.add(Entry(name, build, "a test's", info=info))
+        added.append(name)
+    yield add
+    for name in added:
+        FITNESS.remove(name)
+
+
+def test_a_measure_that_reads_the_evaluation_without_needs_eval_is_refused_before_training(
+        measure, tmp_path) -> None:
+    measure("lazy_eval", lambda m, o: m["eval_speed"] * 2)
+    lazy = config(**{"train.fitness": "lazy_eval"})  # the config alone cannot know
+    message = (r"^train.fitness: the fitness measure 'lazy_eval' \(from \S+\) "
+               r"reads eval_speed, a figure of the deterministic evaluation, which runs only "
+               r"with train.eval_episodes > 0: register the measure with "
+               r"info=\{'needs_eval': True\} \(or set train.eval_episodes\)$")
+    with pytest.raises(ConfigError, match=message):
+        check_measure(lazy.train)
+    task = ScriptedTask(8)
+    with pytest.raises(ConfigError, match=message):
+        train_on_task(task, lazy, 0, None)
+    assert task.t.sum() == 0  # not one step taken
+    with pytest.raises(ConfigError, match=message):
+        darlei.evolve(tmp_path / "run", darlei.make_config("smoke", overrides=[
+            "train.fitness=lazy_eval"]))
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+    check_measure(config(**{"train.fitness": "lazy_eval", "train.eval_episodes": 2}).train)
+
+
+def test_a_measure_that_reads_no_such_figure_is_refused(measure) -> None:
+    measure("typo", lambda m, o: m["forward_sped"])
+    with pytest.raises(ConfigError, match=r"reads measures\['forward_sped'\], which no training "
+                                          r"measures \(the keys: mean_reward, "):
+        check_measure(config(**{"train.fitness": "typo"}).train)
+
+
+def test_the_probe_leaves_a_measure_s_own_arithmetic_to_the_real_call(measure) -> None:
+    measure("ratio", lambda m, o: m["mean_return"] / (m["mean_episode_length"] - 1.0))
+    check_measure(config(**{"train.fitness": "ratio"}).train)  # 1 / 0 on the probe's 1.0s
+    result = train_on_task(ScriptedTask(8), config(**{"train.fitness": "ratio"}), 0, None)
+    assert result.fitness == pytest.approx(REWARD * EPISODE / (EPISODE - 1), rel=1e-6)
+
+
+def test_every_builtin_measure_passes_the_probe() -> None:
+    for entry in FITNESS:
+        if entry.source == "darlei":
+            evals = 2 if entry.info.get("needs_eval") else 0
+            check_measure(config(**{"train.fitness": entry.name,
+                                    "train.eval_episodes": evals}).train)

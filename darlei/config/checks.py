@@ -17,7 +17,7 @@ import typing
 from collections.abc import Iterable
 from typing import Any, NoReturn
 
-from darlei.errors import ConfigError, shown
+from darlei.errors import ConfigError, one_line, shown
 
 
 def suggest(word: str, options: Iterable[str]) -> str:
@@ -178,6 +178,18 @@ class Checks:
                 self.fail(name, "a list of distinct values", values)
 
 
+PLAIN_CHECK_ERRORS = (ValueError, TypeError, AssertionError)
+"""What an entry's config dataclass may raise from its own checks when written without
+`Checks` (a plain `raise ValueError(...)` or `assert` in `__post_init__`): a one-line
+ConfigError too."""
+
+
+def refused(where: str, entry: Any, kind: str, error: BaseException) -> str:
+    """The one line for an entry's knobs refused by its config's own plain check."""
+    why = one_line(error, f"{type(error).__name__} (no message)")
+    return f"{where}: {why} (the knob check of the {kind} {entry.name!r}, from {entry.source})"
+
+
 def resolve_options(obj: Any, name_field: str, options_field: str, registry: Any) -> Any:
     """Check that `obj.<name_field>` names an entry of `registry` and make `obj.<options_field>`
     that entry's config: its defaults when None, kept when it is one; the entry is returned.
@@ -197,6 +209,11 @@ def resolve_options(obj: Any, name_field: str, options_field: str, registry: Any
     if cls is None:
         opts = None
     elif opts is None or other:
-        opts = cls()
+        try:
+            opts = cls()
+        except PLAIN_CHECK_ERRORS as e:  # its defaults fail its own check
+            section = registry.key.rpartition(".")[0]
+            raise ConfigError(refused(f"{section}.{entry.name}", entry, registry.kind, e)) \
+                from None
     object.__setattr__(obj, options_field, opts)
     return entry

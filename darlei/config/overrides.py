@@ -17,7 +17,7 @@ from typing import Any
 
 import yaml
 
-from darlei.config.checks import field_types, suggest
+from darlei.config.checks import PLAIN_CHECK_ERRORS, field_types, refused, suggest
 from darlei.config.schema import EXTENSIONS, LEGACY_KNOBS, Extension, RunConfig
 from darlei.errors import ConfigError, one_line, shown
 from darlei.io import write_text
@@ -168,6 +168,8 @@ def _knobs(ext: Extension, chosen: str, current: Any, knobs: dict[str, Any], whe
     except ConfigError as e:  # its own checks name the generic field
         raise ConfigError(str(e).replace(f"{section}.{ext.options_field}.", f"{prefix}.")) \
             from None
+    except PLAIN_CHECK_ERRORS as e:  # a plugin's own check, written without `Checks`
+        raise ConfigError(refused(prefix, entry, ext.registry.kind, e)) from None
 
 
 def _migrate(cls: type, data: dict[Any, Any], current: str | None = None) -> dict[Any, Any]:

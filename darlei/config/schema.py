@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from darlei.config.checks import Checks, resolve_options
+from darlei.errors import ConfigError
 from darlei.registry import FITNESS, SELECTIONS, WORLDS
 
 BACKENDS = ("cpu", "warp", "auto")
@@ -341,8 +342,10 @@ class TrainConfig:
         c.matches("device", DEVICE_PATTERN, "auto, cpu, cuda or cuda:N")
         measure = resolve_options(self, "fitness", "fitness_options", FITNESS)
         if measure.info.get("needs_eval") and self.eval_episodes < 1:
-            c.fail("fitness", "mean_reward, mean_return or forward_speed while "
-                   "train.eval_episodes is 0", self.fitness)
+            plain = ", ".join(e.name for e in FITNESS if not e.info.get("needs_eval"))
+            raise ConfigError(f"train.fitness: {self.fitness!r} measures the deterministic "
+                              "evaluation, and train.eval_episodes is 0: set it > 0, or pick a "
+                              f"measure of the training ({plain})")
 
 
 @dataclass(frozen=True)

@@ -583,12 +583,15 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
 
 def _check(config: cfg.RunConfig) -> None:
     """What the config's own checks cannot know: a backend that cannot run on this machine
-    fails now, not once per agent inside the workers; morphology values no genome may hold."""
+    fails now, not once per agent inside the workers; morphology values no genome may hold; a
+    fitness measure reading a figure its trainings will not have."""
     from darlei.morphology.validate import check_config
+    from darlei.rl.fitness import check_measure
     from darlei.sim import resolve_backend
 
     check_config(config.morphology)
     resolve_backend(config.task.backend)
+    check_measure(config.train)
 
 
 def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:

@@ -25,7 +25,7 @@ from darlei.io import write_json, write_text
 from darlei.rl.callbacks import ProgressBar, TensorBoard
 from darlei.rl.checkpoint import save_checkpoint
 from darlei.rl.device import processor, resolve_device
-from darlei.rl.fitness import fitness_of, needs_eval
+from darlei.rl.fitness import check_measure, fitness_of, needs_eval
 from darlei.rl.runner import Callback, InitialState, Runner
 from darlei.seeding import derive_seed
 from darlei.tasks.base import Task
@@ -100,6 +100,7 @@ def train_on_task(task: Task, config: RunConfig, seed: int, out_dir: Path | None
     trained policy's mean action runs one episode each from fresh resets. Raises
     TrainingInterrupted (a KeyboardInterrupt) after saving the checkpoint on Ctrl-C.
     """
+    check_measure(config.train)  # before the compute it would waste
     steps = config.train.total_steps if total_steps is None else total_steps
     cbs = list(callbacks)
     if out_dir is not None:
