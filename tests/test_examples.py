@@ -5,7 +5,10 @@ evolutions (03, 05, 06: half a minute each on 2 cores) are marked slow."""
 
 from __future__ import annotations
 
+import ast
+import importlib.metadata
 import importlib.util
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -116,3 +119,36 @@ def test_07_trains_with_stable_baselines3(tmp_path) -> None:
     out = example("07_train_with_another_learner.py", tmp_path)
     assert "env_steps 256" in out and "mean_reward" in out
     assert (tmp_path / "out" / "model.zip").is_file()
+
+
+def _distribution(requirement: str) -> str:
+    return re.split(r"[<>=!\[ ;]", requirement, maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_each_example_runs_after_the_install_the_docs_give() -> None:
+    """The third-party modules each script imports (and pandas, which `Run.dataframe` in 06
+    imports) come with the README's install, or the script's item in docs/examples.md names
+    the extras that bring them (darlei's installed metadata says which is which)."""
+    base, extras = set(), {}
+    for requirement in importlib.metadata.requires("darlei"):
+        extra = re.search(r"extra == \"([a-z]+)\"", requirement)
+        if extra is None:
+            base.add(_distribution(requirement))
+        else:
+            extras.setdefault(extra.group(1), set()).add(_distribution(requirement))
+    assert "pip install torch==2.13.0 -e .\n" in (EXAMPLES.parent / "README.md").read_text()
+    items = re.split(r"\n(?=\d+\. )|\n\n", (EXAMPLES.parent / "docs" / "examples.md").read_text())
+    owners = importlib.metadata.packages_distributions()
+    for script in sorted(EXAMPLES.glob("[0-9][0-9]_*.py")):
+        tree = ast.parse(script.read_text())
+        modules = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+                   for a in n.names}
+        modules |= {n.module.split(".")[0] for n in ast.walk(tree)
+                    if isinstance(n, ast.ImportFrom) and n.module and n.level == 0}
+        needed = {_distribution(owners[m][0]) for m in modules if m in owners} - {"darlei"}
+        if script.name.startswith("06"):
+            needed.add("pandas")
+        item = next(i for i in items if script.name in i)
+        named = {d for group in re.findall(r"\.\[([a-z,]+)\]", item)
+                 for e in group.split(",") for d in extras[e]}
+        assert needed - base <= named, (script.name, needed - base - named)

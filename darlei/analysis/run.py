@@ -91,8 +91,8 @@ class Run:
         return out
 
     def dataframe(self) -> Any:
-        """`measures()` as a pandas DataFrame indexed by agent id (needs pandas:
-        `pip install pandas`)."""
+        """`measures()` as a pandas DataFrame indexed by agent id (pandas is part of darlei's
+        install; the error is for an install that lost it)."""
         try:
             import pandas as pd
         except ImportError:

@@ -59,6 +59,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
 from darlei.cli.common import Interrupted  # noqa: E402
+from darlei.cli.help import Typer, add_version  # noqa: E402
 from darlei.errors import DarleiError, one_line  # noqa: E402
 from darlei.threads import quiet_full_disk_in_threads  # noqa: E402
 
@@ -66,16 +67,17 @@ EXIT_ERROR = 2
 EXIT_RESOURCE = 75
 EXIT_INTERRUPTED = 130
 
-app = typer.Typer(
+app = Typer(
     name="darlei",
     help="Evolve UNIMAL creatures: each body learns to walk by PPO in parallel MuJoCo simulations.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-bench_app = typer.Typer(help="Measure throughput against the physical ceiling and a peer.",
-                        no_args_is_help=True)
+bench_app = Typer(help="Measure throughput against the physical ceiling and a peer.",
+                  no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+add_version(app)
 
 # Each module defines register(app, bench_app); listed in the order of `darlei --help`.
 COMMAND_MODULES = [

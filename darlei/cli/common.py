@@ -28,7 +28,8 @@ MAX_WORKERS = 10_000
 MAX_PIXELS = 16_384
 """The widest or tallest picture or video (--width, --height): MuJoCo's framebuffer limit."""
 
-PresetOption = typer.Option(cfg.DEFAULT_PRESET, "--preset", "-p", help=PRESET_HELP)
+PresetOption = typer.Option(cfg.DEFAULT_PRESET, "--preset", "-p", help=PRESET_HELP,
+                            show_default=False)  # the help names it, as evolve's does
 ConfigOption = typer.Option(None, "--config", "-c", help=CONFIG_HELP, exists=False)
 SetOption = typer.Option(None, "--set", help=SET_HELP)
 BACKEND_HELP = ("Physics backend (task.backend): cpu, warp (MuJoCo Warp, GPU) or auto (warp when "

@@ -17,11 +17,12 @@ from darlei.cli.common import (
     parse_ints,
     stage_bar,
 )
+from darlei.cli.help import Typer
 from darlei.cli.paths import Output, check_outputs
 from darlei.errors import ConfigError
 
-sweep_app = typer.Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
-                        no_args_is_help=True)
+sweep_app = Typer(help="Train the same creatures across settings (the paper's figures 3, 4).",
+                  no_args_is_help=True)
 
 
 def _sweep(kind: str, settings: list, out: Path, preset: str, config: Path | None,
