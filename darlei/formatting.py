@@ -9,10 +9,12 @@ MISSING = "-"
 
 
 def number(x: float | int | None, digits: int = 3, missing: str = MISSING) -> str:
-    """`x` with `digits` decimals; `missing` for None, NaN and infinities."""
+    """`x` with `digits` decimals; `missing` for None, NaN and infinities. A value that rounds
+    to zero is "0.000", never "-0.000" (a creature standing still drifts by micrometres)."""
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return missing
-    return f"{x:.{digits}f}"
+    text = f"{x:.{digits}f}"
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text
 
 
 def duration(seconds: float | None) -> str:

@@ -184,3 +184,23 @@ def test_report_opens_in_headless_chromium(report, tmp_path):
     broken = [src for src, complete, width in probe["imgs"] if not complete or width == 0]
     assert broken == []
     assert shot.stat().st_size > 10_000
+
+
+def test_the_lineage_figure_keys_exactly_the_markers_it_draws():
+    from dataclasses import replace
+
+    from darlei.analysis.plots import lineage_plot
+    from tests.analysis_population import population
+
+    def keys(records):
+        ax = lineage_plot(records).axes[0]
+        return ax.get_title(), [t.get_text() for t in ax.get_legend().get_texts()]
+
+    records = population()
+    title, labels = keys(records)
+    assert title == "Lineages (colour: initial ancestor)"  # markers are the legend's
+    assert "failed (drawn below the rest)" in labels and "done" in labels
+    no_failed = [r for r in records if r.status != "failed"]
+    assert "failed (drawn below the rest)" not in keys(no_failed)[1]
+    running = [replace(r, status="running") if r.status == "failed" else r for r in records]
+    assert "running" in keys(running)[1]

@@ -93,7 +93,13 @@ def _positions(records: Sequence[AgentRecord]) -> dict[str, tuple[float, float]]
 
 
 def lineage_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
-    """Every agent's fitness by generation, parent->child lines coloured by initial ancestor."""
+    """`lineage_plot` saved as `stem`.png/.svg."""
+    return save(lineage_plot(records), stem)
+
+
+def lineage_plot(records: Sequence[AgentRecord]) -> Figure:
+    """Every agent's fitness by generation, parent->child lines coloured by initial ancestor;
+    the legend keys the markers of the statuses present."""
     fig = Figure(figsize=(10, 6.5), layout="constrained")
     ax, ax_anc = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
     roots = frames.initial_ancestors(records)
@@ -107,14 +113,16 @@ def lineage_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
             segs.append([pos[r.parent_id], pos[r.id]])
             seg_colours.append(colour_of[roots[r.id]])
     ax.add_collection(LineCollection(segs, colors=seg_colours, linewidths=1.0, alpha=0.7))
-    for status, marker in (("done", "o"), ("failed", "x"), ("pending", "."), ("running", ".")):
+    for status, marker, label in (("done", "o", "done"),
+                                  ("failed", "x", "failed (drawn below the rest)"),
+                                  ("pending", ".", "pending"), ("running", ".", "running")):
         sel = [r for r in records if r.status == status]
         if sel:
             xy = np.array([pos[r.id] for r in sel])
             ax.scatter(xy[:, 0], xy[:, 1], s=22, marker=marker,
                        c=[colour_of[roots[r.id]] for r in sel], zorder=3)
-            ax.scatter([], [], s=22, marker=marker, color="0.35", label=status)  # legend key
-    ax.set(ylabel="fitness", title="Lineages (colour: initial ancestor; x: failed, drawn below)")
+            ax.scatter([], [], s=22, marker=marker, color="0.35", label=label)  # legend key
+    ax.set(ylabel="fitness", title="Lineages (colour: initial ancestor)")
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     ax.autoscale_view()
@@ -125,7 +133,7 @@ def lineage_figure(records: Sequence[AgentRecord], stem: Path) -> list[Path]:
     ax_anc.yaxis.get_major_locator().set_params(integer=True)
     ax_anc.xaxis.get_major_locator().set_params(integer=True)
     ax_anc.grid(alpha=0.3)
-    return save(fig, stem)
+    return fig
 
 
 def generations_figure(rows: Sequence[frames.GenerationStats], stem: Path) -> list[Path]:

@@ -128,7 +128,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             return
         typer.echo(f"{int(stats['episodes'])} episodes: return {stats['mean_return']:.1f}  "
                    f"length {stats['mean_episode_length']:.1f}  "
-                   f"speed {stats['forward_speed']:.3f} m/s")
+                   f"speed {number(stats['forward_speed'])} m/s")
 
     @bench_app.command("train")
     def bench_train(

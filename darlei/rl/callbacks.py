@@ -8,6 +8,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from darlei import terminal
+from darlei.formatting import number
 from darlei.rl.runner import Callback, Runner
 
 
@@ -32,7 +33,7 @@ class ProgressBar(Callback):
         ret = record["mean_return"]
         self.progress.update(
             self.task_id, completed=min(int(record["env_steps"]), self.total), sps=f"{sps:,.0f}",
-            ret="-" if math.isnan(ret) else f"{ret:.1f}", speed=f"{record['update_speed']:.2f}")
+            ret="-" if math.isnan(ret) else f"{ret:.1f}", speed=number(record["update_speed"], 2))
 
     def on_end(self, runner: Runner) -> None:
         self.progress.stop()
