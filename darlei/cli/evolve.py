@@ -274,18 +274,23 @@ def _print_summary(s: dict[str, Any]) -> None:
     console = terminal.console()
     c = s["counts"]
     state = f"{s['held_by']} running" if s["held_by"] else "no engine running"
+    unborn = f", {s['unborn']} children not made yet" if s.get("unborn") else ""
     console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, {state}): "
                   f"{c['done']} done, {c['failed']} failed, {c['running']} running, "
-                  f"{c['pending']} pending of {s['total']} agents; generation "
+                  f"{c['pending']} pending{unborn} of {s['total']} agents; generation "
                   f"{s['generation']} of {s['generations']}")
     if s["mean_train_s"] is not None:
         per = s["wall_per_agent_per_worker_s"]
-        console.print(f"training {s['mean_train_s']:.1f} s per agent; wall clock "
-                      f"{(s['wall_s'] or 0) / 60:.1f} min, {(per or 0) / 60:.2f} min per agent "
-                      f"per worker ({s['workers']} workers)")
+        console.print(f"training: {s['mean_train_s']:.1f} s per agent (one agent's training, "
+                      "mean)")
+        console.print(f"wall clock: {(s['wall_s'] or 0) / 60:.1f} min; "
+                      f"{(per or 0) / 60:.2f} min per finished agent per worker (the run's "
+                      f"wall clock x {s['workers']} workers / agents finished: trainings and "
+                      "everything between them)")
     if s["hardware"]:
         console.print(f"trained on: {hardware_line(s['hardware'])}")
-    gens = Table(title="generations")
+    gens = Table(title="generations (of the aging window: an agent's is the window's when it "
+                       "was made, not its number of mutations)")
     for col in ("generation", "agents", "done", "failed", "best fitness"):
         gens.add_column(col, justify="right")
     for g in s["per_generation"]:
@@ -294,12 +299,13 @@ def _print_summary(s: dict[str, Any]) -> None:
     console.print(gens)
     if s["best"]:
         best = Table(title="best agents")
-        for col in ("id", "fitness", "speed m/s", "return", "gen", "lineage (to the ancestor)"):
+        for col in ("id", "fitness", "speed m/s", "return", "window gen", "mutations",
+                    "lineage (to the ancestor)"):
             best.add_column(col)
         for b in s["best"]:
             best.add_row(b["id"], number(b["fitness"]), number(b["forward_speed"]),
                          number(b["mean_return"], 1), str(b["generation"]),
-                         " <- ".join(b["lineage"]))
+                         str(b["mutations"]), " <- ".join(b["lineage"]))
         console.print(best)
     if len(s["nodes"]) > 1 or any(n["node"].startswith("ray:") for n in s["nodes"]):
         nodes = Table(title="nodes" + (f" ({s['slots_now']} slots now)"
@@ -311,7 +317,8 @@ def _print_summary(s: dict[str, Any]) -> None:
                           number(n["mean_train_s"], 1))
         console.print(nodes)
     elif s["slots_now"] is not None:
-        console.print(f"{s['slots_now']} training slots now")
+        console.print(f"{s['slots_now']} training slots now (trainings the engine's executor "
+                      "runs at once)")
     for f in s["failures"][:10]:
         console.print(f"[red]failed[/] {f['id']}: {f['failure']}")
     if len(s["failures"]) > 10:

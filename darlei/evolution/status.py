@@ -92,9 +92,12 @@ def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int],
                 if r.status in ("done", "failed") and r.finished_at is not None]
     span = (max(finished) - created_at) if finished else None
     n_fin = counts["done"] + counts["failed"]
+    total = selection.total_agents(ev)
     return {
-        "total": selection.total_agents(ev),
+        "total": total,
         "counts": dict(counts),
+        # children the engine has not made yet: counted in the total, not in the store
+        "unborn": max(0, total - sum(counts.values())),
         "generation": g,
         "generations": ev.generations,
         "window": [r.id for r in win],
@@ -105,7 +108,9 @@ def summarize_records(records: Sequence[AgentRecord], counts: Mapping[str, int],
         "per_generation": [per_gen[k] for k in sorted(per_gen)],
         "best": [{"id": r.id, "fitness": r.fitness, "forward_speed": r.measured("forward_speed"),
                   "mean_return": r.measured("mean_return"), "generation": r.generation,
-                  "mutation": r.mutation, "lineage": lineage_of(by_id, r.id)[::-1]} for r in best],
+                  "mutation": r.mutation, "lineage": lineage_of(by_id, r.id)[::-1],
+                  # its mutation depth: `generation` is the aging window's when it was made
+                  "mutations": len(lineage_of(by_id, r.id)) - 1} for r in best],
         "failures": [{"id": r.id, "failure": r.failure} for r in records
                      if r.status == "failed"],
     }
