@@ -122,22 +122,32 @@ def _parent_checkpoint(path: Path) -> bytes:
 
 def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
            resume: bool = False, executor: str = "local", ray_address: str | None = None,
-           execution: dict[str, object] | None = None,
+           execution: dict[str, object] | None = None, progress: bool = True,
            on_progress: Callable[[Any], None] | None = None,
            on_start: Callable[[cfg.RunConfig], None] | None = None) -> Run:
     """Evolve a population in `run_dir` (new), or go on with the run there (`resume`: its
     stored config; `execution` may change only where it runs: workers, gpus, timeouts), on
     the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
-    with `ray_address` or a local instance, or a plugin's). `on_start` sees the effective
-    config once it is known, `on_progress` a `darlei.evolution.engine.Snapshot` after every
-    event. Killed, it resumes where it was. The run, read when it ends. The trainings run in
-    spawned worker processes that import the calling script: call this under
-    `if __name__ == "__main__":` in a script (docs/api.md)."""
+    with `ray_address` or a local instance, or a plugin's). `progress` prints a line on stderr
+    per agent finished, failed or made and where the run stands once a minute (with an ETA);
+    `on_start` sees the effective config once it is known, `on_progress` a
+    `darlei.evolution.engine.Snapshot` after every event. Killed, it resumes where it was. The
+    run, read when it ends. The trainings run in spawned worker processes that import the
+    calling script: call this under `if __name__ == "__main__":` in a script (docs/api.md)."""
     from darlei.evolution.engine import evolve as run_engine
+    from darlei.evolution.progress import ProgressLines
 
     make = executor_factory(executor, ray_address)
+    lines = ProgressLines() if progress else None
+
+    def report(snapshot: Any) -> None:
+        if lines is not None:
+            lines(snapshot)
+        if on_progress is not None:
+            on_progress(snapshot)
+
     run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
-               execution=execution, make_executor=make, on_progress=on_progress,
+               execution=execution, make_executor=make, on_progress=report,
                on_start=on_start)
     return open_run(run_dir)
 

@@ -43,7 +43,7 @@ def test_import_darlei_loads_neither_torch_nor_mujoco() -> None:
     assert float(out[1]) < 0.5  # tens of milliseconds on a quiet machine
 
 
-def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path) -> None:
+def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path, capsys) -> None:
     config = darlei.make_config("smoke", overrides=SMALL)
     bodies = darlei.sample(3, seed=2, config=config)
     assert [g.id for g in bodies] == [g.id for g in darlei.sample(3, seed=2, config=config)]
@@ -55,7 +55,14 @@ def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path) -> None:
     assert isinstance(result, darlei.TrainResult) and result.env_steps == 2048
     assert (tmp_path / "one" / "checkpoint.pt").is_file()
 
-    run = darlei.evolve(tmp_path / "run", config)
+    capsys.readouterr()
+    seen = []
+    run = darlei.evolve(tmp_path / "run", config, on_progress=seen.append)
+    lines = capsys.readouterr().err.splitlines()  # progress by default, on_progress as well
+    assert sum(" done: fitness " in line for line in lines) == 4, lines
+    assert any(line.startswith("  progress: ") and " agents, " in line and "ETA" in line
+               for line in lines), lines
+    assert seen and seen[-1].finished == 4
     assert run.status().startswith("finished")
     assert [a.status for a in run.agents] == ["done"] * 4
     best = run.best(2)
@@ -69,7 +76,20 @@ def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path) -> None:
     frame = run.dataframe()
     assert list(frame.index) == [a.id for a in run.agents]
     assert math.isclose(frame.loc[kid.id, "fitness"], kid.fitness)
-    again = darlei.evolve(tmp_path / "run", resume=True)  # nothing left: still the same run
+    again = darlei.evolve(tmp_path / "run", resume=True, progress=False)  # nothing left
+    assert capsys.readouterr().err == ""
     assert [a.fitness for a in again.agents] == [a.fitness for a in run.agents]
     with pytest.raises(darlei.ConfigError, match="--executor must be one of"):
         darlei.evolve(tmp_path / "other", config, executor="slurm")
+
+
+def test_an_existing_run_is_refused_in_the_callers_own_words(tmp_path, capsys) -> None:
+    from darlei.cli import main
+    from tests.analysis_population import write_run
+
+    run = write_run(tmp_path / "run")
+    with pytest.raises(darlei.DarleiError, match=r"already holds a run \(resume it with "
+                                                 r"resume=True\)$"):
+        darlei.evolve(run, darlei.make_config("smoke"))
+    assert main(["evolve", "--run-dir", str(run), "--preset", "smoke"]) == 2
+    assert capsys.readouterr().err.strip().endswith("(resume it with --resume)")

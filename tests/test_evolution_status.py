@@ -43,3 +43,21 @@ def test_each_time_says_what_it_is_and_gen_is_the_windows(capsys):
            "finished: trainings and everything between them)" in out
     assert "an agent's is the window's when it was made, not its number of mutations" in out
     assert "window gen" in out and "mutations" in out and "unborn" not in out
+
+
+def test_the_eta_counts_the_slots_that_wait_for_the_initial_population():
+    from darlei.evolution.engine import Snapshot
+
+    def snap(finished, in_flight, slots):
+        return Snapshot(total=25, created=10, done=finished, failed=0, running=len(in_flight),
+                        pending=0, generation=0, best_id=None, best_fitness=None,
+                        elapsed_s=60.0, steps_total=25_000_000,
+                        steps_settled=finished * 1_000_000, in_flight=in_flight,
+                        steps_per_s=1000.0 * len(in_flight), slots=slots)
+
+    last_initial = (("g0009", 500_000),)  # one of 2 slots busy: children wait for it
+    assert snap(9, last_initial, 0).eta_s == 15_500_000 / 1000  # slots unknown: as measured
+    assert snap(9, last_initial, 2).eta_s == 15_500_000 / 2000  # the rest runs on both
+    assert snap(24, (("c00024", 500_000),), 2).eta_s == 500_000 / 1000  # the last one alone
+    both = (("c00011", 0), ("c00012", 0))
+    assert snap(10, both, 2).eta_s == 15_000_000 / 2000

@@ -151,6 +151,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             check_run_dir(run_dir, "--run-dir")
         else:
             check_outputs(Output(run_dir, "dir", "--run-dir"))
+            Store.require(run_dir, new=True, resume_hint="--resume")
         options: dict[str, object] = {
             "seed": seed, "task__backend": backend, "evolution__workers": workers,
             "evolution__gpus": parse_gpus(gpus), "evolution__workers_per_gpu": workers_per_gpu}
@@ -181,7 +182,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         pick_executor(executor, ray_address, gpus)  # every check before the engine starts
         if json_:
             api.evolve(run_dir, run_config, resume=resume, executor=executor,
-                       ray_address=ray_address, execution=execution)
+                       ray_address=ray_address, execution=execution, progress=False)
         else:
             _evolve_live(run_dir, run_config, resume, execution, executor, ray_address)
         summary = summarize(run_dir)
@@ -220,6 +221,7 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
 
     from darlei import api, terminal
     from darlei.evolution.engine import Snapshot
+    from darlei.evolution.progress import ProgressLines, best_of
     from darlei.formatting import duration
 
     console = terminal.console(stderr=True)
@@ -228,7 +230,7 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                         TextColumn("ETA {task.fields[eta]}"), console=console, disable=not live)
     task = progress.add_task("env steps", total=None, info="", eta="-")
-    last = {"event": "", "line": 0.0}
+    lines = ProgressLines(progress.console.print, every_s=None if live else 60.0)
 
     def on_start(config: Any) -> None:
         ev = config.evolution
@@ -244,23 +246,16 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
         progress.start()  # only now: an error before this is one line, with no bar above it
 
     def on_progress(s: Snapshot) -> None:
-        if s.event and s.event != last["event"] and " started on " not in s.event:
-            progress.console.print(f"  {s.event}")
-        last["event"] = s.event
-        best = f"best {number(s.best_fitness)} ({s.best_id})" if s.best_id else "best -"
+        lines(s)  # the events above the bar; in a log file, a progress line a minute too
         rate = f"{s.steps_per_s:,.0f} steps/s" if s.steps_per_s else "- steps/s"
         progress.update(task, total=s.steps_total, completed=s.steps_done, eta=duration(s.eta_s),
                         info=f"agents {s.finished}/{s.total}  gen {s.generation}  running "
-                             f"{s.running}  failed {s.failed}  {rate}  {best}")
-        first = not last["line"] and s.steps_per_s is not None  # as soon as it is measured
-        if not live and (first or s.elapsed_s - last["line"] >= 60.0):
-            last["line"] = max(s.elapsed_s, 1e-9)
-            console.print(f"  progress: {s.progress_line()}; {best}")
+                             f"{s.running}  failed {s.failed}  {rate}  {best_of(s)}")
 
     try:
         api.evolve(run_dir, run_config, resume=resume, executor=executor,
-                   ray_address=ray_address, execution=execution, on_progress=on_progress,
-                   on_start=on_start)
+                   ray_address=ray_address, execution=execution, progress=False,
+                   on_progress=on_progress, on_start=on_start)
     finally:  # on Ctrl-C too: the CLI then says how to finish the run
         progress.stop()
 

@@ -96,6 +96,8 @@ class Snapshot:
     """(agent id, env steps done) of every running training that reported progress."""
     steps_per_s: float | None = None
     """Env steps per second of all running trainings together (None before any report)."""
+    slots: int = 0
+    """Trainings the executor runs at once (0: unknown)."""
 
     @property
     def finished(self) -> int:
@@ -108,10 +110,17 @@ class Snapshot:
 
     @property
     def eta_s(self) -> float | None:
-        """Seconds left at the measured throughput (None before it is measured)."""
+        """Seconds left at the measured throughput (None before it is measured): the mean rate
+        of a running training times the trainings that will run at once (the slots, or the
+        agents left when fewer), so slots that wait (the last initial agents train before any
+        child is made) do not stretch the estimate of the rest of the run."""
         if not self.steps_per_s:
             return None
-        return max(0.0, self.steps_total - self.steps_done) / self.steps_per_s
+        rate = self.steps_per_s
+        running = len(self.in_flight)
+        if self.slots and running:
+            rate *= max(running, min(self.slots, self.total - self.finished)) / running
+        return max(0.0, self.steps_total - self.steps_done) / rate
 
     def progress_line(self) -> str:
         """'12/25 agents, 3.4M/25.0M env steps, 24.1k steps/s, ETA 14.2 min'."""
@@ -458,7 +467,7 @@ class Engine:
             self._slots_max = max(self._slots_max, self._slots_seen)
             self.store.set_live(slots=self._slots_seen, max_slots=self._slots_max)
         snap = snapshot(self.store, self.config, self.started, self.event,
-                        self.executor.progress())
+                        self.executor.progress(), self._slots_seen)
         if self.on_progress is not None:
             self.on_progress(snap)
         return snap
@@ -507,8 +516,9 @@ class Engine:
 
 
 def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "",
-             progress: dict[str, JobProgress] | None = None) -> Snapshot:
-    """Where the run in `store` stands now (`progress`: the executor's running jobs)."""
+             progress: dict[str, JobProgress] | None = None, slots: int = 0) -> Snapshot:
+    """Where the run in `store` stands now (`progress`: the executor's running jobs, `slots`
+    how many it runs at once)."""
     with store.snapshot():
         records, counts = store.agents(), store.counts()
     progress = progress or {}
@@ -529,7 +539,7 @@ def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "
                     steps_settled=sum(p for p, r in zip(planned, records, strict=True)
                                       if r.status in ("done", "failed")),
                     in_flight=tuple((a, p.env_steps) for a, p in sorted(progress.items())),
-                    steps_per_s=sum(rates) if rates else None)
+                    steps_per_s=sum(rates) if rates else None, slots=slots)
 
 
 def _budget(config: cfg.RunConfig, generation: int) -> int:

@@ -105,11 +105,13 @@ class Store:
         return cls(cls._connect(layout.db, readonly=False), layout, readonly=False)
 
     @staticmethod
-    def require(run_dir: Path, *, new: bool) -> RunLayout:
-        """The layout of `run_dir`; RunError unless it holds no run (new) or one (not new)."""
+    def require(run_dir: Path, *, new: bool, resume_hint: str = "resume=True") -> RunLayout:
+        """The layout of `run_dir`; RunError unless it holds no run (new) or one (not new).
+        `resume_hint` is how the caller's user resumes one (the Python API's `resume=True`,
+        the command line's `--resume`)."""
         layout = RunLayout(run_dir)
         if new and layout.db.exists():
-            raise RunError(f"{run_dir} already holds a run (resume it with --resume)")
+            raise RunError(f"{run_dir} already holds a run (resume it with {resume_hint})")
         if not new and not layout.db.is_file():
             raise RunError(f"no run in {run_dir} (missing {layout.db.name})")
         return layout
