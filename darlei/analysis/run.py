@@ -101,8 +101,8 @@ class Run:
         return [asdict(p) for p in probe_curve(self.data.brain_versions, self.data.brain_probes)]
 
     def dataframe(self) -> Any:
-        """`measures()` as a pandas DataFrame indexed by agent id (needs pandas:
-        `pip install pandas`)."""
+        """`measures()` as a pandas DataFrame indexed by agent id (pandas is part of darlei's
+        install; the error is for an install that lost it)."""
         try:
             import pandas as pd
         except ImportError:

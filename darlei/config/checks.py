@@ -12,11 +12,12 @@ import difflib
 import functools
 import math
 import re
+import types
 import typing
 from collections.abc import Iterable
 from typing import Any, NoReturn
 
-from darlei.errors import ConfigError, shown
+from darlei.errors import ConfigError, one_line, shown
 
 
 def suggest(word: str, options: Iterable[str]) -> str:
@@ -48,6 +49,16 @@ def _type_error(value: Any, tp: Any) -> str | None:
         return None if isinstance(value, tp) else f"a {tp.__name__}"  # type: ignore[union-attr]
     if typing.get_origin(tp) is tuple:
         return None if isinstance(value, tuple) else "a list"
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        wrong = [_type_error(value, arg) for arg in args]
+        if None in wrong:
+            return None
+        # a value of one member's kind (a number for float) hears that member's rule alone
+        kinds = [(int, float) if arg is float else arg for arg in args]
+        near = [w for k, w in zip(kinds, wrong, strict=True)
+                if isinstance(k, (type, tuple)) and isinstance(value, k)]
+        return near[0] if near else " or ".join(w for w in wrong if w)
     return None
 
 
@@ -167,6 +178,18 @@ class Checks:
                 self.fail(name, "a list of distinct values", values)
 
 
+PLAIN_CHECK_ERRORS = (ValueError, TypeError, AssertionError)
+"""What an entry's config dataclass may raise from its own checks when written without
+`Checks` (a plain `raise ValueError(...)` or `assert` in `__post_init__`): a one-line
+ConfigError too."""
+
+
+def refused(where: str, entry: Any, kind: str, error: BaseException) -> str:
+    """The one line for an entry's knobs refused by its config's own plain check."""
+    why = one_line(error, f"{type(error).__name__} (no message)")
+    return f"{where}: {why} (the knob check of the {kind} {entry.name!r}, from {entry.source})"
+
+
 def resolve_options(obj: Any, name_field: str, options_field: str, registry: Any) -> Any:
     """Check that `obj.<name_field>` names an entry of `registry` and make `obj.<options_field>`
     that entry's config: its defaults when None, kept when it is one; the entry is returned.
@@ -186,6 +209,11 @@ def resolve_options(obj: Any, name_field: str, options_field: str, registry: Any
     if cls is None:
         opts = None
     elif opts is None or other:
-        opts = cls()
+        try:
+            opts = cls()
+        except PLAIN_CHECK_ERRORS as e:  # its defaults fail its own check
+            section = registry.key.rpartition(".")[0]
+            raise ConfigError(refused(f"{section}.{entry.name}", entry, registry.kind, e)) \
+                from None
     object.__setattr__(obj, options_field, opts)
     return entry
