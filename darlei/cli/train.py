@@ -151,14 +151,15 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         networks: str | None = typer.Option(
             None, "--networks", help="Instead of SB3: these policy networks side by side "
             "(e.g. mlp,limbs) on the preset's task and batch (docs/brain.md)."),
-        preset: str = typer.Option("population", "--preset", help="--networks: the preset "
-                                   "whose task, PPO and budget they train with."),
+        preset: str = typer.Option("population", "--preset", show_default=False,
+                                   help="The preset (default: population) whose task, PPO and "
+                                   "budget the networks of --networks train with."),
         set_: list[str] | None = SetOption,
-        repeats: int = typer.Option(3, "--repeats", min=1, max=100, help="--networks: rounds "
-                                    "(the networks take turns; the median is reported)."),
-        threads: int = typer.Option(1, "--threads", min=1, max=4096, help="--networks: torch "
-                                    "and simulation threads (1: as each of 2 evolution workers "
-                                    "on 2 cores)."),
+        repeats: int = typer.Option(3, "--repeats", min=1, max=100, help="Rounds of "
+                                    "--networks (they take turns; the median is reported)."),
+        threads: int = typer.Option(1, "--threads", min=1, max=4096, help="Torch and "
+                                    "simulation threads of --networks (1: as each of 2 "
+                                    "evolution workers on 2 cores)."),
     ) -> None:
         """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget; or,
         with --networks, policy networks side by side."""

@@ -135,18 +135,30 @@ class AttentionBlock(nn.Module):
 
 class TreeBlock(nn.Module):
     """A message along the body tree: each token adds an MLP of itself and the mean of its
-    neighbours (parent and children)."""
+    neighbours (parent and children), and with `whole` the mean of every token of its body (a
+    message that crosses the body in one hop, as a graph network's virtual node)."""
 
-    def __init__(self, width: int, heads: int, ff: int, activation: type[nn.Module]) -> None:
+    def __init__(self, width: int, heads: int, ff: int, activation: type[nn.Module],
+                 whole: bool = False) -> None:
         super().__init__()
+        self.whole = whole
         self.ln = nn.LayerNorm(width)
-        self.mlp = nn.Sequential(nn.Linear(2 * width, ff), activation(), nn.Linear(ff, width))
+        self.mlp = nn.Sequential(nn.Linear((3 if whole else 2) * width, ff), activation(),
+                                 nn.Linear(ff, width))
 
     def forward(self, h: torch.Tensor, keys: torch.Tensor | None,
                 neighbours: torch.Tensor | None) -> torch.Tensor:
         x = self.ln(h)
         assert neighbours is not None
-        return h + self.mlp(torch.cat([x, torch.matmul(neighbours, x)], dim=-1))
+        parts = [x, torch.matmul(neighbours, x)]
+        if self.whole:
+            if keys is None:
+                mean = x.mean(1, keepdim=True)
+            else:  # a shared batch: the body's own tokens only
+                m = keys[:, 0, 0, :].unsqueeze(-1).to(x.dtype)
+                mean = (x * m).sum(1, keepdim=True) / m.sum(1, keepdim=True)
+            parts.append(mean.expand_as(x))
+        return h + self.mlp(torch.cat(parts, dim=-1))
 
 
 MIXERS: dict[str, type[nn.Module]] = {"attention": AttentionBlock, "tree": TreeBlock}
@@ -184,7 +196,8 @@ class LimbsActorCritic(PolicyModule):
         act = ACTIVATIONS[cfg.activation]
         self.torso_embed = nn.Linear(td + TORSO_STATIC, width)
         self.limb_embed = nn.Linear(ld + limb_static(j), width)
-        self.blocks = nn.ModuleList(MIXERS[o.mixer](width, o.heads, o.ff_width, act)
+        extra = {"whole": o.whole_body} if o.mixer == "tree" else {}
+        self.blocks = nn.ModuleList(MIXERS[o.mixer](width, o.heads, o.ff_width, act, **extra)
                                     for _ in range(o.layers))
         self.ln_out = nn.LayerNorm(width)
         self.mu = nn.Linear(width, j)

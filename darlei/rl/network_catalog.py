@@ -38,6 +38,9 @@ class LimbsConfig:
     """Attention heads ('attention' only; must divide width)."""
     ff_width: int = 64
     """Hidden width of each block's MLP."""
+    whole_body: bool = False
+    """'tree' only: each block also reads the mean of every token of the body, so information
+    crosses the body in one hop (as a graph network's virtual node)."""
     max_joints: int = 2
     """Actuated joints a limb may have (a UNIMAL limb has 1 or 2; gymnasium's ant 0 or 1)."""
     max_limbs: int = 32
