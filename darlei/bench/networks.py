@@ -77,12 +77,19 @@ def run_network_bench(networks: tuple[str, ...], preset: str = "population",
                           f"{','.join(networks)}")
     if repeats < 1:
         raise ConfigError(f"--repeats must be >= 1, got {repeats}")
-    base = cfg.override(cfg.preset(preset), list(sets))
+    from darlei.registry import NETWORKS
+
+    knobs = {n: [s for s in sets if s.split("=", 1)[0].startswith(f"ppo.{n}.")]
+             for n in NETWORKS.names()}
+    shared = [s for s in sets if not any(s in k for k in knobs.values())]
+    base = cfg.override(cfg.preset(preset), shared)
     if steps is not None:
         base = cfg.set_path(base, "train.total_steps", steps)
     base = cfg.set_path(cfg.set_path(base, "train.torch_threads", threads), "task.nthread",
                         threads)
-    configs = {n: cfg.set_path(base, "ppo.network", n) for n in networks}
+    # a network's own knobs (ppo.limbs.width=48) go to that network alone
+    configs = {n: cfg.override(cfg.set_path(base, "ppo.network", n), knobs.get(n, []))
+               for n in networks}
     path = model or QUADRUPED
     name, xml = load_model_file(path, base.morphology)
     rounds: dict[str, list[dict[str, Any]]] = {n: [] for n in networks}

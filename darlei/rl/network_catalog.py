@@ -36,8 +36,9 @@ class LimbsConfig:
     """Mixing blocks (for 'tree': hops a message travels along the body)."""
     heads: int = 2
     """Attention heads ('attention' only; must divide width)."""
-    ff_width: int = 64
-    """Hidden width of each block's MLP."""
+    ff_width: int = 32
+    """Hidden width of each block's MLP (32 keeps the network at 0.5x the MLP's env steps/s
+    and more at the `population` preset's batch on 2 cores; docs/brain.md)."""
     whole_body: bool = False
     """'tree' only: each block also reads the mean of every token of the body, so information
     crosses the body in one hop (as a graph network's virtual node)."""
