@@ -35,6 +35,7 @@ from darlei.store.artifacts import EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
 from tests import disk_support
+from tests.disk_support import leave_free
 from tests.kill_support import tiny_evolve
 from tests.render_support import needs_gl
 
@@ -59,16 +60,6 @@ def disk(tmp_path):
     """A 1 MiB tmpfs; skipped where this process may not mount one."""
     with disk_support.small_disk(tmp_path, "1m") as mount:
         yield mount
-
-
-def leave_free(disk: Path, free: int) -> Path:
-    """Fill the disk with one file until `free` bytes are left; its removal frees the space."""
-    filler = disk / "filler"
-    filler.unlink(missing_ok=True)
-    st = os.statvfs(disk)
-    with filler.open("wb") as f:
-        f.write(b"\0" * max(0, st.f_bavail * st.f_frsize - free))
-    return filler
 
 
 def store_files(run_dir: Path) -> list[str]:
@@ -429,3 +420,70 @@ def test_status_reads_a_closed_store_on_a_full_disk(disk, capsys):
         assert code == 0, err
         assert json.loads(out)["counts"]["pending"] == 2
     filler.unlink()
+
+
+# --- SQLite's -shm on a full ext4 with 1 KiB blocks ----------------------------------------
+
+def _store_writes(run_dir: Path, seed: int) -> str:
+    """What the retrains and evaluations of `noise` and `evaluate` write, from a new
+    connection: 'written', or the full-disk error it met."""
+    from darlei.store import evaluations, retrains
+
+    try:
+        with Store.open(run_dir) as store:
+            retrains.add_pending(store, [("a0", seed), ("a1", seed)])
+            retrains.record(store, "a0", seed, None, "a failure to record")
+            evaluations.add_pending(store, [evaluations.EvalKey("a0", "patrol", 1000, seed,
+                                                                seed)])
+    except (OSError, sqlite3.OperationalError) as e:
+        return f"full: {e}"
+    return "written"
+
+
+def in_child(fn, *args) -> tuple[int, str]:
+    """(the wait status, what `fn(*args)` returned) with `fn` run in a forked child, so that a
+    signal kills the child and not the tests."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: no pytest machinery on the way out
+        code = 0
+        try:
+            os.write(write, fn(*args).encode())
+        except BaseException:
+            code = 1
+        os._exit(code)
+    os.close(write)
+    with os.fdopen(read, "rb") as f:
+        said = f.read().decode()
+    _, status = os.waitpid(pid, 0)
+    return status, said
+
+
+@pytest.fixture
+def small_blocks(tmp_path):
+    """A 24 MB ext4 with 1 KiB blocks; skipped without root or a loop device."""
+    with disk_support.ext4_disk(tmp_path, 24, 1024) as mount:
+        yield mount
+
+
+def test_store_writes_on_a_full_1k_block_disk_never_die_of_sigbus(small_blocks):
+    """SQLite grows its mapped -shm file by writing one byte per 4 KiB page, which on 1 KiB
+    blocks leaves three blocks of each page unallocated; the first write into one of them
+    through the mapping on a full disk was SIGBUS (exit 135) instead of the full-disk error."""
+    run_dir = small_blocks / "run"
+    small_run(run_dir)
+    outcomes: dict[str, list[int]] = {}
+    for seed, free_kib in enumerate([*range(0, 48, 2), *range(48, 224, 16)]):
+        filler = leave_free(small_blocks, free_kib * 1024)
+        status, said = in_child(_store_writes, run_dir, seed)
+        assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, (free_kib, status, said)
+        word = said.split(":")[0]
+        assert word in ("full", "written"), said
+        if word == "full":
+            assert any(w in said for w in ("No space", "full", "disk I/O")), said
+        outcomes.setdefault(word, []).append(free_kib)
+        filler.unlink()
+    assert set(outcomes) == {"full", "written"}, outcomes  # the sweep crossed where it fits
+    with sqlite3.connect(run_dir / "population.sqlite") as conn:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    conn.close()

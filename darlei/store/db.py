@@ -32,7 +32,7 @@ import darlei
 from darlei import config as cfg
 from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError, one_line
-from darlei.store import health
+from darlei.store import health, shm
 from darlei.store.artifacts import RunLayout
 from darlei.store.records import (
     RESULT_COLUMNS,
@@ -156,9 +156,15 @@ class Store:
         if readonly:
             conn = health.connect_readonly(path)
         else:
+            shm.check_room(path)  # a full disk of small blocks: SIGBUS in SQLite's -shm
             conn = sqlite3.connect(path, timeout=10)
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=NORMAL")
+            try:
+                conn.execute("PRAGMA journal_mode=WAL")
+                shm.reserve(path)
+                conn.execute("PRAGMA synchronous=NORMAL")
+            except BaseException:
+                conn.close()
+                raise
         conn.row_factory = sqlite3.Row
         return conn
 
@@ -285,6 +291,8 @@ class Store:
             _check_status(r.status)
         marks = ", ".join("?" for _ in _FIELDS)
         names = ", ".join(_q(n) for n in _FIELDS)
+        if len(records) > 100:  # an initial population: its WAL may outgrow the -shm's reserve
+            shm.reserve(self.layout.db, sum(2 * len(r.genome_json) + 512 for r in records))
         with self._write() as c:
             c.executemany(f"INSERT INTO agents ({names}) VALUES ({marks})",
                           [_row(r) for r in records])

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from darlei.errors import RunError, one_line
+from darlei.store import shm
 
 DAMAGE_CODES = {11: "SQLITE_CORRUPT", 26: "SQLITE_NOTADB"}
 """Primary SQLite result codes that mean the file itself is damaged (not busy, full or locked)."""
@@ -47,13 +48,20 @@ def connect_readonly(db: Path) -> sqlite3.Connection:
     quiet = _quiet(db)
     if quiet and _disk_full(db.parent):
         return _connect_ro(db, immutable=True)
+    if not quiet and not _engine_holds(db):  # this reader may be the one to make the -shm
+        shm.check_room(db)
     conn = _connect_ro(db, immutable=False)
-    if quiet:
-        try:
-            conn.execute("PRAGMA schema_version").fetchone()  # opens the -shm
-        except sqlite3.OperationalError:
-            conn.close()
-            return _connect_ro(db, immutable=True)
+    try:
+        conn.execute("PRAGMA schema_version").fetchone()  # opens the -shm
+        shm.reserve(db, least=0)
+    except sqlite3.OperationalError:
+        conn.close()
+        if not quiet:
+            raise
+        return _connect_ro(db, immutable=True)
+    except BaseException:
+        conn.close()
+        raise
     return conn
 
 
@@ -66,8 +74,6 @@ def _connect_ro(db: Path, *, immutable: bool) -> sqlite3.Connection:
 
 def _quiet(db: Path) -> bool:
     """Whether every page of the store is in its file and no engine writes it now."""
-    from darlei.store.artifacts import EngineLock, RunLayout
-
     wal = db.with_name(db.name + "-wal")
     try:
         if wal.stat().st_size > 0:
@@ -76,7 +82,13 @@ def _quiet(db: Path) -> bool:
         pass
     except OSError:
         return False
-    return not EngineLock(RunLayout(db.parent)).held()
+    return not _engine_holds(db)
+
+
+def _engine_holds(db: Path) -> bool:
+    from darlei.store.artifacts import EngineLock, RunLayout
+
+    return EngineLock(RunLayout(db.parent)).held()
 
 
 def _disk_full(folder: Path) -> bool:
