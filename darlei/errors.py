@@ -1,7 +1,7 @@
 """The exceptions darlei raises for problems a user can fix.
 
-The CLI turns every `DarleiError` into a one-line message and a non-zero exit; anything else is
-a bug and keeps its traceback.
+The CLI turns every `DarleiError` into a one-line message and a non-zero exit (75 for a
+`ResourceError`, 2 for the others); anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -51,3 +51,19 @@ class CheckpointError(DarleiError):
 
 class RunError(DarleiError):
     """A run directory that is missing, locked by another engine, or inconsistent."""
+
+
+class ResourceError(DarleiError, OSError):
+    """The machine ran out of something (memory, threads, file descriptors, disk space): a fault
+    of neither the input nor a body (`darlei/faults.py` tells them apart). An OSError with the
+    errno of what ran out; the CLI exits 75 with what to free."""
+
+    def __init__(self, code: int, message: str) -> None:
+        OSError.__init__(self, code, message)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+    def __reduce__(self) -> tuple[type, tuple[int, str]]:
+        return (type(self), (self.errno, self.message))

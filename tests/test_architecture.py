@@ -11,6 +11,9 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "darlei"
 
 RULES: dict[str, tuple[str, ...]] = {
+    "faults": ("registry", "config", "contracts", "morphology", "sim", "worlds", "tasks", "rl",
+               "store", "evolution", "execution", "experiments", "analysis", "render", "envs",
+               "bench", "cli"),
     "registry": ("config", "contracts", "morphology", "sim", "worlds", "tasks", "rl", "store",
                  "evolution", "execution", "experiments", "analysis", "render", "envs", "bench",
                  "cli"),

@@ -118,8 +118,10 @@ def test_random_kills_of_engine_and_workers(tmp_path: Path, reference: list) -> 
     records = check_run(run)
     assert lineage_key(records) == reference  # nothing lost, duplicated or decided otherwise
     assert killed_workers >= 1
-    assert sum(r.failed_attempts for r in records) >= 1  # a killed worker was retried
-    assert all(r.failed_attempts <= 1 for r in records)
+    # a SIGKILL-ed worker (the kernel's out-of-memory killer, or a hand) is the machine's
+    # fault: its training was retried without spending a retry
+    assert sum(r.lost_attempts for r in records) >= killed_workers
+    assert all(r.failed_attempts == 0 for r in records)
 
 
 @pytest.mark.slow

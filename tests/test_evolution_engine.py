@@ -169,6 +169,47 @@ def test_a_crashed_attempt_leaves_its_traceback_in_the_agents_crash_log(tmp_path
         "ValueError: boom")
 
 
+def _fault_executor(target: str):
+    from darlei.execution.executors import LocalExecutor
+
+    return lambda config: LocalExecutor(1, target=f"tests.fault_jobs:{target}")
+
+
+def test_a_machine_that_keeps_failing_stops_the_run_and_fails_no_body(tmp_path: Path) -> None:
+    """Out of memory in every training (a real MuJoCo allocation under a real address-space
+    limit): each agent goes back to the queue, and after three faults in a row the run stops
+    with a ResourceError; before, each was stored as failed ("MJCF does not compile") and the
+    resumed run had nothing to select from."""
+    import errno
+
+    from darlei.errors import ResourceError
+    from darlei.execution.backoff import MachineFaults
+
+    run = tmp_path / "run"
+    events: list[str] = []
+    with pytest.raises(ResourceError, match="out of memory.*3 times in a row") as e:
+        evolve(run, tiny(1, population=2, gens=1), make_executor=_fault_executor("memory_always"),
+               faults=MachineFaults(pause_s=0.05), on_progress=lambda s: events.append(s.event))
+    assert e.value.errno == errno.ENOMEM and "Could not allocate memory" in str(e.value)
+    assert any("back to the queue, the machine's fault" in ev for ev in events)
+    with Store.open(run, readonly=True) as store:
+        records = store.agents()
+    assert {r.status for r in records} == {"pending"}
+    assert sum(r.lost_attempts for r in records) == 3
+    assert all(r.failed_attempts == 0 and r.failure is None for r in records)
+
+
+@pytest.mark.slow
+def test_a_machine_fault_is_retried_and_spends_no_retry(tmp_path: Path) -> None:
+    from darlei.execution.backoff import MachineFaults
+
+    run = tmp_path / "run"
+    evolve(run, tiny(1, population=2, gens=1), make_executor=_fault_executor("memory_once"),
+           faults=MachineFaults(pause_s=0.05))
+    records = check_run(run)
+    assert all(r.lost_attempts == 1 and r.failed_attempts == 0 for r in records)
+
+
 @pytest.mark.slow
 def test_unstable_creatures_fail_without_crashing_the_run(tmp_path: Path) -> None:
     run = tmp_path / "run"

@@ -17,6 +17,7 @@ import pytest
 
 from darlei.errors import RunError, SimulationError
 from darlei.execution.executors import Executor, Job, LocalExecutor, Outcome, placements
+from tests import fault_jobs
 
 TARGET = f"{__name__}:job"
 
@@ -49,6 +50,12 @@ def job(payload: dict[str, Any], device: str | None, report: Any) -> dict[str, A
         return {}
     if kind == "suicide":
         os.kill(os.getpid(), signal.SIGKILL)
+    if kind == "out_of_memory":
+        fault_jobs.out_of_memory()
+    if kind == "out_of_descriptors":
+        fault_jobs.out_of_descriptors()
+    if kind == "libgomp_death":
+        fault_jobs.libgomp_death()
     raise AssertionError(kind)
 
 
@@ -115,6 +122,30 @@ def test_worker_that_kills_itself() -> None:
         ex.submit(Job("a", {"kind": "suicide"}))
         (out,) = collect(ex, 1)
         assert out.retry and "SIGKILL" in out.error
+        # the kernel's out-of-memory killer sends SIGKILL: never the body's fault
+        assert out.machine_errno == errno.ENOMEM and "out-of-memory killer" in out.error
+
+
+def test_the_machines_faults_are_told_apart_from_the_bodys() -> None:
+    """Real faults under real limits in the worker: MuJoCo cannot allocate (before: a
+    ModelError, "MJCF does not compile", stored as the body's failure), descriptors run out,
+    libgomp kills the worker when torch cannot start its threads (before: "worker died (exit
+    code 1)", retried, then failed)."""
+    with LocalExecutor(1, target=TARGET) as ex:
+        ex.submit(Job("oom", {"kind": "out_of_memory"}))
+        (out,) = collect(ex, 1)
+        assert out.machine_errno == errno.ENOMEM, out
+        assert out.error.startswith("out of memory") and "Could not allocate memory" in out.error
+        ex.submit(Job("fds", {"kind": "out_of_descriptors"}))
+        (out,) = collect(ex, 1)
+        assert out.machine_errno == errno.EMFILE and "Too many open files" in out.error, out
+        ex.submit(Job("body", {"kind": "unstable"}))  # the same worker: limits put back
+        (out,) = collect(ex, 1)
+        assert not out.machine_errno and not out.retry and "SimulationError" in out.error
+        ex.submit(Job("gomp", {"kind": "libgomp_death"}))
+        (out,) = collect(ex, 1, limit=120)
+        assert "died (exit code 1)" in out.error and "Thread creation failed" in out.error, out
+        assert out.machine_errno == errno.EAGAIN and "libgomp" in out.detail
 
 
 def test_job_timeout_kills_and_reports() -> None:
@@ -124,6 +155,18 @@ def test_job_timeout_kills_and_reports() -> None:
         (out,) = collect(ex, 1, limit=15)
         assert out.retry and "job_timeout_s" in out.error
         assert time.time() - t < 10
+
+
+def test_a_wall_clock_jump_kills_no_training(monkeypatch) -> None:
+    """The time limit is measured on the monotonic clock: the wall clock jumping an hour ahead
+    (NTP, a suspended laptop, a hand) while a job runs ends nothing (before, the job was killed
+    as past its limit and retried, then failed)."""
+    real = time.time
+    with LocalExecutor(1, target=TARGET, job_timeout_s=30.0) as ex:
+        ex.submit(Job("a", {"kind": "sleep", "seconds": 1.5}))
+        monkeypatch.setattr(time, "time", lambda: real() + 3600.0)
+        (out,) = collect(ex, 1, limit=20)
+    assert out.ok, out.error
 
 
 def test_cancel_and_shutdown_stop_workers() -> None:

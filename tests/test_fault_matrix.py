@@ -13,6 +13,7 @@ Slow: each case starts the command line (torch, MuJoCo) several times, most trai
 from __future__ import annotations
 
 import os
+import resource
 import sqlite3
 import subprocess
 import sys
@@ -23,6 +24,8 @@ import pytest
 from darlei.store.db import Store
 from tests import disk_support
 from tests.disk_support import leave_free
+from tests.kill_support import resume_command, tiny_evolve
+from tests.test_evolution_engine import check_run
 
 DARLEI = [sys.executable, "-m", "darlei"]
 
@@ -83,3 +86,104 @@ def test_commands_that_write_the_store_on_a_full_1k_block_disk(small_blocks):
     assert subprocess.run([*DARLEI, "status", str(run)], capture_output=True,
                           timeout=120).returncode == 0
     assert os.statvfs(small_blocks).f_bavail > 0
+
+
+# --- memory and descriptor limits ----------------------------------------------------------
+
+def under(limit: int, value: int):
+    """A preexec_fn: the child's soft and hard `limit` set to `value`, as `ulimit` sets both."""
+    return lambda: resource.setrlimit(limit, (value, value))
+
+
+def finish(run: Path, first: list[str]) -> None:
+    """Without the limit: resume the run (or, when the fault came before its store, run the
+    command again); it finishes with no agent failed."""
+    again = resume_command(run) if (run / "population.sqlite").exists() else first
+    proc = subprocess.run(again, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    check_run(run)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kib", [800_000, 900_000])
+def test_an_address_space_limit_fails_no_body(tmp_path, kib):
+    """`ulimit -v 900000` stored 6-7 of 8 agents as failed ("MJCF does not compile: ... Could
+    not allocate memory", "worker died (exit code 1)"); at 800000 every one, and the run was
+    dead. Now the agents wait in the queue and the run stops with one line, exit 75."""
+    run = tmp_path / "run"
+    cmd = [*tiny_evolve(4, generations=1), "--run-dir", str(run)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600,
+                          preexec_fn=under(resource.RLIMIT_AS, kib * 1024))
+    if proc.returncode != 0 or kib <= 800_000:  # at 900000 a run may fit now and then
+        line = last_line(proc, 75)
+        assert "out of memory" in line or "no thread could start" in line, line
+        assert "ulimit -v`, now" in line and "and run " in line, line
+        if (run / "population.sqlite").exists():
+            nothing_failed(run)
+            assert f"darlei evolve --resume --run-dir {run}" in line
+    finish(run, cmd)
+
+
+@pytest.mark.slow
+def test_a_descriptor_limit_is_one_line_for_each_command(tmp_path):
+    """`ulimit -n 20` (14 for the tiny evolution, which needs fewer): evolve with two workers,
+    noise and evaluate were tracebacks (OSError EMFILE); now one line naming the limit, exit
+    75, and the run resumes."""
+    from tests.analysis_population import write_run
+
+    run = tmp_path / "run"
+    cmd = [*tiny_evolve(4, generations=1), "--run-dir", str(run)]
+    cmd[cmd.index("--workers") + 1] = "2"
+    done = write_run(tmp_path / "done")
+    commands = [cmd,
+                [*DARLEI, "noise", str(done), "--agents", "best:2", "--workers", "2", "--json"],
+                [*DARLEI, "evaluate", str(done), "--agents", "best:2", "--tasks", "patrol",
+                 "--steps", "2048", "--workers", "2", "--json"]]
+    for argv, fds in zip(commands, (14, 20, 20), strict=True):
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=600,
+                              preexec_fn=under(resource.RLIMIT_NOFILE, fds))
+        line = last_line(proc, 75)
+        assert "too many open files" in line and f"`ulimit -n`, now {fds}" in line, line
+    nothing_failed(run)
+    finish(run, cmd)
+
+
+# --- a wall-clock jump ---------------------------------------------------------------------
+
+JUMP = """
+import sqlite3, sys, threading, time
+real = time.time
+offset = [0.0]
+time.time = lambda: real() + offset[0]
+def jump():  # an hour ahead, once one agent is done and the next trains
+    while True:
+        time.sleep(0.1)
+        try:
+            conn = sqlite3.connect(f"file:{sys.argv[1]}/population.sqlite?mode=ro", uri=True)
+            done, running = conn.execute("SELECT SUM(status = 'done'), SUM(status = 'running') "
+                                         "FROM agents").fetchone()
+            conn.close()
+        except sqlite3.Error:
+            continue
+        if done and running:
+            offset[0] = 3600.0
+            return
+threading.Thread(target=jump, daemon=True).start()
+from darlei.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.slow
+def test_a_wall_clock_jump_kills_no_training(tmp_path):
+    """The engine's wall clock jumps an hour ahead mid-run under evolution.job_timeout_s=300
+    (before: the trainings in flight were killed as past their limit at once)."""
+    run = tmp_path / "run"
+    argv = [*tiny_evolve(4, "evolution.job_timeout_s=300", "train.total_steps=8192",
+                         generations=1)[3:], "--run-dir", str(run)]
+    proc = subprocess.run([sys.executable, "-c", JUMP, str(run), *argv], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    records = check_run(run)
+    assert all(r.attempts == 1 for r in records), [(r.id, r.attempts, r.failure)
+                                                   for r in records]

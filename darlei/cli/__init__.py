@@ -5,8 +5,9 @@ Exit statuses (docs/evolution.md, "Fault model"):
 - 0: done; 2 (EXIT_ERROR): bad input, a usage error, a damaged or foreign file; one line
   `darlei: error: ...` on stderr, never a traceback.
 - 75 (EXIT_RESOURCE, EX_TEMPFAIL of sysexits.h): the machine ran out of something the command
-  needs (a full disk or quota); one line saying what to do ("free space and run `darlei evolve
-  --resume --run-dir ...`"). The store stays consistent: every change is one transaction.
+  needs (a full disk or quota, memory, threads, file descriptors: `darlei/faults.py`); one
+  line saying what to do ("free space and run `darlei evolve --resume --run-dir ...`"). The
+  store stays consistent: every change is one transaction.
 - 130: interrupted (Ctrl-C).
 
 The errors of the machine (a full disk, a damaged SQLite file, a store locked by another
@@ -58,8 +59,9 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
+from darlei import faults  # noqa: E402
 from darlei.cli.common import Interrupted  # noqa: E402
-from darlei.errors import DarleiError, one_line  # noqa: E402
+from darlei.errors import DarleiError, ResourceError, one_line  # noqa: E402
 from darlei.threads import quiet_full_disk_in_threads  # noqa: E402
 
 EXIT_ERROR = 2
@@ -159,11 +161,18 @@ def _sqlite_code(error: sqlite3.Error) -> int | None:
 def machine_error(error: BaseException, argv: list[str]) -> tuple[str, int] | None:
     """(one-line message, exit status) for an error of the machine, or None for a bug."""
     run_dir = run_dir_of(argv)
-    if isinstance(error, OSError) and error.errno in _FULL_ERRNOS:
-        target = error.filename or run_dir
-        where = f" writing {target}" if target else ""
-        return (f"no space left on the disk ({os.strerror(error.errno)}{where}); free space "
-                f"and {_next_step(argv, run_dir)}", EXIT_RESOURCE)
+    code = 0 if isinstance(error, sqlite3.DatabaseError) else faults.machine_errno(error)
+    if code in _FULL_ERRNOS:
+        if isinstance(error, ResourceError):
+            text = str(error)
+        else:
+            target = getattr(error, "filename", None) or run_dir
+            where = f" writing {target}" if target else ""
+            text = f"no space left on the disk ({os.strerror(code)}{where})"
+        return f"{text}; free space and {_next_step(argv, run_dir)}", EXIT_RESOURCE
+    if code:  # memory, threads, descriptors
+        text = error if isinstance(error, ResourceError) else faults.resource_error(error)
+        return f"{text}; {faults.advice(code)}, and {_next_step(argv, run_dir)}", EXIT_RESOURCE
     if isinstance(error, OSError) and error.errno in _PATH_ERRNOS and error.filename:
         # a path the user gave that the checks before writing missed (darlei/cli/paths.py);
         # without a path it is nobody's input, and a bug
@@ -246,6 +255,11 @@ def _run(args: list[str]) -> int:
     except Interrupted as e:  # Ctrl-C that a command handled: it says what it kept
         print(f"darlei: {e}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except ResourceError as e:  # the machine ran out of something: exit 75, what to free
+        known = machine_error(e, args)
+        assert known is not None
+        print(f"darlei: error: {known[0]}", file=sys.stderr)
+        return known[1]
     except DarleiError as e:
         print(f"darlei: error: {one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
@@ -259,7 +273,7 @@ def _run(args: list[str]) -> int:
         code = EXIT_INTERRUPTED
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
-    except (OSError, sqlite3.DatabaseError) as e:
+    except Exception as e:  # the machine's (a disk, memory, a SQLite file), or a bug
         known = machine_error(e, args)
         if known is None:
             raise

@@ -19,8 +19,10 @@ worker, decisions depend only on the seed, so a run killed and resumed makes the
 as one left alone.
 
 Attempts are counted by what happened to them: a training lost because the engine died or was
-interrupted is re-queued on resume as a lost attempt and spends no retry; only a crash, a dead
-worker or a timeout under a live engine is a failed attempt that spends one.
+interrupted, or to a fault of the machine (memory, threads, descriptors: `darlei.faults`), is
+re-queued as a lost attempt and spends no retry (new trainings wait a doubling pause, and a
+machine that keeps failing stops the run: `execution/backoff.py`); only a crash, a worker that
+died of something else or a timeout under a live engine is a failed attempt that spends one.
 """
 
 from __future__ import annotations
@@ -36,8 +38,9 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob, make_job
 from darlei.contracts.result import TrainResult
-from darlei.errors import GenomeError, ModelError, RunError
+from darlei.errors import GenomeError, ModelError, ResourceError, RunError
 from darlei.evolution import selection, strategies
+from darlei.execution.backoff import MachineFaults
 from darlei.execution.batch import worker_config
 from darlei.execution.executors import Executor, Handle, Job, Outcome, local_executor
 from darlei.execution.worker import JobProgress
@@ -143,8 +146,11 @@ class Engine:
     """Runs (or resumes) the evolution of one run directory; see the module docstring."""
 
     def __init__(self, run_dir: Path, config: cfg.RunConfig, store: Store, executor: Executor,
-                 on_progress: ProgressFn | None = None, stall_s: float = STALL_S) -> None:
+                 on_progress: ProgressFn | None = None, stall_s: float = STALL_S,
+                 faults: MachineFaults | None = None) -> None:
         self.layout = RunLayout(run_dir)
+        self.faults = faults or MachineFaults()
+        """The machine's faults in a row, and the pause they put on new trainings."""
         self.config = config
         self.store = store
         self.executor = executor
@@ -161,7 +167,11 @@ class Engine:
         """Since when nothing has run and no slot was free (None: something runs)."""
         self._said_waiting = False
         self._stalled: dict[str, float] = {}
-        """Running jobs warned of as stalled -> the time of their last sign of life then."""
+        """Running jobs warned of as stalled -> the time.monotonic() of their last sign of life
+        then."""
+        self._heard: dict[str, tuple[float, float]] = {}
+        """Running jobs -> (the time stamp of their last progress report, time.monotonic() when
+        the engine first saw it)."""
         self._slots_seen = -1
         self._slots_max = 0
         ev = config.evolution
@@ -177,13 +187,17 @@ class Engine:
         self._emit(f"resumed ({len(lost)} lost trainings re-queued)" if resumed else "started")
         trained = False
         while True:
-            while self.executor.free_slots() > 0:
+            while not self.faults.wait_s() and self.executor.free_slots() > 0:
                 rec = self._next_pending() or self._make_child()
                 if rec is None:
                     break
                 self._submit(rec)
             trained = trained or bool(self.in_flight)
             if not self.in_flight:
+                if pause := self.faults.wait_s():  # after a fault of the machine
+                    time.sleep(min(pause, 1.0))
+                    self._emit()
+                    continue
                 if self.executor.free_slots() > 0:
                     break  # a free slot found nothing to run or to make: the run is done
                 self.executor.wait(1.0)  # no room now (a cluster between nodes): wait for it
@@ -213,6 +227,9 @@ class Engine:
         parent, note = self._parent_policy(rec)
         try:
             job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
+        except ResourceError as e:  # no memory to build its MJCF here: the machine's, it waits
+            self.event = self.faults.fault(e.errno or 0, str(e), f"{rec.id} (its MJCF)")
+            return
         except (GenomeError, ModelError) as e:  # its MJCF cannot be built: final, no retry
             self.store.mark_running(rec.id, "engine", time.time())
             self.store.mark_failed(rec.id, f"{type(e).__name__}: {e}")
@@ -263,13 +280,16 @@ class Engine:
                 self.event = f"{o.agent_id} failed: no finite fitness"
                 return
             self.store.mark_done(o.agent_id, result, o.finished_at)
+            self.faults.success()
             self.event = f"{o.agent_id} done: fitness {result.fitness:.4g}"
             return
         if o.detail:
             self._log_crash(o)
-        if o.machine_errno:  # not the creature's fault nor the attempt's: stop, resume later
+        if o.machine_errno:  # not the creature's fault nor the attempt's: back to the queue
             self.store.mark_pending(o.agent_id, lost=True)
-            raise OSError(o.machine_errno, f"{o.error} (training {o.agent_id} on {o.worker})")
+            self.event = self.faults.fault(o.machine_errno, o.error or "",
+                                           f"{o.agent_id} on {o.worker}")
+            return
         if not o.retry:
             self.store.mark_failed(o.agent_id, o.error or "unknown failure", o.finished_at)
             self.event = f"{o.agent_id} failed: {o.error}"
@@ -332,12 +352,17 @@ class Engine:
                           f"seed{'s' if len(seeds) > 1 else ''}) before it reproduces")
 
     def _record_finalist(self, o: Outcome) -> None:
-        """Store an extra training's result; a machine fault stops the run (the training stays
-        pending and trains again on resume), any other failure is stored as failed."""
+        """Store an extra training's result; after a machine fault the training stays pending
+        (it trains again when its tournament is drawn again, or the run stops: MachineFaults),
+        any other failure is stored as failed."""
         self.in_flight.pop(o.agent_id, None)
         agent, seed = self.finalist_jobs.pop(o.agent_id)
         if o.machine_errno:
-            raise OSError(o.machine_errno, f"{o.error} (training {agent} again on {o.worker})")
+            self.event = self.faults.fault(o.machine_errno, o.error or "",
+                                           f"{agent} again on {o.worker}")
+            return
+        if o.ok:
+            self.faults.success()
         if o.ok and math.isfinite(o.result.fitness):
             retrains.record(self.store, agent, seed, o.result)
             self.event = f"{agent} trained again: fitness {o.result.fitness:.4g}"
@@ -479,9 +504,12 @@ class Engine:
     def _warn_if_stalled(self) -> None:
         """Once per stall, name a training that has reported nothing for `stall_s`: with
         evolution.job_timeout_s = 0 the engine would otherwise wait for it without a word."""
-        now, live = time.time(), self.executor.progress()
+        now, live = time.monotonic(), self.executor.progress()
         for name, handle in self.in_flight.items():
-            seen = live[name].at if name in live and live[name].at else handle.started_at
+            report = live[name].at if name in live else None  # heard at, on this clock:
+            if report is not None and self._heard.get(name, (None,))[0] != report:
+                self._heard[name] = (report, now)  # a wall-clock jump is no stall
+            seen = self._heard[name][1] if name in self._heard else handle.started_mono
             if self._stalled.get(name) == seen or now - seen < self.stall_s:
                 continue
             self._stalled[name] = seen
@@ -491,8 +519,9 @@ class Engine:
                     "(allowed with --resume) to retry such trainings")
             self._emit(f"warning: {name} on {handle.worker} has reported no progress for "
                        f"{duration(now - seen)} (a frozen or stopped worker?); {then}")
-        for name in [n for n in self._stalled if n not in self.in_flight]:
-            del self._stalled[name]
+        for gone in (self._stalled, self._heard):
+            for name in [n for n in gone if n not in self.in_flight]:
+                del gone[name]
 
     def _warn_if_slow(self, snap: Snapshot) -> None:
         """Once, when the measured estimate runs past a day: say so, and how to go faster."""
@@ -544,12 +573,14 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
            make_executor: Callable[[cfg.RunConfig], Executor] = local_executor,
            on_progress: ProgressFn | None = None,
            on_start: Callable[[cfg.RunConfig], None] | None = None,
-           stall_s: float = STALL_S) -> Snapshot:
+           stall_s: float = STALL_S, faults: MachineFaults | None = None) -> Snapshot:
     """Run a new evolution of `config` in `run_dir`, or resume the one there.
 
     A resumed run keeps its stored config; `execution` may change only EXECUTION_FIELDS.
     RunError if another engine holds the directory, if a new run's directory already has a
-    run, or if a resumed one has none. `on_start` sees the effective config once it is known.
+    run, or if a resumed one has none; ResourceError when the machine keeps failing the
+    trainings (`faults`: how often and how long it waits). `on_start` sees the effective
+    config once it is known.
     """
     run_dir = Path(run_dir)
     layout = Store.require(run_dir, new=not resume)
@@ -576,7 +607,7 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
                 on_start(config)
             with make_executor(config) as executor:
                 return Engine(run_dir, config, store, executor, on_progress,
-                              stall_s).run(resumed=resume)
+                              stall_s, faults).run(resumed=resume)
         finally:
             store.close()
 

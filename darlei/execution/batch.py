@@ -2,9 +2,10 @@
 and `darlei evaluate` share (the evolution engine has its own, which breeds as it goes).
 
 Each outcome is handed to the caller as it arrives, so the caller stores it at once and a
-rerun resumes from the store. A fault of the machine (a full disk) stops the batch with an
-OSError, as it stops an evolution: the CLI turns it into exit 75, and the rerun trains what is
-missing.
+rerun resumes from the store. A fault of the machine puts its training back in the queue
+after a pause, as in an evolution; a full disk, or a machine that keeps failing, stops the
+batch with a ResourceError (`execution/backoff.py`): the CLI turns it into exit 75, and the
+rerun trains what is missing.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob
+from darlei.execution.backoff import MachineFaults
 from darlei.execution.executors import Executor, Job, Outcome
 
 
@@ -64,25 +66,38 @@ def worker_config(config: cfg.RunConfig, threads: int) -> cfg.RunConfig:
 
 def run_batch(executor: Executor, planned: Sequence[Planned],
               on_outcome: Callable[[Planned, Outcome], None],
-              on_progress: Callable[[Progress], None] | None = None) -> None:
+              on_progress: Callable[[Progress], None] | None = None,
+              faults: MachineFaults | None = None,
+              on_event: Callable[[str], None] | None = None) -> None:
     """Train everything in `planned`; `on_outcome` stores each result as it arrives.
 
-    Raises OSError (the machine's errno) at the first outcome that is a machine fault, after
+    A machine fault puts its training back at the head of the queue (`on_event` hears why);
+    raises ResourceError (the machine's errno) when `faults` says the batch must stop, after
     the outcomes before it were handed over; the executor's context stops the rest.
     """
+    faults = faults or MachineFaults()
     start = time.time()
     queue, running = list(planned), {}
     total_steps = sum(p.job.config.train.total_steps for p in planned)
     finished, finished_steps = 0, 0
     while queue or running:
-        while queue and executor.free_slots() > 0:
+        while queue and not faults.wait_s() and executor.free_slots() > 0:
             item = queue.pop(0)
             executor.submit(Job(item.name, item.job))
             running[item.name] = item
+        if not running and faults.wait_s():  # paused after a machine fault, nothing runs
+            time.sleep(min(faults.wait_s(), 1.0))
+            continue
         for o in executor.wait(1.0):
             item = running.pop(o.agent_id)
-            if o.machine_errno:  # a full disk: stop; the rerun resumes
-                raise OSError(o.machine_errno, f"{o.error} (training {item.label})")
+            if o.machine_errno:  # not the training's fault: again, after a pause
+                note = faults.fault(o.machine_errno, o.error or "", item.label)
+                queue.insert(0, item)
+                if on_event is not None:
+                    on_event(note)
+                continue
+            if o.ok:
+                faults.success()
             finished += 1
             finished_steps += item.job.config.train.total_steps
             on_outcome(item, o)

@@ -4,7 +4,8 @@ The engine drives an executor from one thread: `submit` a job to a free slot, `w
 outcomes, and read how far the running jobs are (`progress`). An outcome is always delivered for
 every submitted job — a result, a training that raised, a worker process that died (SIGKILL, out
 of memory), or a job past its time limit — so the engine never waits forever on a lost worker
-(upstream DARLEI's engine hung when a worker died). Jobs and results are typed values (for
+(upstream DARLEI's engine hung when a worker died). Time limits are measured on the monotonic
+clock: a jump of the wall clock kills no healthy training (wall-clock times are for records). Jobs and results are typed values (for
 training: `TrainJob` in, `TrainResult` out); a Ray executor can implement the same methods over
 `ray.remote` tasks and `ray.wait`.
 """
@@ -12,6 +13,7 @@ training: `TrainJob` in, `TrainResult` out); a Ray executor can implement the sa
 from __future__ import annotations
 
 import contextlib
+import errno
 import multiprocessing as mp
 import os
 import signal
@@ -26,6 +28,7 @@ from typing import Any
 from darlei import config as cfg
 from darlei.errors import RunError
 from darlei.execution.worker import TRAIN_JOB, JobProgress, Reply, worker_main
+from darlei.faults import words_errno
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,8 @@ class Outcome:
     retry: bool = False
     """The failure is of the attempt (crash, dead worker, timeout), not of the creature."""
     machine_errno: int = 0
-    """A fault of the machine (a full disk, `worker.MACHINE_ERRNOS`): the run stops."""
+    """A fault of the machine (`darlei.faults.MACHINE`: memory, threads, descriptors, a full
+    disk), not of the attempt nor the creature: the job goes back to the queue."""
     detail: str = ""
     """A crash's traceback (`worker.Reply.detail`), kept in the agent's crash log."""
     started_at: float = 0.0
@@ -76,6 +80,9 @@ class Handle:
     worker: str
     device: str | None
     started_at: float
+    """Unix time it was sent (for the records)."""
+    started_mono: float = field(default_factory=time.monotonic)
+    """time.monotonic() then: what its time limit is measured from."""
 
 
 class Executor(ABC):
@@ -137,6 +144,47 @@ class _Slot:
     conn: Connection | None = None
     handle: Handle | None = None
     progress: JobProgress | None = None
+    stderr: LastWords | None = None
+
+
+class LastWords:
+    """A worker's stderr, relayed line by line to this process's by a thread, with its last
+    bytes kept: a worker that dies of a fault in C (libgomp's "Thread creation failed", a C++
+    abort on std::bad_alloc) leaves its reason there and nowhere else. Lines that name a fault
+    of the machine are kept, not relayed: the engine says it in its own one line."""
+
+    KEEP = 4096
+
+    def __init__(self, conn: Connection) -> None:
+        self._conn = conn
+        self._tail = b""
+        self._thread = threading.Thread(target=self._relay, name="darlei-worker-stderr",
+                                        daemon=True)
+        self._thread.start()
+
+    def _relay(self) -> None:
+        fd, line = self._conn.fileno(), b""
+        try:
+            while data := os.read(fd, 65536):
+                self._tail = (self._tail + data)[-self.KEEP:]
+                *whole, line = (line + data).split(b"\n")
+                shown = [w for w in whole if not words_errno(w.decode(errors="replace"))]
+                if shown:
+                    with contextlib.suppress(OSError):
+                        os.write(2, b"".join(w + b"\n" for w in shown))
+        except OSError:
+            pass
+        finally:
+            if line and not words_errno(line.decode(errors="replace")):
+                with contextlib.suppress(OSError):
+                    os.write(2, line)
+            self._conn.close()
+
+    def words(self, wait_s: float = 2.0) -> str:
+        """What the worker wrote last, once it is gone (waiting up to `wait_s` for the pipe to
+        be drained)."""
+        self._thread.join(wait_s)
+        return self._tail.decode(errors="replace")
 
 
 def placements(workers: int, gpus: tuple[int, ...], workers_per_gpu: int
@@ -213,12 +261,15 @@ class LocalExecutor(Executor):
     def _start(self, slot: _Slot) -> None:
         self._stop(slot, graceful=False)
         parent, child = self._ctx.Pipe(duplex=True)
+        err_read, err_write = self._ctx.Pipe(duplex=False)
         proc = self._ctx.Process(target=worker_main, name=f"darlei-worker-{slot.name}",
-                                 args=(child, slot.env, self._target, os.getpid()), daemon=True)
+                                 args=(child, slot.env, self._target, os.getpid(), err_write),
+                                 daemon=True)
         with _sigint_ignored():  # inherited through exec: a Ctrl-C while the worker is still
             proc.start()         # importing is the engine's, not a traceback of the worker
         child.close()
-        slot.process, slot.conn = proc, parent
+        err_write.close()
+        slot.process, slot.conn, slot.stderr = proc, parent, LastWords(err_read)
 
     def wait(self, timeout: float) -> list[Outcome]:
         busy = [s for s in self._slots if s.handle is not None]
@@ -227,8 +278,8 @@ class LocalExecutor(Executor):
             return []
         limit = timeout
         if self._timeout > 0:
-            first_end = min(s.handle.started_at for s in busy) + self._timeout  # type: ignore[union-attr]
-            limit = max(0.0, min(timeout, first_end - time.time()))
+            first_end = min(s.handle.started_mono for s in busy) + self._timeout  # type: ignore[union-attr]
+            limit = max(0.0, min(timeout, first_end - time.monotonic()))
         objs: list[Any] = [s.conn for s in busy] + [s.process.sentinel for s in busy]  # type: ignore[union-attr]
         wait(objs, limit)
         return [o for s in busy if (o := self._check(s)) is not None]
@@ -256,11 +307,13 @@ class LocalExecutor(Executor):
                            machine_errno=reply.machine_errno, detail=reply.detail, **base)
         if not slot.process.is_alive():
             code = slot.process.exitcode
+            words = slot.stderr.words() if slot.stderr is not None else ""
             slot.handle = None
             self._stop(slot, graceful=False)
-            return Outcome(ok=False, retry=True, error=f"worker {slot.name} died ({_exit(code)})",
-                           **base)
-        if self._timeout > 0 and time.time() - handle.started_at > self._timeout:
+            machine, why = death_of(code, words)
+            return Outcome(ok=False, retry=True, machine_errno=machine, detail=words,
+                           error=f"worker {slot.name} died ({_exit(code)}){why}", **base)
+        if self._timeout > 0 and time.monotonic() - handle.started_mono > self._timeout:
             slot.handle = None
             self._stop(slot, graceful=False)
             return Outcome(ok=False, retry=True,
@@ -307,6 +360,20 @@ def _sigint_ignored():
         yield
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+def death_of(exitcode: int | None, words: str) -> tuple[int, str]:
+    """(the machine fault a worker's death was, 0 if none; what to add to its message) from
+    its exit code and last words. SIGKILL is the kernel's out-of-memory killer or a kill from
+    outside, never the body; a death whose last words name a fault of the machine is that."""
+    lines = [line.strip() for line in words.splitlines() if line.strip()]
+    for line in reversed(lines[-8:]):
+        found = words_errno(line)
+        if found:
+            return found, f": {line[:200]}"
+    if exitcode == -signal.SIGKILL:
+        return errno.ENOMEM, " (the kernel's out-of-memory killer, or a kill from outside)"
+    return 0, ""
 
 
 def _exit(code: int | None) -> str:

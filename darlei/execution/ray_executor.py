@@ -16,6 +16,7 @@ come back as bytes, and the engine writes them (docs/cluster.md).
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import socket
@@ -409,8 +410,8 @@ class RayExecutor(Executor):
             return []
         limit = timeout
         if self._timeout > 0:
-            first_end = min(r.handle.started_at for r in self._running.values()) + self._timeout
-            limit = min(timeout, first_end - time.time())
+            first_end = min(r.handle.started_mono for r in self._running.values()) + self._timeout
+            limit = min(timeout, first_end - time.monotonic())
         by_ref = {r.ref: r for r in self._running.values()}
         refs = list(by_ref)
         ray.wait(refs, num_returns=1, timeout=max(0.0, limit))
@@ -444,7 +445,8 @@ class RayExecutor(Executor):
         except exc.LocalRayletDiedError:  # this machine's raylet: nothing more can be sent
             raise _raylet_died(f"training {h.job.agent_id} was lost with it") from None
         except exc.RayError as e:  # out of memory, lost objects, runtime env setup...
-            return Outcome(ok=False, retry=True,
+            oom = isinstance(e, getattr(exc, "OutOfMemoryError", ()))
+            return Outcome(ok=False, retry=True, machine_errno=errno.ENOMEM if oom else 0,
                            error=f"{type(e).__name__} on {h.worker}: {one_line(e)[:200]}", **base)
         self.timings.append(Timing(h.job.agent_id, h.worker, h.started_at, remote.started_at,
                                    remote.finished_at, time.time()))
@@ -452,14 +454,14 @@ class RayExecutor(Executor):
         if reply.ok:
             return Outcome(ok=True, result=reply.result, artifacts=remote.artifacts, **base)
         return Outcome(ok=False, error=reply.error, retry=reply.retry, detail=reply.detail,
-                       **base)
+                       machine_errno=reply.machine_errno, **base)
 
     def _past_timeout(self) -> list[Outcome]:
         if self._timeout <= 0:
             return []
-        now, out = time.time(), []
+        now, out = time.monotonic(), []
         for run in list(self._running.values()):
-            if now - run.handle.started_at > self._timeout:
+            if now - run.handle.started_mono > self._timeout:
                 self._kill(run)
                 out.append(Outcome(agent_id=run.handle.job.agent_id, worker=run.handle.worker,
                                    ok=False, retry=True, started_at=run.handle.started_at,

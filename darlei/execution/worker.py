@@ -10,7 +10,6 @@ the worker answers with any number of `JobProgress` and then one `Reply` per job
 from __future__ import annotations
 
 import dataclasses
-import errno
 import importlib
 import os
 import shutil
@@ -61,14 +60,10 @@ class Reply:
     retry: bool = False
     """The failure is of the attempt (a crash), not of the creature."""
     machine_errno: int = 0
-    """The errno of a fault of the machine that retrying cannot mend (a full disk): the run
-    stops with it instead of spending the creature's retries."""
+    """The errno of a fault of the machine (`darlei.faults.MACHINE`): the job goes back to the
+    queue without spending the creature's retries."""
     detail: str = ""
     """A crash's traceback, for the agent's crash log (the engine writes it)."""
-
-
-MACHINE_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
-"""Errors of the machine, not of the attempt or the creature."""
 
 
 def load_target(target: str) -> JobFn:
@@ -99,11 +94,34 @@ def _send(conn: Connection, message: Any) -> None:
         os._exit(ORPHANED)
 
 
-def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: int) -> None:
-    """Serve jobs from `conn` until it sends None or closes; one Reply per job."""
+def _die_with_parent(parent_pid: int) -> None:
+    """SIGKILL this worker the moment its engine is gone (Linux's PR_SET_PDEATHSIG), so no
+    worker outlives it by the watcher's poll; the watcher stays for other systems."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    pr_set_pdeathsig = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # gone before the request was made
+        os._exit(ORPHANED)
+
+
+def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: int,
+                stderr: Connection | None = None) -> None:
+    """Serve jobs from `conn` until it sends None or closes; one Reply per job. `stderr`: the
+    pipe this process's stderr goes to (the engine relays it and keeps its last words)."""
     from darlei.threads import quiet_full_disk_in_threads
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the engine's to handle
+    if stderr is not None:
+        os.dup2(stderr.fileno(), 2)
+        stderr.close()
+    _die_with_parent(parent_pid)
     quiet_full_disk_in_threads()  # the job meets it too and replies with the errno
     os.environ.update(env)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
@@ -130,23 +148,30 @@ def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: 
 def run_guarded(fn: JobFn, work: Any, device: str | None, report: ReportFn) -> Reply:
     """fn(work, device, report) as a Reply.
 
-    A DarleiError (an unstable creature, a bad genome or model) is a property of the creature:
-    retrying gives the same answer, so it is final. Anything else is a crash of this attempt,
-    worth a bounded retry.
+    A fault of the machine (`darlei.faults`: memory, threads, descriptors, disk) is neither the
+    creature's nor the attempt's: the reply names its errno. Otherwise a DarleiError (an
+    unstable creature, a bad genome or model) is a property of the creature: retrying gives the
+    same answer, so it is final. Anything else is a crash of this attempt, worth a bounded
+    retry.
     """
-    from darlei.errors import DarleiError
+    from darlei.errors import DarleiError, ResourceError
+    from darlei.faults import machine_errno, what
 
     try:
         return Reply(ok=True, result=fn(work, device, report))
-    except DarleiError as e:
-        return Reply(ok=False, retry=False, error=f"{type(e).__name__}: {_line(str(e))}")
-    except OSError as e:
-        if e.errno not in MACHINE_ERRNOS:
-            return _crash(e)
-        where = f" writing {e.filename}" if e.filename else ""
-        return Reply(ok=False, retry=True, machine_errno=e.errno,
-                     error=f"{os.strerror(e.errno)}{where}")
     except Exception as e:  # the process boundary: any crash is reported, not lost
+        code = machine_errno(e)
+        if code:  # the machine's, whatever library raised it
+            if isinstance(e, ResourceError):
+                error = _line(str(e))
+            elif isinstance(e, OSError) and e.errno == code and e.filename:
+                error = f"{os.strerror(code)} writing {e.filename}"
+            else:
+                error = f"{what(code)} ({type(e).__name__}: {_line(str(e))})"
+            return Reply(ok=False, retry=True, machine_errno=code, error=error,
+                         detail=traceback.format_exc())
+        if isinstance(e, DarleiError):
+            return Reply(ok=False, retry=False, error=f"{type(e).__name__}: {_line(str(e))}")
         return _crash(e)
 
 

@@ -182,4 +182,4 @@ def _run(executor: Executor, store: Store, run_dir: Path, todo: list[EvalKey],
             evaluations.record(store, keys[item.name], None, o.error)
             say(f"{item.label} failed: {o.error} ({finished}/{len(todo)})")
 
-    run_batch(executor, planned, store_outcome, on_progress)
+    run_batch(executor, planned, store_outcome, on_progress, on_event=say)

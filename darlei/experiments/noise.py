@@ -77,7 +77,7 @@ def measure(run_dir: Path, spec: str, seeds: int, *, workers: int = 1, initial: 
                 say(f"{item.label} failed: {o.error}")
 
         with executor:
-            run_batch(executor, planned, store_outcome, on_progress)
+            run_batch(executor, planned, store_outcome, on_progress, on_event=say)
         finished = {r.agent_id for r in retrains.read(store) if r.status == "done"}
     if not finished & {r.id for r in chosen}:
         raise RunError("no retraining finished, so there is no spread to show")

@@ -16,6 +16,7 @@ import numpy as np
 
 from darlei.config import MorphologyConfig
 from darlei.errors import GenomeError, one_line
+from darlei.faults import reraise_machine
 from darlei.morphology import geometry
 from darlei.morphology.genome import Genome
 
@@ -143,6 +144,7 @@ def _compile(genome: Genome, spec: mujoco.MjSpec) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as e:
+        reraise_machine(e, f"compiling genome {genome.id}")  # no memory: not the genome's fault
         raise GenomeError(f"genome {genome.id} does not compile in MuJoCo: {one_line(e)}") from None
 
 

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from darlei.errors import ModelError, one_line
+from darlei.faults import reraise_machine
 from darlei.render import RenderError
 from darlei.render.offscreen import Offscreen
 
@@ -113,6 +114,7 @@ def compile_picture(xml: str | mujoco.MjSpec, width: int, height: int, look: Loo
     try:
         model = spec.compile()
     except ValueError as e:
+        reraise_machine(e, "compiling the MJCF")
         raise ModelError(f"MJCF does not compile: {one_line(e)}") from None
     if look.finite_floor:  # after compiling, so that the model's extent stays the creature's
         far = float(model.vis.map.zfar * model.stat.extent)

@@ -24,6 +24,7 @@ import mujoco
 import torch
 
 from darlei.errors import CheckpointError, ConfigError, ModelError, one_line
+from darlei.faults import reraise_machine
 from darlei.tasks.observation import obs_dim
 from darlei.worlds.registry import world_obs_size
 
@@ -59,6 +60,7 @@ def layout(xml: str, full_foot_wrench: bool, world_inputs: int = 0) -> Layout:
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as e:
+        reraise_machine(e, "compiling the MJCF")
         raise ModelError(f"MJCF does not compile: {one_line(e)}") from None
     free = int(mujoco.mjtJoint.mjJNT_FREE)
     roots = [int(model.jnt_bodyid[j]) for j in range(model.njnt) if model.jnt_type[j] == free]

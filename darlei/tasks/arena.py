@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from darlei.errors import ConfigError, ModelError
+from darlei.faults import reraise_machine
 from darlei.tasks.body import Body
 from darlei.worlds.base import World
 
@@ -85,6 +86,7 @@ def build_arena(body: Body, num_envs: int, radius: float, collisions: bool,
         try:
             model = spec.compile()
         except ValueError as e:
+            reraise_machine(e, f"compiling the {world.name} world")
             raise ModelError(f"the {world.name} world does not compile with this creature: "
                              f"{str(e).splitlines()[0]}") from None
         world.after_compile(model)

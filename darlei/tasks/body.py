@@ -22,6 +22,7 @@ import numpy as np
 
 from darlei.config.schema import FALL_REFERENCES, FILTER_PARENT_MODES, TaskConfig
 from darlei.errors import ConfigError, ModelError, one_line
+from darlei.faults import reraise_machine
 from darlei.tasks import rest
 
 QUADRUPED_PATH = Path(__file__).resolve().parent.parent / "assets" / "quadruped.xml"
@@ -76,6 +77,7 @@ def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as e:
+        reraise_machine(e, f"compiling the {what}")  # no memory: not the model's fault
         raise ModelError(f"{what} does not compile: {one_line(e)}") from e
 
 
@@ -106,6 +108,7 @@ def load_body(xml: str, timestep: float, friction_cone: str = "model", *,
     try:
         spec = mujoco.MjSpec.from_string(xml)
     except ValueError as e:
+        reraise_machine(e, "parsing the MJCF")
         raise ModelError(f"MJCF does not parse: {one_line(e)}") from e
     model = _compile(spec, "MJCF")
     roots = [j for j in range(model.njnt)
