@@ -383,3 +383,13 @@ def test_the_boundary_names_a_path_error_the_checks_missed(tmp_path):
     assert machine_error(denied, ["sample"]) == (f"permission denied: {tmp_path / 'x'}",
                                                  EXIT_ERROR)
     assert machine_error(OSError(errno.EACCES, "denied"), []) is None  # no path: a bug
+
+
+def test_a_closed_stdout_ends_the_command_quietly(world):
+    """`darlei status RUN | head -1` exited 1 with nothing said (click's answer to EPIPE); now
+    quietly with 141, 128 + SIGPIPE, as a command killed by the closed pipe reports."""
+    proc = subprocess.Popen([sys.executable, "-m", "darlei", "status", str(world["run"])],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 141 and err == b"", err

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import os
 import resource
+import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -25,9 +27,11 @@ from darlei.store.db import Store
 from tests import disk_support
 from tests.disk_support import leave_free
 from tests.kill_support import resume_command, tiny_evolve
+from tests.test_chaos import workers_of
 from tests.test_evolution_engine import check_run
 
 DARLEI = [sys.executable, "-m", "darlei"]
+REPO = Path(__file__).resolve().parents[1]
 
 
 def last_line(proc: subprocess.CompletedProcess, code: int) -> str:
@@ -187,3 +191,64 @@ def test_a_wall_clock_jump_kills_no_training(tmp_path):
     records = check_run(run)
     assert all(r.attempts == 1 for r in records), [(r.id, r.attempts, r.failure)
                                                    for r in records]
+
+
+# --- SIGTERM and SIGHUP --------------------------------------------------------------------
+
+def stop_while_training(argv: list[str], signum: int) -> tuple[subprocess.CompletedProcess,
+                                                                list[int]]:
+    """Start `argv`, send it `signum` once one of its workers has trained for a moment; the
+    finished process, and the workers it had (checked gone the moment it exited)."""
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    end, workers = time.time() + 180, []
+    while not workers and proc.poll() is None and time.time() < end:
+        time.sleep(0.2)
+        workers = workers_of(proc.pid)
+    assert workers, "no worker started"
+    time.sleep(3.0)  # imports done, training
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=120)
+    alive = [w for w in workers if Path(f"/proc/{w}").exists()
+             and "zombie" not in Path(f"/proc/{w}/status").read_text().lower()]
+    assert alive == [], f"workers outlived the command: {alive}"
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err), workers
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
+def test_sigterm_and_sighup_end_a_run_as_ctrl_c_does(tmp_path, signum):
+    """Before: evolve, noise and evaluate ended with 143 or 129 and no word, no resume hint,
+    and the workers outlived the engine by about 1.5 s."""
+    from tests.analysis_population import write_run
+
+    name = signal.Signals(signum).name
+    run = tmp_path / "run"
+    cmd = [*tiny_evolve(4, "train.total_steps=16384", generations=1), "--run-dir", str(run)]
+    proc, _ = stop_while_training(cmd, signum)
+    line = last_line(proc, 128 + signum)
+    assert name in line and f"darlei evolve --resume --run-dir {run}" in line, line
+    nothing_failed(run)
+    finish(run, cmd)
+    done = write_run(tmp_path / "done")
+    for argv in (["noise", str(done), "--agents", "best:1", "--seeds", "1", "--json"],
+                 ["evaluate", str(done), "--agents", "best:1", "--tasks", "patrol", "--steps",
+                  "200000", "--json"]):
+        proc, _ = stop_while_training([*DARLEI, *argv], signum)
+        line = last_line(proc, 128 + signum)
+        assert name in line and "again" in line, line
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay_s", [0.4, 1.2, 2.4])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
+def test_sigterm_and_sighup_while_the_command_starts(tmp_path, signum, delay_s):
+    """While torch and MuJoCo load (before a handler of the command's own could run): one
+    line and the signal's status, as Ctrl-C there is (tests/test_chaos.py)."""
+    proc = subprocess.Popen([*DARLEI, "train", str(REPO / "darlei" / "assets" / "quadruped.xml"),
+                             "--preset", "smoke", "--out", str(tmp_path / "t")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    line = last_line(subprocess.CompletedProcess([], proc.returncode, "", err), 128 + signum)
+    assert signal.Signals(signum).name in line, line

@@ -8,7 +8,8 @@ Exit statuses (docs/evolution.md, "Fault model"):
   needs (a full disk or quota, memory, threads, file descriptors: `darlei/faults.py`); one
   line saying what to do ("free space and run `darlei evolve --resume --run-dir ...`"). The
   store stays consistent: every change is one transaction.
-- 130: interrupted (Ctrl-C).
+- 141: stdout closed by its reader (`| head -1`), quietly; 130: interrupted (Ctrl-C); 143 and 129: SIGTERM and SIGHUP, which end a command as Ctrl-C
+  does (what was kept, how to go on), with 128 + the signal's number as shells report it.
 
 The errors of the machine (a full disk, a damaged SQLite file, a store locked by another
 program) are caught here, at the boundary, because they can surface from any write; every other
@@ -26,12 +27,29 @@ import sqlite3
 import sys
 from pathlib import Path
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals that stop a command as Ctrl-C does: a KeyboardInterrupt while it runs."""
+
+
+def _stopped_by(signum: int) -> str:
+    """'interrupted' (Ctrl-C), 'terminated by SIGTERM', 'terminated by SIGHUP'."""
+    return "interrupted" if signum == signal.SIGINT else (
+        f"terminated by {signal.Signals(signum).name}")
+
+
+def _say(line: str) -> None:
+    """A last line on stderr; a terminal that hung up (SIGHUP) cannot take it, and that is
+    no reason for a traceback."""
+    with contextlib.suppress(OSError, ValueError):
+        print(line, file=sys.stderr, flush=True)
+
 
 def _quiet_interrupt(signum: int, frame: object) -> None:
-    """Ctrl-C while the command line loads its modules or shuts down: no traceback."""
-    print("darlei: interrupted", file=sys.stderr, flush=True)
+    """Ctrl-C (or SIGTERM, SIGHUP) while the command line loads its modules or shuts down: no
+    traceback."""
+    _say(f"darlei: {_stopped_by(signum)}")
     _kill_children()
-    os._exit(130)
+    os._exit(128 + signum)
 
 
 def _kill_children() -> None:
@@ -51,7 +69,8 @@ def _kill_children() -> None:
 
 # Installed before the heavy imports below (torch, MuJoCo, typer, rich take seconds); `main`
 # puts a KeyboardInterrupt back while a command runs (`_interrupt`), and this one after it.
-signal.signal(signal.SIGINT, _quiet_interrupt)
+for _signum in STOP_SIGNALS:
+    signal.signal(_signum, _quiet_interrupt)
 
 # Before torch is imported anywhere: idle OpenMP workers that spin stall the simulator threads
 # and other processes by 10-30x on a small CPU; passive waiting bounds that.
@@ -67,6 +86,9 @@ from darlei.threads import quiet_full_disk_in_threads  # noqa: E402
 EXIT_ERROR = 2
 EXIT_RESOURCE = 75
 EXIT_INTERRUPTED = 130
+EXIT_CLOSED_PIPE = 128 + signal.SIGPIPE
+"""stdout was closed by its reader (`darlei status R | head -1`): nothing to say, and the
+status a command killed by SIGPIPE reports."""
 
 app = typer.Typer(
     name="darlei",
@@ -222,30 +244,43 @@ def _in_import(frame: object) -> bool:
     return False
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    """Ctrl-C while a command runs: Python's KeyboardInterrupt, which the commands handle,
-    except inside an import. A KeyboardInterrupt raised in Python code that MuJoCo's pybind11
-    initialisation calls aborts the process (`terminate called after throwing ...`, SIGABRT),
-    and nothing a command could clean up exists while a module loads."""
-    if _in_import(frame):
-        _quiet_interrupt(signum, frame)
-    raise KeyboardInterrupt
+def _interrupter(stopped: list[int]):
+    """The handler of STOP_SIGNALS while a command runs: Python's KeyboardInterrupt, which the
+    commands handle (the signal noted in `stopped`), except inside an import. A
+    KeyboardInterrupt raised in Python code that MuJoCo's pybind11 initialisation calls aborts
+    the process (`terminate called after throwing ...`, SIGABRT), and nothing a command could
+    clean up exists while a module loads."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        stopped.append(signum)
+        if _in_import(frame):
+            _quiet_interrupt(signum, frame)
+        raise KeyboardInterrupt
+
+    return interrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `darlei` script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
     quiet_full_disk_in_threads()  # a full disk is the one exit-75 line, not a thread's trace
-    signal.signal(signal.SIGINT, _interrupt)
+    stopped: list[int] = []
+    handler = _interrupter(stopped)
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, handler)
     try:
-        code = _run(args)
+        code = _run(args, stopped)
     finally:
-        signal.signal(signal.SIGINT, _quiet_interrupt)
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, _quiet_interrupt)
+    if code == EXIT_INTERRUPTED and stopped and stopped[0] != signal.SIGINT:
+        return 128 + stopped[0]  # the signal's status, as shells report it
     return code
 
 
-def _run(args: list[str]) -> int:
-    """The command, with every error a user or the machine can cause as one line."""
+def _run(args: list[str], stopped: list[int]) -> int:
+    """The command, with every error a user or the machine can cause as one line (`stopped`:
+    the signals that interrupted it)."""
     try:
         if os.environ.get("MUJOCO_GL") and args[:1] and args[0] in SIMULATING:
             from darlei.render.gl import check_environment
@@ -253,7 +288,12 @@ def _run(args: list[str]) -> int:
             check_environment()
         code = app(args=args, prog_name="darlei", standalone_mode=False)
     except Interrupted as e:  # Ctrl-C that a command handled: it says what it kept
-        print(f"darlei: {e}", file=sys.stderr)
+        text = str(e)
+        if stopped and stopped[0] != signal.SIGINT:
+            said = _stopped_by(stopped[0])
+            text = text.replace("interrupted", said, 1) if "interrupted" in text else (
+                f"{said}: {text}")
+        _say(f"darlei: {text}")
         return EXIT_INTERRUPTED
     except ResourceError as e:  # the machine ran out of something: exit 75, what to free
         known = machine_error(e, args)
@@ -272,6 +312,8 @@ def _run(args: list[str]) -> int:
     except (KeyboardInterrupt, typer.Abort):
         code = EXIT_INTERRUPTED
     except SystemExit as e:
+        if isinstance(e.__context__, OSError) and e.__context__.errno == errno.EPIPE:
+            return EXIT_CLOSED_PIPE  # click's exit on a closed stdout: quiet, as `ls | head`
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
     except Exception as e:  # the machine's (a disk, memory, a SQLite file), or a bug
         known = machine_error(e, args)
@@ -280,15 +322,20 @@ def _run(args: list[str]) -> int:
         print(f"darlei: error: {known[0]}", file=sys.stderr)
         return known[1]
     if code == EXIT_INTERRUPTED:  # typer turns a KeyboardInterrupt into this exit status
-        print(f"darlei: interrupted{_after_interrupt(args)}", file=sys.stderr)
+        said = _stopped_by(stopped[0] if stopped else signal.SIGINT)
+        _say(f"darlei: {said}{_after_interrupt(args)}")
     return code if isinstance(code, int) else 0
 
 
 def _after_interrupt(argv: list[str]) -> str:
-    """What to do after Ctrl-C: a run with a store is finished by resuming it."""
+    """What to do after Ctrl-C: a run with a store is finished by resuming it, a batch of
+    retrainings by running it again."""
     run_dir = run_dir_of(argv)
     if argv[:1] == ["evolve"] and run_dir is not None and (run_dir / "population.sqlite").is_file():
         return f"; finish the run with `darlei evolve --resume --run-dir {run_dir}`"
+    if argv[:1] == ["noise"] and run_dir is not None and (run_dir / "population.sqlite").is_file():
+        return ("; the retrainings that finished are stored: run the same `darlei noise` "
+                "again to train the rest")
     return ""
 
 

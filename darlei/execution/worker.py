@@ -117,7 +117,8 @@ def worker_main(conn: Connection, env: dict[str, str], target: str, parent_pid: 
     pipe this process's stderr goes to (the engine relays it and keeps its last words)."""
     from darlei.threads import quiet_full_disk_in_threads
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the engine's to handle
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the engine's to handle
+        signal.signal(signum, signal.SIG_IGN)  # (sent to the process group, they reach us too)
     if stderr is not None:
         os.dup2(stderr.fileno(), 2)
         stderr.close()
