@@ -6,6 +6,7 @@ The CLI turns every `DarleiError` into a one-line message and a non-zero exit (7
 
 from __future__ import annotations
 
+import os
 import reprlib
 from typing import Any
 
@@ -23,6 +24,25 @@ def shown(value: Any, limit: int = 80) -> str:
     r.maxstring = r.maxother = r.maxlong = limit
     text = r.repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def not_utf8(text: str | os.PathLike[str]) -> str | None:
+    """`text` as its bytes read (`runs/bad\\xff\\xfename`) when it holds bytes that are not
+    UTF-8 (a name Python took from the system with surrogate escapes); None when it is UTF-8.
+    darlei writes its paths into UTF-8 text (TensorBoard logs, configs, reports), where such a
+    name cannot go."""
+    text = os.fspath(text)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return os.fsencode(text).decode("utf-8", "backslashreplace")
+    return None
+
+
+def utf8_refusal(shown: str, what: str) -> str:
+    """The one line that refuses a name `not_utf8` showed as `shown`."""
+    return (f"{what} {shown} is not valid UTF-8: darlei writes its paths into UTF-8 files "
+            "(TensorBoard logs, configs, reports); give it a UTF-8 name")
 
 
 class DarleiError(Exception):

@@ -254,3 +254,28 @@ def test_no_import_cycle_in_morphology():
         proc = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True,
                               text=True, cwd=REPO)
         assert proc.returncode == 0, proc.stderr
+
+
+def test_a_path_that_is_not_utf8_is_refused_up_front(tmp_path, capsys):
+    """`--run-dir $'runs/bad\\xff\\xfename'` was accepted, then every training failed three
+    times (UnicodeEncodeError in the TensorBoard writer) and `darlei report` on it was a
+    traceback: darlei writes its paths into UTF-8 text (logs, configs, reports)."""
+    import os
+
+    import darlei
+    from darlei.errors import ConfigError
+    from tests.analysis_population import write_run
+
+    bad = Path(os.fsdecode(bytes(tmp_path) + b"/bad\xff\xfename"))
+    code, _, err = run(capsys, "evolve", "--run-dir", str(bad), "--preset", "smoke", "--json")
+    one_line_error(code, err, "not valid UTF-8", "bad\\xff\\xfename")
+    assert not bad.exists()
+    with pytest.raises(ConfigError, match="not valid UTF-8"):
+        darlei.evolve(bad, "smoke")
+    with pytest.raises(ConfigError, match="not valid UTF-8"):
+        darlei.train(None, "smoke", out=bad)
+    assert not bad.exists()
+    write_run(bad)  # a run an older darlei made under such a name
+    for argv in (["report", str(bad), "--no-thumbnails"], ["status", str(bad)]):
+        code, _, err = run(capsys, *argv)
+        one_line_error(code, err, "not valid UTF-8")

@@ -80,7 +80,13 @@ import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
 from darlei import faults  # noqa: E402
 from darlei.cli.common import Interrupted  # noqa: E402
-from darlei.errors import DarleiError, ResourceError, one_line  # noqa: E402
+from darlei.errors import (  # noqa: E402
+    DarleiError,
+    ResourceError,
+    not_utf8,
+    one_line,
+    utf8_refusal,
+)
 from darlei.threads import quiet_full_disk_in_threads  # noqa: E402
 
 EXIT_ERROR = 2
@@ -281,6 +287,10 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: list[str], stopped: list[int]) -> int:
     """The command, with every error a user or the machine can cause as one line (`stopped`:
     the signals that interrupted it)."""
+    for arg in args:  # a name the system gave with bytes that are not UTF-8
+        if (shown := not_utf8(arg)) is not None:
+            _say(f"darlei: error: {utf8_refusal(shown, 'the argument')}")
+            return EXIT_ERROR
     try:
         if os.environ.get("MUJOCO_GL") and args[:1] and args[0] in SIMULATING:
             from darlei.render.gl import check_environment

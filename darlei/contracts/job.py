@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from darlei import config as cfg
-from darlei.errors import ConfigError
+from darlei.errors import ConfigError, not_utf8, utf8_refusal
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,8 @@ class TrainJob:
                               ".terrain_seed (make_job resolves the run's)")
         if self.parent_id and not self.parent_checkpoint:
             raise ConfigError("a training job names a parent but carries no parent checkpoint")
+        if self.out_dir is not None and (shown := not_utf8(self.out_dir)) is not None:
+            raise ConfigError(utf8_refusal(shown, "the output folder"))
 
     @property
     def seed(self) -> int:

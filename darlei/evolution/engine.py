@@ -38,7 +38,15 @@ from pathlib import Path
 from darlei import config as cfg
 from darlei.contracts.job import TrainJob, make_job
 from darlei.contracts.result import TrainResult
-from darlei.errors import GenomeError, ModelError, ResourceError, RunError
+from darlei.errors import (
+    ConfigError,
+    GenomeError,
+    ModelError,
+    ResourceError,
+    RunError,
+    not_utf8,
+    utf8_refusal,
+)
 from darlei.evolution import selection, strategies
 from darlei.execution.backoff import MachineFaults
 from darlei.execution.batch import worker_config
@@ -583,6 +591,8 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
     config once it is known.
     """
     run_dir = Path(run_dir)
+    if (shown := not_utf8(run_dir)) is not None:  # before anything is sampled or written
+        raise ConfigError(utf8_refusal(shown, "the run directory"))
     layout = Store.require(run_dir, new=not resume)
     pool = None
     if not resume:  # everything checked and sampled before anything is written
