@@ -37,7 +37,14 @@ def make_config(preset: str | None = None, file: str | Path | None = None,
 
 
 def _config(config: cfg.RunConfig | str | None) -> cfg.RunConfig:
-    return config if isinstance(config, cfg.RunConfig) else cfg.build(config)
+    if isinstance(config, cfg.RunConfig):
+        return config
+    if config is not None and not isinstance(config, str):
+        from darlei.errors import ConfigError, shown
+
+        raise ConfigError(f"a config is a RunConfig (darlei.make_config(...)), a preset name or "
+                          f"None, got {type(config).__name__} {shown(config, 60)}")
+    return cfg.build(config)
 
 
 def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str | None = None,
@@ -45,10 +52,13 @@ def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str |
            ) -> list[Genome]:
     """`count` unique valid UNIMAL creatures, drawn as a run's initial population is (from the
     config's morphology and `seed`, default the config's): the same seed, the same bodies."""
+    from darlei.errors import ConfigError, shown
     from darlei.morphology.genome import check_id
     from darlei.morphology.sample import candidate_id, initial_pool
     from darlei.morphology.validate import check_config
 
+    if isinstance(count, bool) or not isinstance(count, int):
+        raise ConfigError(f"count must be a whole number, got {shown(count)}")
     run = _config(config)
     check_config(run.morphology)
     check_id(candidate_id(prefix, 0), "the id prefix")
@@ -58,12 +68,19 @@ def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str |
 
 def mutate(genome: Genome, *, seed: int = 0, config: cfg.RunConfig | str | None = None,
            child_id: str | None = None) -> Genome:
-    """One random mutation of `genome` (an operator drawn as the evolution draws one), from
-    `seed`; the child's id is `child_id` or '<parent>-m<seed>'."""
+    """One random mutation of `genome` (a Genome or its JSON text; an operator drawn as the
+    evolution draws one), from `seed`; the child's id is `child_id` or '<parent>-m<seed>'."""
     from darlei import seeding
+    from darlei.errors import GenomeError
+    from darlei.morphology.genome import Genome
     from darlei.morphology.mutate import mutate as mutate_genome
     from darlei.morphology.validate import check_rules
 
+    if isinstance(genome, str):  # its JSON text
+        genome = Genome.from_json(genome)
+    if not isinstance(genome, Genome):
+        raise GenomeError(f"mutate takes a Genome or its genome JSON text, got "
+                          f"{type(genome).__name__}")
     run = _config(config)
     check_rules(genome, run.morphology)
     return mutate_genome(genome, run.morphology, seeding.rng(seed, "mutate", genome.id),
@@ -120,13 +137,14 @@ def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
            resume: bool = False, executor: str = "local", ray_address: str | None = None,
            execution: dict[str, object] | None = None,
            on_progress: Callable[[Any], None] | None = None,
-           on_start: Callable[[cfg.RunConfig], None] | None = None) -> Run:
+           on_start: Callable[[cfg.RunConfig], None] | None = None,
+           on_sampling: Callable[[int, int], None] | None = None) -> Run:
     """Evolve a population in `run_dir` (new), or go on with the run there (`resume`: its
     stored config; `execution` may change only where it runs: workers, gpus, timeouts), on
     the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
     with `ray_address` or a local instance, or a plugin's). `on_start` sees the effective
     config once it is known, `on_progress` a `darlei.evolution.engine.Snapshot` after every
-    event. Killed, it resumes where it was. The run, read when it ends. The trainings run in
+    event, `on_sampling(done, total)` how far a new run's initial population is sampled. Killed, it resumes where it was. The run, read when it ends. The trainings run in
     spawned worker processes that import the calling script: call this under
     `if __name__ == "__main__":` in a script (docs/api.md)."""
     from darlei.evolution.engine import evolve as run_engine
@@ -134,7 +152,7 @@ def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
     make = executor_factory(executor, ray_address)
     run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
                execution=execution, make_executor=make, on_progress=on_progress,
-               on_start=on_start)
+               on_start=on_start, on_sampling=on_sampling)
     return open_run(run_dir)
 
 

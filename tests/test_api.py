@@ -73,3 +73,39 @@ def test_a_script_samples_mutates_trains_evolves_and_reads(tmp_path) -> None:
     assert [a.fitness for a in again.agents] == [a.fitness for a in run.agents]
     with pytest.raises(darlei.ConfigError, match="--executor must be one of"):
         darlei.evolve(tmp_path / "other", config, executor="slurm")
+
+
+def test_misuse_of_the_api_is_one_error_of_darleis(tmp_path) -> None:
+    """Each was a TypeError, AttributeError or OSError from deep inside (difflib, a dict
+    taken for a preset, a string taken for a genome, 200 KB of brackets taken for a path, an
+    output that is a file) or, for sample(10**12), a loop for days."""
+    (tmp_path / "file").write_text("x")
+    misuse = {
+        "a preset is a name": lambda: darlei.make_config(5),
+        "overrides are": lambda: darlei.make_config("smoke", overrides=[3]),
+        "a RunConfig": lambda: darlei.evolve(tmp_path / "r", {"evolution": {"population": 3}}),
+        "not valid JSON": lambda: darlei.mutate("x"),
+        "a body is": lambda: darlei.train("[" * 100_000 + "]" * 100_000, "smoke"),
+        "is a file, not a directory": lambda: darlei.train(None, "smoke", out=tmp_path / "file"),
+        "at most 100,000": lambda: darlei.sample(10**12),
+        "a whole number": lambda: darlei.sample("3"),
+        "not evolution.population": lambda: darlei.evolve(tmp_path / "r2", "smoke",
+                                                          execution={"population": 9}),
+    }
+    for words, call in misuse.items():
+        with pytest.raises(darlei.DarleiError) as e:
+            call()
+        message = str(e.value)
+        assert words in message and "\n" not in message and len(message) < 400, message
+    assert not (tmp_path / "r").exists() and not (tmp_path / "r2").exists()
+    assert list(tmp_path.iterdir()) == [tmp_path / "file"]
+
+
+def test_sampling_reports_its_progress() -> None:
+    """`--set evolution.population=100000` said nothing for minutes while it sampled."""
+    seen: list[tuple[int, int]] = []
+    darlei.sample(3, seed=1, config="smoke", progress=lambda done, total: seen.append(
+        (done, total)))
+    assert seen and seen[-1][0] == seen[-1][1]
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    assert len({t for _, t in seen}) == 1 and seen[-1][1] > 3 * 10  # growth and the checks

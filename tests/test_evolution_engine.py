@@ -120,8 +120,8 @@ def test_refusals(tmp_path: Path) -> None:
         evolve(tmp_path / "held", tiny())
     with pytest.raises(RunError, match="no run in"):
         evolve(tmp_path / "empty", resume=True)
-    with pytest.raises(RunError, match="cannot change evolution.population"):
-        evolve(tmp_path / "x", tiny(), execution={"population": 3})
+    with pytest.raises(ConfigError, match="not evolution.population: set it in the config"):
+        evolve(tmp_path / "x", tiny(), execution={"population": 3})  # a new run: no "resumed"
     assert main(["evolve", "--run-dir", str(tmp_path / "y"), "--resume", "--seed", "3"]) == 2
     assert main(["status", str(tmp_path / "nothing")]) == 2
     with pytest.raises(ConfigError):
@@ -167,6 +167,19 @@ def test_a_crashed_attempt_leaves_its_traceback_in_the_agents_crash_log(tmp_path
     log = (RunLayout(run).agent_dir(agent) / CRASH_LOG).read_text()
     assert "on cpu:0: ValueError: boom (at x.py:1)" in log and log.rstrip().endswith(
         "ValueError: boom")
+
+
+def test_a_new_run_says_how_far_its_sampling_is(tmp_path: Path) -> None:
+    """Sampling P creatures (from 10 x P candidates) took minutes in silence for a large P."""
+    seen: list[tuple[int, int]] = []
+
+    def no_executor(config: cfg.RunConfig):
+        raise RunError("no executor in this test")
+
+    with pytest.raises(RunError, match="no executor"):
+        evolve(tmp_path / "run", tiny(1, population=3), make_executor=no_executor,
+               on_sampling=lambda done, total: seen.append((done, total)))
+    assert seen[0] == (1, 33) and seen[-1] == (33, 33)  # 30 candidates grown, 3 checked
 
 
 def _fault_executor(target: str):

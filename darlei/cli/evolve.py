@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Annotated, Any
@@ -216,7 +217,13 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
     """Run the engine under a live display: a bar of env steps with the throughput and an ETA,
     each finished agent printed above it. Without a terminal (a log file) the same events are
     plain lines, with a progress line once a minute."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
 
     from darlei import api, terminal
     from darlei.evolution.engine import Snapshot
@@ -257,11 +264,32 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
             last["line"] = max(s.elapsed_s, 1e-9)
             console.print(f"  progress: {s.progress_line()}; {best}")
 
+    sampler = Progress(TextColumn("[bold]sampling the initial creatures"), BarColumn(),
+                       MofNCompleteColumn(), TimeElapsedColumn(), console=console,
+                       transient=True, disable=not live)  # gone once done: no bar above errors
+    sampling = sampler.add_task("sampling", total=0)
+    said = {"at": 0.0}
+
+    def on_sampling(done: int, total: int) -> None:
+        """A new run's initial population: minutes of silence for a large one, otherwise."""
+        if live:
+            sampler.update(sampling, completed=done, total=total)
+            sampler.start()
+            if done >= total:
+                sampler.stop()
+            return
+        now = time.monotonic()
+        if done == total or now - said["at"] >= 30.0:
+            said["at"] = now
+            console.print(f"  sampling the initial population: {done:,}/{total:,} candidates "
+                          "grown and creatures checked")
+
     try:
         api.evolve(run_dir, run_config, resume=resume, executor=executor,
                    ray_address=ray_address, execution=execution, on_progress=on_progress,
-                   on_start=on_start)
+                   on_start=on_start, on_sampling=on_sampling)
     finally:  # on Ctrl-C too: the CLI then says how to finish the run
+        sampler.stop()
         progress.stop()
 
 

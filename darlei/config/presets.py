@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from typing import Any
 from darlei.config.checks import suggest
 from darlei.config.overrides import merge
 from darlei.config.schema import RunConfig
-from darlei.errors import ConfigError
+from darlei.errors import ConfigError, shown
 
 DEFAULT_PRESET = "demo"
 """The preset a command starts from when none is named; `RunConfig()` equals it."""
@@ -87,10 +88,27 @@ def preset_config(name: str) -> RunConfig:
 
 def preset(name: str) -> RunConfig:
     """The preset called `name`."""
+    if not isinstance(name, str):
+        raise ConfigError(f"a preset is a name ({', '.join(PRESETS)}) or None, got "
+                          f"{shown(name)}")
     try:
         return PRESETS[name]()
     except KeyError:
         raise ConfigError(f"unknown preset {name!r}{suggest(name, PRESETS)}") from None
+
+
+def _overrides(overrides: Iterable[str]) -> list[str]:
+    """The overrides as a list of 'section.field=value' strings (one string alone is one)."""
+    if isinstance(overrides, str):
+        return [overrides]
+    try:
+        given = list(overrides)
+    except TypeError:
+        given = [overrides]
+    bad = [o for o in given if not isinstance(o, str)]
+    if bad:
+        raise ConfigError(f"overrides are 'section.field=value' strings, got {shown(bad[0])}")
+    return given
 
 
 def build(preset: str | None = None, file: str | Path | None = None,
@@ -102,10 +120,13 @@ def build(preset: str | None = None, file: str | Path | None = None,
     checks its values as it is built, so a bad value fails here with its full name."""
     from darlei.config.overrides import load_yaml_dict, override, set_path
 
-    config = base if base is not None else preset_config(preset or DEFAULT_PRESET)
+    config = base if base is not None else preset_config(
+        DEFAULT_PRESET if preset is None else preset)
     if file is not None:
+        if not isinstance(file, (str, os.PathLike)):
+            raise ConfigError(f"a config file is a path, got {shown(file)}")
         config = merge(config, load_yaml_dict(file))
-    config = override(config, list(overrides))
+    config = override(config, _overrides(overrides))
     for path, value in fields.items():
         if value is not None:
             config = set_path(config, path.replace("__", "."), value)

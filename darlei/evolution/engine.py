@@ -139,11 +139,16 @@ def child_id(index: int) -> str:
     return f"c{index:05d}"
 
 
-def execution_config(config: cfg.RunConfig, **fields: object) -> cfg.RunConfig:
+def execution_config(config: cfg.RunConfig, *, resumed: bool = True,
+                     **fields: object) -> cfg.RunConfig:
     """`config` with the given execution fields of its evolution section replaced (None: kept)."""
     unknown = set(fields) - set(EXECUTION_FIELDS)
-    if unknown:
+    if unknown and resumed:
         raise RunError(f"a resumed run cannot change evolution.{sorted(unknown)[0]}")
+    if unknown:
+        name = sorted(unknown)[0]
+        raise ConfigError(f"execution holds where a run runs ({', '.join(EXECUTION_FIELDS)}), "
+                          f"not evolution.{name}: set it in the config (evolution.{name})")
     for name, value in fields.items():
         if value is not None:
             config = cfg.set_path(config, f"evolution.{name}", value)
@@ -581,14 +586,16 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
            make_executor: Callable[[cfg.RunConfig], Executor] = local_executor,
            on_progress: ProgressFn | None = None,
            on_start: Callable[[cfg.RunConfig], None] | None = None,
-           stall_s: float = STALL_S, faults: MachineFaults | None = None) -> Snapshot:
+           stall_s: float = STALL_S, faults: MachineFaults | None = None,
+           on_sampling: Callable[[int, int], None] | None = None) -> Snapshot:
     """Run a new evolution of `config` in `run_dir`, or resume the one there.
 
     A resumed run keeps its stored config; `execution` may change only EXECUTION_FIELDS.
     RunError if another engine holds the directory, if a new run's directory already has a
     run, or if a resumed one has none; ResourceError when the machine keeps failing the
     trainings (`faults`: how often and how long it waits). `on_start` sees the effective
-    config once it is known.
+    config once it is known; `on_sampling(done, total)` how far a new run's initial population
+    is sampled (minutes for a large one).
     """
     run_dir = Path(run_dir)
     if (shown := not_utf8(run_dir)) is not None:  # before anything is sampled or written
@@ -598,9 +605,9 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
     if not resume:  # everything checked and sampled before anything is written
         if config is None:
             raise RunError("a new run needs a config")
-        config = execution_config(config, **(execution or {}))
+        config = execution_config(config, resumed=False, **(execution or {}))
         _check(config)
-        pool = _initial_records(config)
+        pool = _initial_records(config, on_sampling)
         _check_memory(config, pool)
     with EngineLock(layout, "darlei evolve"):
         if resume:
@@ -612,7 +619,7 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
             store = Store.create(run_dir, config)
         try:
             if store.count() == 0:  # new, or killed between creating the store and this
-                store.add(pool if pool is not None else _initial_records(config))
+                store.add(pool if pool is not None else _initial_records(config, on_sampling))
             if on_start is not None:
                 on_start(config)
             with make_executor(config) as executor:
@@ -660,11 +667,13 @@ def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:
                    motors, workers=config.evolution.workers)
 
 
-def _initial_records(config: cfg.RunConfig) -> list[AgentRecord]:
+def _initial_records(config: cfg.RunConfig,
+                     progress: Callable[[int, int], None] | None = None) -> list[AgentRecord]:
     """The initial population as pending generation-0 agents."""
     from darlei.morphology.sample import initial_pool
 
-    pool = initial_pool(config.morphology, config.evolution.population, config.seed)
+    pool = initial_pool(config.morphology, config.evolution.population, config.seed,
+                        progress=progress)
     now = time.time()
     return [AgentRecord(id=g.id, created=i, generation=0, parent_id=None, mutation=None,
                         genome_json=g.to_json(), status="pending", created_at=now)

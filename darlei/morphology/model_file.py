@@ -5,13 +5,20 @@ from __future__ import annotations
 from pathlib import Path
 
 from darlei.config import MorphologyConfig
-from darlei.errors import ModelError
+from darlei.errors import ModelError, shown
+
+MAX_PATH = 4096
+"""The longest path Linux opens (PATH_MAX): a longer text is no path."""
 
 
 def read_model_file(path: Path) -> str:
     """The text of a model file; ModelError when it is missing or unreadable."""
     path = Path(path)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except OSError as e:  # a name too long for the filesystem, a loop of symbolic links
+        raise ModelError(f"model file {shown(str(path))} cannot be read: {e.strerror}") from None
+    if not found:
         raise ModelError(f"model file {path} does not exist")
     try:
         return path.read_text()
@@ -56,6 +63,9 @@ def load_body(source: object, morphology: MorphologyConfig) -> tuple[str, str]:
     if isinstance(source, str) and source.lstrip().startswith("{"):
         genome = Genome.from_json(source)
         return genome.id, to_xml(genome, morphology)
+    if isinstance(source, str) and (len(source) > MAX_PATH or "\n" in source or "\0" in source):
+        raise ModelError(f"a body is a Genome, MJCF or genome JSON text, or a path to one, got "
+                         f"{shown(source)}")  # no path: too long, or several lines
     if isinstance(source, (str, Path)):
         return load_model_file(Path(source), morphology)
     raise ModelError(f"a body is a Genome, MJCF or genome JSON text, or a path to one, got "

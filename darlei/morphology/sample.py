@@ -25,6 +25,8 @@ MAX_GROWTH_STEPS = 200
 """Operators applied at most while growing towards the target limb count."""
 MAX_RESTARTS = 20
 """Fresh growths tried when a grown creature fails validation (e.g. the settle check)."""
+MAX_POOL = 100_000
+"""The largest pool (evolution.population's bound): 10 x as many candidates, some hours."""
 
 
 def _torso(cfg: MorphologyConfig, rng: np.random.Generator, genome_id: str) -> Genome:
@@ -74,13 +76,17 @@ def initial_pool(cfg: MorphologyConfig, size: int, seed: int, *, id_prefix: str 
                  progress: Callable[[int, int], None] | None = None) -> list[Genome]:
     """`size` unique valid creatures out of cfg.candidate_factor x size candidates.
 
-    Deterministic for a seed. Representatives are the lowest-index candidate of each group of
+    `progress(done, total)` is told after every candidate grown and every creature checked
+    (total: the candidates and `size`; minutes for a large pool). Deterministic for a seed. Representatives are the lowest-index candidate of each group of
     equal bodies; when there are more groups than `size`, a seeded shuffle picks which; when
     there are fewer, duplicates are added back (as upstream) so the pool is full. The result is
     ordered by candidate index.
     """
     if size < 1:
         raise GenomeError(f"pool size must be at least 1, got {size}")
+    if size > MAX_POOL:
+        raise GenomeError(f"pool size must be at most {MAX_POOL:,} (evolution.population's "
+                          f"bound), got {size:,}")
     check_id(candidate_id(id_prefix, 0), "id prefix")
     check_config(cfg)
     total = max(cfg.candidate_factor, 1) * size
@@ -91,7 +97,7 @@ def initial_pool(cfg: MorphologyConfig, size: int, seed: int, *, id_prefix: str 
         candidates[i] = genome
         groups.setdefault(canonical_form(genome), []).append(i)
         if progress is not None:
-            progress(i + 1, total)
+            progress(i + 1, total + size)
     pick = seeding.rng(seed, "pool")
     reps = [members[0] for members in groups.values()]
     others = [i for members in groups.values() for i in members[1:]]
@@ -104,6 +110,8 @@ def initial_pool(cfg: MorphologyConfig, size: int, seed: int, *, id_prefix: str 
         except GenomeError:
             continue
         chosen.append(i)
+        if progress is not None:
+            progress(total + len(chosen), total + size)
         if len(chosen) == size:
             break
     if len(chosen) < size:

@@ -151,6 +151,15 @@ def _evaluate(runner: Runner, task: Task, config: RunConfig) -> dict[str, float]
         task.close()
 
 
+def _make_folder(out_dir: Path) -> None:
+    """`out_dir` and its parents made; ConfigError when it or a folder on its way is a file."""
+    for path in (out_dir, *out_dir.parents):
+        if path.exists() and not path.is_dir():
+            where = "is a file" if path == out_dir else f"lies under {path}, which is a file"
+            raise ConfigError(f"the output folder {out_dir} {where}, not a directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+
 def train(job: TrainJob, task: Task | None = None, *, progress: bool = False,
           callbacks: Sequence[Callback] = (), on_progress: ProgressFn | None = None) -> TrainResult:
     """Train the job's creature on `task` (default: the job's own, `darlei.tasks.build`; the
@@ -164,7 +173,7 @@ def train(job: TrainJob, task: Task | None = None, *, progress: bool = False,
     dev = resolve_device(job.device or config.train.device)
     out_dir = Path(job.out_dir) if job.out_dir is not None else None
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
+        _make_folder(out_dir)
         write_text(out_dir / "model.xml", job.xml)
     if task is None:
         with torch_threads(config.train.torch_threads):
