@@ -487,3 +487,21 @@ def test_store_writes_on_a_full_1k_block_disk_never_die_of_sigbus(small_blocks):
     with sqlite3.connect(run_dir / "population.sqlite") as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     conn.close()
+
+
+def test_recover_on_a_full_disk_is_the_full_disk_line(disk, capsys):
+    """It said the healthy store 'cannot be read at all (disk I/O error)': SQLite could not
+    make the store's -shm on the full disk."""
+    run_dir = disk / "run"
+    small_run(run_dir)
+    filler = leave_free(disk, 8 * 1024)  # room for the lock's pid, not for the -shm
+    code, out, err = run(capsys, "recover", str(run_dir), "--force")
+    line = one_line(err)
+    assert code == EXIT_RESOURCE and "full" in line and "free space" in line, line
+    assert "cannot be read" not in line and out == ""
+    filler.unlink()
+    assert run(capsys, "recover", str(run_dir), "--force")[0] == 0  # with room, it rebuilds
+    filler = leave_free(disk, 0)  # no room for the lock's pid: the lock is not kept
+    assert run(capsys, "recover", str(run_dir), "--force")[0] == EXIT_RESOURCE
+    filler.unlink()
+    assert not EngineLock(RunLayout(run_dir)).held()

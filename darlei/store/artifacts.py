@@ -94,11 +94,12 @@ class EngineLock:
         try:
             self._lock(os.open(self.layout.run_dir, os.O_RDONLY | os.O_DIRECTORY))
             self._lock(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644))
-        except BaseException:
+            os.ftruncate(self._fds[-1], 0)
+            os.write(self._fds[-1],
+                     f"{os.getpid()} {self.command or ''}".rstrip().encode() + b"\n")
+        except BaseException:  # a full disk at the pid: the locks are not kept either
             self.release()
             raise
-        os.ftruncate(self._fds[-1], 0)
-        os.write(self._fds[-1], f"{os.getpid()} {self.command or ''}".rstrip().encode() + b"\n")
 
     def _lock(self, fd: int) -> None:
         try:

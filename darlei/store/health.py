@@ -159,7 +159,11 @@ class StoreHealth:
 
 
 def check(db: Path) -> StoreHealth:
-    """Check every table of the store at `db` with SQLite's integrity check; never writes."""
+    """Check every table of the store at `db` with SQLite's integrity check; never writes.
+
+    A file SQLite calls damaged or no database is `unreadable`; an error of the machine (a
+    full disk where SQLite cannot make the -shm, another program's lock) is raised, for the
+    CLI to say what it is: the store may well be whole."""
     db = Path(db)
     try:
         with closing(connect_readonly(db)) as conn:
@@ -167,8 +171,20 @@ def check(db: Path) -> StoreHealth:
                 "SELECT name FROM sqlite_schema WHERE type = 'table' ORDER BY name")]
             tables = tuple(_check_table(conn, name) for name in names)
     except sqlite3.DatabaseError as e:
+        if _of_the_machine(e, db):
+            raise
         return StoreHealth(db, unreadable=one_line(e))
     return StoreHealth(db, tables)
+
+
+def _of_the_machine(error: sqlite3.DatabaseError, db: Path) -> bool:
+    """Whether a read failed for the machine's reason, not the file's: another program's lock,
+    or a full disk (SQLite reports the -shm it cannot make as an I/O error)."""
+    code = getattr(error, "sqlite_errorcode", None)  # Python >= 3.11
+    text = str(error).lower()
+    primary = code & 0xFF if code is not None else (
+        5 if "locked" in text else 13 if "full" in text else 10 if "disk i/o" in text else 0)
+    return primary in (5, 6) or (primary in (10, 13) and _disk_full(db.parent))
 
 
 def damage_error(db: Path, error: BaseException, run_dir: Path | None = None) -> RunError | None:
