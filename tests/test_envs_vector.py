@@ -306,3 +306,18 @@ def test_benchmark_writes_both_rates(tmp_path):
     result = json.loads(out.read_text())
     assert len(result["task_env_steps_per_s"]) == len(result["vecenv_env_steps_per_s"]) == 2
     assert result["ratio_median"] > 0 and result["added_us_per_step_median"] > 0
+
+
+def test_a_step_before_reset_is_an_error():
+    """It returned a reward of -59998.9 in every env, and nothing said why."""
+    from gymnasium.error import ResetNeeded
+
+    from darlei.errors import DarleiError
+
+    env = make_vec_env(2, config=SMOKE, overrides=SHORT)
+    with pytest.raises(ResetNeeded, match="reset") as e:
+        env.step(actions(env, 1)[0])
+    assert isinstance(e.value, DarleiError)
+    env.reset(seed=0)
+    env.step(actions(env, 1)[0])  # after reset(), as gymnasium's envs have it
+    env.close()

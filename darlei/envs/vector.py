@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from gymnasium import spaces
+from gymnasium import error, spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from darlei import config as cfg
 from darlei.envs.build import body_xml, build_task
-from darlei.errors import ConfigError
+from darlei.errors import ConfigError, DarleiError
 
 if TYPE_CHECKING:
     from darlei.envs.frames import EnvFrames
@@ -38,6 +38,10 @@ RENDER_MODES = ("rgb_array",)
 def _np(t: torch.Tensor) -> np.ndarray:
     """A NumPy view of a CPU tensor (a host copy of a CUDA one)."""
     return t.numpy() if t.device.type == "cpu" else t.cpu().numpy()
+
+
+class ResetNeeded(DarleiError, error.ResetNeeded):
+    """`step()` before the first `reset()` (gymnasium's error, and darlei's)."""
 
 
 class LocomotionVectorEnv(VectorEnv):
@@ -55,6 +59,8 @@ class LocomotionVectorEnv(VectorEnv):
         self.render_mode, self._size = render_mode, (width, height)
         self.task = build_task(xml, config, seed, device)
         self._seed, self._fresh = seed, True
+        self._was_reset = False
+        """Whether reset() was called: a step before it read a task that was never reset."""
         self._frames: EnvFrames | None = None
         task = self.task
         self.num_envs = task.num_envs
@@ -73,12 +79,14 @@ class LocomotionVectorEnv(VectorEnv):
             self._close_task()
             self.task = build_task(self.xml, self.config, seed, self.device)
             self._seed = seed
-        self._fresh = False
+        self._fresh, self._was_reset = False, True
         return _np(self.task.reset()), {}
 
     def step(self, actions: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env once with (N, act_dim) actions in [-1, 1] (clipped by the task)."""
+        if not self._was_reset:
+            raise ResetNeeded("call reset() before step(): the envs have not been reset")
         a = torch.as_tensor(np.asarray(actions, dtype=np.float32), device=self.task.device)
         obs, reward, terminated, truncated, info = self.task.step(a)
         self._fresh = False
