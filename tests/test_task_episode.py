@@ -132,6 +132,19 @@ def test_persistent_instability_raises():
     assert task.unstable_resets >= 4 * 9
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")], ids=["nan", "inf"])
+def test_non_finite_actions_are_named(bad):
+    """NaN actions were reported as "simulation unstable" some steps later, NaN unnamed."""
+    task = make()
+    task.reset()
+    actions = torch.zeros(4, 8)
+    actions[2, 5] = bad
+    word = "NaN" if bad != bad else "infinity"
+    with pytest.raises(SimulationError, match=rf"actions hold {word} in 1 of 4 envs \(env 2 first\)"):
+        task.step(actions)
+    assert task.unstable_resets == 0
+
+
 def test_quadruped_stands_at_rest():
     task = make(2)
     task.reset()

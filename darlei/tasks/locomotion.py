@@ -294,7 +294,10 @@ class LocomotionTask:
     def _step(self, actions: torch.Tensor
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
         cfg = self.cfg
-        self._actions.copy_(actions.detach()).clamp_(-1.0, 1.0)
+        self._actions.copy_(actions.detach())
+        if not bool(torch.isfinite(self._actions).all()):  # named, not "unstable" steps later
+            raise SimulationError(_not_finite(self._actions))
+        self._actions.clamp_(-1.0, 1.0)
         self._write_ctrl(self._actions)
         bad_worlds = self.physics.step(cfg.substeps).to(self.device)
         # the backend reuses its tensor: a copy, expanded to the envs when worlds are shared
@@ -372,3 +375,14 @@ class LocomotionTask:
     def close(self) -> None:
         """Release the physics backend."""
         self.physics.close()
+
+
+def _not_finite(actions: torch.Tensor) -> str:
+    """Why actions with a NaN or an infinity cannot be simulated, naming the envs."""
+    nan = torch.isnan(actions).any(dim=1)
+    bad = nan | torch.isinf(actions).any(dim=1)
+    word = "NaN" if bool(nan.any()) else "infinity"
+    first = int(bad.nonzero()[0, 0])
+    return (f"actions hold {word} in {int(bad.sum())} of {actions.shape[0]} envs (env {first} "
+            "first): the policy gives non-finite actions (a diverged training, or a learner's "
+            "bug), which no simulation can take")
