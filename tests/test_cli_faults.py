@@ -372,6 +372,17 @@ def test_path_problems(tmp_path):
     assert "is a directory, not a file" in problem(Output(tmp_path / "d", "file", "--out"))
     assert "which is a file" in problem(Output(tmp_path / "f" / "a" / "b", "dir", "--out"))
     assert "broken symbolic link" in problem(Output(tmp_path / "dangling", "dir", "--out"))
+    # loops were described as broken links, and what lies under them as under a file
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    (tmp_path / "self").symlink_to(tmp_path / "self")
+    for name in ("a", "self"):
+        for kind in ("dir", "file"):
+            assert problem(Output(tmp_path / name, kind, "--out")) == (
+                f"--out {tmp_path / name} is a loop of symbolic links"), (name, kind)
+    assert problem(Output(tmp_path / "a" / "run" / "x", "dir", "--out")) == (
+        f"--out {tmp_path / 'a' / 'run' / 'x'} lies under {tmp_path / 'a'}, a loop of "
+        "symbolic links")
 
 
 def test_the_boundary_names_a_path_error_the_checks_missed(tmp_path):

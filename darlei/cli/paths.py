@@ -8,6 +8,7 @@ one ConfigError naming the option and the path, instead of a traceback part way 
 
 from __future__ import annotations
 
+import errno
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,15 @@ class Output:
     kind: Literal["dir", "file"]
     option: str
     """How the user named it (`--out`, `RUN_DIR`), for the message."""
+
+
+def _loop(path: Path) -> bool:
+    """Whether `path` is a loop of symbolic links (or lies under one): `exists()` says no."""
+    try:
+        os.stat(path)
+    except OSError as e:
+        return e.errno == errno.ELOOP
+    return False
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -46,6 +56,10 @@ def problem(out: Output) -> str | None:
     """What stops `out` from being written, in a phrase, or None."""
     path = Path(out.path)
     where = f"{out.option} {path}"
+    loop = next((p for p in (*reversed(path.parents), path) if p.is_symlink() and _loop(p)), None)
+    if loop is not None:
+        return (f"{where} is a loop of symbolic links" if loop == path else
+                f"{where} lies under {loop}, a loop of symbolic links")
     if path.exists():
         if out.kind == "dir" and not path.is_dir():
             return f"{where} is a file, not a directory"
