@@ -183,3 +183,51 @@ def test_snapshot_reads_one_state_while_the_engine_writes(store: Store, tmp_path
             assert reader.count() == 2 and len(reader.agents()) == 2
             assert sum(reader.counts().values()) == 2
         assert reader.count() == 3 and reader.counts()["pending"] == 3
+
+
+def test_checkpoints_are_stored_relative_to_the_run_and_read_absolute(tmp_path, monkeypatch):
+    """agents.checkpoint held the path relative to the engine's working directory
+    ('runs/r/agents/g0/checkpoint.pt'), so `darlei.train(init=run.agents[0].result.checkpoint)`
+    from another directory failed. Now the store holds it relative to the run directory and
+    every reader gets it absolute; a store written before is read the same way."""
+    import dataclasses
+
+    import darlei
+    from darlei.rl.checkpoint import save_checkpoint
+    from darlei.rl.networks import ActorCritic
+    from darlei.tasks.body import quadruped_xml
+    from darlei.tasks.locomotion import LocomotionTask
+
+    small = cfg.override(cfg.preset("smoke"), ["task.num_envs=8", "train.total_steps=256",
+                                               "train.fitness_window=128", "ppo.horizon=16",
+                                               "ppo.minibatch_size=128"])
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "elsewhere").mkdir()
+    with Store.create(Path("runs/r"), small) as store:
+        store.add([pending(0), pending(1)])
+        for i in (0, 1):
+            folder = Path("runs/r/agents") / f"g{i}"
+            folder.mkdir(parents=True)
+            task = LocomotionTask(quadruped_xml(), dataclasses.replace(small.task, num_envs=1), 0)
+            net = ActorCritic(task.obs_dim, task.act_dim, small.ppo)
+            task.close()
+            save_checkpoint(folder / "checkpoint.pt", net, small, quadruped_xml(), env_steps=0,
+                            seed=0)
+            store.mark_running(f"g{i}", "cpu:0")
+            store.mark_done(f"g{i}", dataclasses.replace(RESULT, checkpoint=str(
+                folder / "checkpoint.pt")))  # as the trainer names it: from the working dir
+    with sqlite3.connect("runs/r/population.sqlite") as conn:
+        stored = dict(conn.execute('SELECT id, "checkpoint" FROM agents'))
+        assert stored == {"g0": "agents/g0/checkpoint.pt", "g1": "agents/g1/checkpoint.pt"}
+        # g1 as an older darlei stored it: relative to the engine's working directory
+        conn.execute("UPDATE agents SET \"checkpoint\" = 'runs/r/agents/g1/checkpoint.pt' "
+                     "WHERE id = 'g1'")
+    conn.close()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    run = darlei.open_run(tmp_path / "runs" / "r")
+    for agent in run.agents:
+        path = Path(agent.result.checkpoint)
+        assert path.is_absolute() and path.is_file(), path
+        assert path == tmp_path / "runs" / "r" / "agents" / agent.id / "checkpoint.pt"
+    result = darlei.train(None, small, init=run.agents[1].result.checkpoint)
+    assert result.env_steps >= 256

@@ -60,11 +60,42 @@ class RunLayout:
             raise RunError(f"agent id {id!r} cannot name a directory")
         return self.agents / id
 
+    def stored_path(self, path: str, id: str) -> str:
+        """A file of agent `id` as the store keeps it: relative to the run directory
+        (`agents/<id>/checkpoint.pt`) whatever directory the writer ran in, so the run can be
+        moved and read from anywhere; a path outside the run stays absolute."""
+        tail = _agent_tail(Path(path), id)
+        if tail is not None:
+            return tail.as_posix()
+        absolute = Path(os.path.abspath(path))
+        try:
+            return absolute.relative_to(Path(os.path.abspath(self.run_dir))).as_posix()
+        except ValueError:
+            return str(absolute)
+
+    def read_path(self, stored: str, id: str) -> str:
+        """The absolute path of a file the store names: relative to the run directory, or, in
+        a store written before darlei kept them so, relative to the working directory of its
+        engine (`runs/r/agents/<id>/checkpoint.pt`: found by its `agents/<id>` part)."""
+        path = Path(stored)
+        if path.is_absolute():
+            return stored
+        return os.path.abspath(self.run_dir / (_agent_tail(path, id) or path))
+
     def genome_file(self, id: str) -> Path:
         return self.agent_dir(id) / "genome.json"
 
     def model_file(self, id: str) -> Path:
         return self.agent_dir(id) / "model.xml"
+
+
+def _agent_tail(path: Path, agent_id: str) -> Path | None:
+    """The part of `path` from its last `agents/<agent_id>` on, or None."""
+    parts = path.parts
+    for i in range(len(parts) - 2, -1, -1):
+        if parts[i] == "agents" and parts[i + 1] == agent_id:
+            return Path(*parts[i:])
+    return None
 
 
 class EngineLock:

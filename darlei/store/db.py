@@ -325,6 +325,9 @@ class Store:
 
     def mark_done(self, id: str, result: TrainResult, finished_at: float | None = None) -> int:
         """Record a finished training; returns the agent's completion order."""
+        if result.checkpoint:  # kept relative to the run directory (RunLayout.stored_path)
+            result = dataclasses.replace(
+                result, checkpoint=self.layout.stored_path(result.checkpoint, id))
         values: dict[str, Any] = result_columns(result)
         with self._write() as c:
             nxt = c.execute('SELECT COALESCE(MAX("order") + 1, 0) FROM agents').fetchone()[0]
@@ -451,8 +454,11 @@ def _record(row: sqlite3.Row, layout: RunLayout) -> AgentRecord:
     if row["status"] not in STATUSES:
         raise _bad_status(row["id"], row["status"], layout)
     values = {n: row[n] for n in keys}
-    return AgentRecord(**{n: values[n] for n in _OWN if n in values},
-                       result=result_from_columns(values))
+    result = result_from_columns(values)
+    if result is not None and result.checkpoint:  # absolute, for a reader anywhere
+        result = dataclasses.replace(
+            result, checkpoint=layout.read_path(result.checkpoint, str(values["id"])))
+    return AgentRecord(**{n: values[n] for n in _OWN if n in values}, result=result)
 
 
 def _row(record: AgentRecord) -> tuple[Any, ...]:
