@@ -122,9 +122,10 @@ def resource_error(error: BaseException, where: str = "") -> ResourceError | Non
     code = machine_errno(error)
     if not code:
         return None
-    detail = one_line(error, type(error).__name__)[:200]
+    detail = one_line(error, "")[:200]
+    said = f"{type(error).__name__}: {detail}" if detail else type(error).__name__
     at = f", {where}" if where else ""
-    return ResourceError(code, f"{what(code)} ({type(error).__name__}: {detail}{at})")
+    return ResourceError(code, f"{what(code)} ({said}{at})")
 
 
 def reraise_machine(error: BaseException, where: str = "") -> None:

@@ -129,6 +129,20 @@ def test_an_address_space_limit_fails_no_body(tmp_path, kib):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("kib", [300_000, 600_000, 700_000])
+def test_too_little_address_space_for_a_command_is_one_line(tmp_path, kib):
+    """`darlei train` where torch's library cannot be mapped (ImportError: failed to map
+    segment), Python cannot allocate (MemoryError), or MuJoCo cannot (its compiler): each was
+    a traceback."""
+    xml = REPO / "darlei" / "assets" / "quadruped.xml"
+    proc = subprocess.run([*DARLEI, "train", str(xml), "--preset", "smoke", "--out",
+                           str(tmp_path / "t")], capture_output=True, text=True, timeout=300,
+                          preexec_fn=under(resource.RLIMIT_AS, kib * 1024))
+    line = last_line(proc, 75)
+    assert line.startswith("darlei: error: out of memory") and f"now {kib} KiB" in line, line
+
+
+@pytest.mark.slow
 def test_a_descriptor_limit_is_one_line_for_each_command(tmp_path):
     """`ulimit -n 20` (14 for the tiny evolution, which needs fewer): evolve with two workers,
     noise and evaluate were tracebacks (OSError EMFILE); now one line naming the limit, exit
