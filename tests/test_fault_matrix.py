@@ -253,6 +253,30 @@ def test_sigterm_and_sighup_end_a_run_as_ctrl_c_does(tmp_path, signum):
 
 
 @pytest.mark.slow
+def test_workers_end_with_a_killed_engine(tmp_path):
+    """SIGKILL leaves the engine no word to say; its workers outlived it by about 1.5 s (they
+    polled for their parent), now the kernel ends them with it (PR_SET_PDEATHSIG)."""
+    run = tmp_path / "run"
+    cmd = [*tiny_evolve(4, "train.total_steps=16384", generations=1), "--run-dir", str(run)]
+    cmd[cmd.index("--workers") + 1] = "2"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    end, workers = time.time() + 180, []
+    while len(workers) < 2 and proc.poll() is None and time.time() < end:
+        time.sleep(0.2)
+        workers = workers_of(proc.pid)
+    assert len(workers) == 2
+    time.sleep(3.0)
+    proc.kill()
+    proc.wait(60)
+    time.sleep(0.05)  # the kernel's signal, not a poll: the workers are gone at once
+    alive = [w for w in workers if Path(f"/proc/{w}").exists()
+             and "zombie" not in Path(f"/proc/{w}/status").read_text().lower()]
+    assert alive == [], alive
+    nothing_failed(run)
+    finish(run, cmd)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [0.4, 1.2, 2.4])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
 def test_sigterm_and_sighup_while_the_command_starts(tmp_path, signum, delay_s):
