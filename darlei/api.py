@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from darlei import config as cfg
 from darlei.analysis.run import Run, open_run
 from darlei.contracts.result import TrainResult
+from darlei.faults import resource_errors
 
 if TYPE_CHECKING:
     import numpy as np
@@ -47,6 +48,7 @@ def _config(config: cfg.RunConfig | str | None) -> cfg.RunConfig:
     return cfg.build(config)
 
 
+@resource_errors
 def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str | None = None,
            prefix: str = "g", progress: Callable[[int, int], None] | None = None
            ) -> list[Genome]:
@@ -66,6 +68,7 @@ def sample(count: int, *, seed: int | None = None, config: cfg.RunConfig | str |
                         id_prefix=prefix, progress=progress)
 
 
+@resource_errors
 def mutate(genome: Genome, *, seed: int = 0, config: cfg.RunConfig | str | None = None,
            child_id: str | None = None) -> Genome:
     """One random mutation of `genome` (a Genome or its JSON text; an operator drawn as the
@@ -87,6 +90,7 @@ def mutate(genome: Genome, *, seed: int = 0, config: cfg.RunConfig | str | None 
                          child_id or f"{genome.id}-m{seed}")
 
 
+@resource_errors
 def body(source: Body, *, config: cfg.RunConfig | str | None = None) -> tuple[str, str]:
     """(name, MJCF text) of any body (see `Body`)."""
     from darlei.morphology.model_file import load_body
@@ -94,6 +98,7 @@ def body(source: Body, *, config: cfg.RunConfig | str | None = None) -> tuple[st
     return load_body(source, _config(config).morphology)
 
 
+@resource_errors
 def train(source: Body, config: cfg.RunConfig | str | None = None, seed: int | None = None,
           out: str | Path | None = None, *, init: str | Path | None = None,
           device: str | None = None, progress: bool = False,
@@ -133,6 +138,7 @@ def _parent_checkpoint(path: Path) -> bytes:
     return data
 
 
+@resource_errors
 def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
            resume: bool = False, executor: str = "local", ray_address: str | None = None,
            execution: dict[str, object] | None = None,
@@ -179,6 +185,7 @@ def executor_factory(executor: str, ray_address: str | None = None
     return lambda c: entry.build(c, address=ray_address)
 
 
+@resource_errors
 def picture(source: Body, out: str | Path | None = None, *,
             config: cfg.RunConfig | str | None = None, width: int = 640,
             height: int = 480) -> np.ndarray:
@@ -194,6 +201,7 @@ def picture(source: Body, out: str | Path | None = None, *,
     return image
 
 
+@resource_errors
 def film(checkpoint: str | Path, out: str | Path, *, seconds: float = 8.0, fps: int = 30,
          width: int = 640, height: int = 480, seed: int | None = None) -> Path:
     """An MP4 of a trained policy (checkpoint.pt) walking for `seconds`; the path written."""

@@ -13,8 +13,11 @@ worker that dies of one leaves only its last words on stderr).
 from __future__ import annotations
 
 import errno
+import functools
 import os
 import resource
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from darlei.errors import ResourceError, one_line
 
@@ -135,3 +138,25 @@ def reraise_machine(error: BaseException, where: str = "") -> None:
     found = resource_error(error, where)
     if found is not None:
         raise found from None
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def resource_errors(fn: F) -> F:
+    """`fn` with a fault of the machine leaving it as a ResourceError (the API's one error for
+    it: an OSError too, with its errno), whatever library raised it."""
+
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except ResourceError:
+            raise
+        except Exception as e:
+            found = resource_error(e)
+            if found is None:
+                raise
+            raise found from e
+
+    return wrapped  # type: ignore[return-value]

@@ -164,6 +164,23 @@ def test_a_descriptor_limit_is_one_line_for_each_command(tmp_path):
         assert "too many open files" in line and f"`ulimit -n`, now {fds}" in line, line
     nothing_failed(run)
     finish(run, cmd)
+    api = subprocess.run([sys.executable, "-c", API_EMFILE, str(tmp_path / "api")],
+                         capture_output=True, text=True, timeout=600,
+                         preexec_fn=under(resource.RLIMIT_NOFILE, 14))
+    assert api.stdout.strip() == "ResourceError 24 True", api.stdout + api.stderr[-2000:]
+
+
+API_EMFILE = """
+import sys
+import darlei
+if __name__ == "__main__":
+    config = darlei.make_config("smoke", overrides=["evolution.workers=2",
+                                                    "evolution.population=3"])
+    try:
+        darlei.evolve(sys.argv[1], config)
+    except darlei.DarleiError as e:  # the API's own error, an OSError with its errno too
+        print(type(e).__name__, e.errno, "too many open files" in str(e))
+"""
 
 
 # --- a wall-clock jump ---------------------------------------------------------------------
