@@ -11,6 +11,7 @@ measures and executors (docs/architecture.md). Names are imported on first use, 
 from __future__ import annotations
 
 import importlib
+import sys
 from typing import Any
 
 __version__ = "0.1.0"
@@ -19,7 +20,8 @@ _WHERE = {
     "make_config": "darlei.api", "sample": "darlei.api", "mutate": "darlei.api",
     "body": "darlei.api", "train": "darlei.api", "evolve": "darlei.api",
     "open_run": "darlei.api", "picture": "darlei.api", "film": "darlei.api",
-    "make_vec_env": "darlei.api", "Run": "darlei.api",
+    "make_vec_env": "darlei.api", "Run": "darlei.api", "train_brain": "darlei.api",
+    "zero_shot": "darlei.api", "NETWORKS": "darlei.registry",
     "RunConfig": "darlei.config", "TrainResult": "darlei.contracts.result",
     "TrainJob": "darlei.contracts.job", "AgentRecord": "darlei.store.records",
     "Genome": "darlei.morphology.genome",
@@ -32,10 +34,10 @@ _WHERE = {
 
 __all__ = [
     "AgentRecord", "Checks", "ConfigError", "DarleiError", "EXECUTORS", "Entry", "FITNESS",
-    "Genome", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult", "WORLDS",
-    "World", "__version__",
+    "Genome", "NETWORKS", "Pool", "Run", "RunConfig", "SELECTIONS", "TrainJob", "TrainResult",
+    "WORLDS", "World", "__version__",
     "body", "evolve", "film", "make_config", "make_vec_env", "mutate", "open_run", "picture",
-    "sample", "train",
+    "sample", "train", "train_brain", "zero_shot",
 ]
 
 
@@ -50,3 +52,7 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(__all__)
+
+
+if "gymnasium" in sys.modules:  # free then; gymnasium has no plugin entry points to use instead
+    importlib.import_module("darlei.envs.registration").register()

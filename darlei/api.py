@@ -9,7 +9,7 @@ drift apart. Everything heavy (torch, MuJoCo) is imported inside the functions, 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -112,12 +112,16 @@ def train(source: Body, config: cfg.RunConfig | str | None = None, seed: int | N
     `darlei.rl.train.TrainingInterrupted` (a KeyboardInterrupt) after saving the checkpoint.
     """
     from darlei.contracts.job import make_job
+    from darlei.morphology.model_file import read_body
     from darlei.rl.train import train as train_job
+    from darlei.tasks.body import warn_if_retimed
 
     run = _config(config)
     if seed is not None:
         run = dataclasses.replace(run, seed=seed)
-    name, xml = body(source, config=run)
+    name, xml, mjcf = read_body(source, run.morphology)
+    if mjcf:
+        warn_if_retimed(xml, run.task, name)
     parent = _parent_checkpoint(Path(init)) if init is not None else b""
     job = make_job(run, run.seed, xml, name=name, device=device,
                    out_dir=str(out) if out is not None else None, parent_checkpoint=parent,
@@ -141,23 +145,34 @@ def _parent_checkpoint(path: Path) -> bytes:
 @resource_errors
 def evolve(run_dir: str | Path, config: cfg.RunConfig | str | None = None, *,
            resume: bool = False, executor: str = "local", ray_address: str | None = None,
-           execution: dict[str, object] | None = None,
+           execution: dict[str, object] | None = None, progress: bool = True,
            on_progress: Callable[[Any], None] | None = None,
            on_start: Callable[[cfg.RunConfig], None] | None = None,
            on_sampling: Callable[[int, int], None] | None = None) -> Run:
     """Evolve a population in `run_dir` (new), or go on with the run there (`resume`: its
     stored config; `execution` may change only where it runs: workers, gpus, timeouts), on
     the executor named `executor` (darlei.registry.EXECUTORS: 'local' worker processes, 'ray'
-    with `ray_address` or a local instance, or a plugin's). `on_start` sees the effective
-    config once it is known, `on_progress` a `darlei.evolution.engine.Snapshot` after every
-    event, `on_sampling(done, total)` how far a new run's initial population is sampled. Killed, it resumes where it was. The run, read when it ends. The trainings run in
-    spawned worker processes that import the calling script: call this under
-    `if __name__ == "__main__":` in a script (docs/api.md)."""
+    with `ray_address` or a local instance, or a plugin's). `progress` prints a line on stderr
+    per agent finished, failed or made and where the run stands once a minute (with an ETA);
+    `on_start` sees the effective config once it is known, `on_progress` a
+    `darlei.evolution.engine.Snapshot` after every event, `on_sampling(done, total)` how far a
+    new run's initial population is sampled. Killed, it resumes where it was. The run, read
+    when it ends. The trainings run in spawned worker processes that import the calling
+    script: call this under `if __name__ == "__main__":` in a script (docs/api.md)."""
     from darlei.evolution.engine import evolve as run_engine
+    from darlei.evolution.progress import ProgressLines
 
     make = executor_factory(executor, ray_address)
+    lines = ProgressLines() if progress else None
+
+    def report(snapshot: Any) -> None:
+        if lines is not None:
+            lines(snapshot)
+        if on_progress is not None:
+            on_progress(snapshot)
+
     run_engine(Path(run_dir), None if resume else _config(config), resume=resume,
-               execution=execution, make_executor=make, on_progress=on_progress,
+               execution=execution, make_executor=make, on_progress=report,
                on_start=on_start, on_sampling=on_sampling)
     return open_run(run_dir)
 
@@ -211,10 +226,50 @@ def film(checkpoint: str | Path, out: str | Path, *, seconds: float = 8.0, fps: 
                            height=height, seed=seed)
 
 
-def make_vec_env(num_envs: int = 64, source: Body = None, world: str = "flat",
+def make_vec_env(body: Body = None, num_envs: int = 64, world: str = "flat",
                  **kwargs: Any) -> Any:
-    """Any body and world as a gymnasium VectorEnv over darlei's batched task (needs gymnasium;
-    `darlei.envs.make_vec_env` documents the arguments, docs/gymnasium.md the rest)."""
+    """`num_envs` envs of any body in any world as a gymnasium VectorEnv over darlei's batched
+    task, the body first as in `gymnasium.make_vec` (needs gymnasium; `darlei.envs.make_vec_env`
+    documents the arguments, docs/gymnasium.md the rest)."""
+    from darlei.envs.vector import current_arguments
     from darlei.envs.vector import make_vec_env as make
 
-    return make(num_envs, source, world, **kwargs)
+    legacy = {k: kwargs.pop(k) for k in ("source",) if k in kwargs}
+    body, num_envs = current_arguments(body, num_envs, legacy)
+    return make(body, num_envs, world, **kwargs)
+
+
+
+def train_brain(bodies: Sequence[Body], config: cfg.RunConfig | str | None = None,
+                seed: int | None = None, out: str | Path | None = None, *,
+                progress: bool = False) -> TrainResult:
+    """Train one policy of a body-agnostic network (the config's ppo.network, which must be
+    one such as 'limbs'; the default config gets limbs) on all `bodies` at once, each with
+    task.num_envs envs, for train.total_steps env steps of all of them together; its result,
+    whose `checkpoint` (with `out`) warm-starts or drives any body (docs/brain.md)."""
+    from darlei.rl.multibody import train_shared
+
+    run = _config(config)
+    if config is None:
+        run = cfg.set_path(run, "ppo.network", "limbs")
+    if seed is not None:
+        run = dataclasses.replace(run, seed=seed)
+    xmls = [body(b, config=run)[1] for b in bodies]
+    result, _ = train_shared(xmls, run, run.seed, Path(out) if out is not None else None,
+                             progress=progress)
+    return result
+
+
+def zero_shot(checkpoint: str | Path, source: Body, *, steps: int = 8192,
+              seed: int = 0) -> float:
+    """The fitness of a trained policy (checkpoint.pt of a body-agnostic network) on a body
+    it never trained on: it acts as in training, without learning, for `steps` env steps
+    (docs/brain.md). Its config is the checkpoint's."""
+    from darlei.rl.checkpoint import read_checkpoint
+    from darlei.rl.multibody import zero_shot as measure
+
+    path = Path(checkpoint)
+    data = read_checkpoint(path)
+    run = cfg.from_dict(data["config"])
+    _, xml = body(source, config=run)
+    return measure(path.read_bytes(), xml, run, seed, steps)

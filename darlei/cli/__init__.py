@@ -80,6 +80,7 @@ import typer  # noqa: E402 - after the SIGINT handler and OMP_WAIT_POLICY above
 
 from darlei import faults  # noqa: E402
 from darlei.cli.common import Interrupted  # noqa: E402
+from darlei.cli.help import Typer, add_version  # noqa: E402
 from darlei.errors import (  # noqa: E402
     DarleiError,
     ResourceError,
@@ -96,16 +97,17 @@ EXIT_CLOSED_PIPE = 128 + signal.SIGPIPE
 """stdout was closed by its reader (`darlei status R | head -1`): nothing to say, and the
 status a command killed by SIGPIPE reports."""
 
-app = typer.Typer(
+app = Typer(
     name="darlei",
     help="Evolve UNIMAL creatures: each body learns to walk by PPO in parallel MuJoCo simulations.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-bench_app = typer.Typer(help="Measure throughput against the physical ceiling and a peer.",
-                        no_args_is_help=True)
+bench_app = Typer(help="Measure throughput against the physical ceiling and a peer.",
+                  no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+add_version(app)
 
 # Each module defines register(app, bench_app); listed in the order of `darlei --help`.
 COMMAND_MODULES = [

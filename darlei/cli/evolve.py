@@ -152,6 +152,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             check_run_dir(run_dir, "--run-dir")
         else:
             check_outputs(Output(run_dir, "dir", "--run-dir"))
+            Store.require(run_dir, new=True, resume_hint="--resume")
         options: dict[str, object] = {
             "seed": seed, "task__backend": backend, "evolution__workers": workers,
             "evolution__gpus": parse_gpus(gpus), "evolution__workers_per_gpu": workers_per_gpu}
@@ -182,7 +183,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         pick_executor(executor, ray_address, gpus)  # every check before the engine starts
         if json_:
             api.evolve(run_dir, run_config, resume=resume, executor=executor,
-                       ray_address=ray_address, execution=execution)
+                       ray_address=ray_address, execution=execution, progress=False)
         else:
             _evolve_live(run_dir, run_config, resume, execution, executor, ray_address)
         summary = summarize(run_dir)
@@ -227,6 +228,7 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
 
     from darlei import api, terminal
     from darlei.evolution.engine import Snapshot
+    from darlei.evolution.progress import ProgressLines, best_of
     from darlei.formatting import duration
 
     console = terminal.console(stderr=True)
@@ -235,7 +237,7 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                         TextColumn("ETA {task.fields[eta]}"), console=console, disable=not live)
     task = progress.add_task("env steps", total=None, info="", eta="-")
-    last = {"event": "", "line": 0.0}
+    lines = ProgressLines(progress.console.print, every_s=None if live else 60.0)
 
     def on_start(config: Any) -> None:
         ev = config.evolution
@@ -251,18 +253,11 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
         progress.start()  # only now: an error before this is one line, with no bar above it
 
     def on_progress(s: Snapshot) -> None:
-        if s.event and s.event != last["event"] and " started on " not in s.event:
-            progress.console.print(f"  {s.event}")
-        last["event"] = s.event
-        best = f"best {number(s.best_fitness)} ({s.best_id})" if s.best_id else "best -"
+        lines(s)  # the events above the bar; in a log file, a progress line a minute too
         rate = f"{s.steps_per_s:,.0f} steps/s" if s.steps_per_s else "- steps/s"
         progress.update(task, total=s.steps_total, completed=s.steps_done, eta=duration(s.eta_s),
                         info=f"agents {s.finished}/{s.total}  gen {s.generation}  running "
-                             f"{s.running}  failed {s.failed}  {rate}  {best}")
-        first = not last["line"] and s.steps_per_s is not None  # as soon as it is measured
-        if not live and (first or s.elapsed_s - last["line"] >= 60.0):
-            last["line"] = max(s.elapsed_s, 1e-9)
-            console.print(f"  progress: {s.progress_line()}; {best}")
+                             f"{s.running}  failed {s.failed}  {rate}  {best_of(s)}")
 
     sampler = Progress(TextColumn("[bold]sampling the initial creatures"), BarColumn(),
                        MofNCompleteColumn(), TimeElapsedColumn(), console=console,
@@ -286,8 +281,8 @@ def _evolve_live(run_dir: Path, run_config: Any, resume: bool, execution: dict[s
 
     try:
         api.evolve(run_dir, run_config, resume=resume, executor=executor,
-                   ray_address=ray_address, execution=execution, on_progress=on_progress,
-                   on_start=on_start, on_sampling=on_sampling)
+                   ray_address=ray_address, execution=execution, progress=False,
+                   on_progress=on_progress, on_start=on_start, on_sampling=on_sampling)
     finally:  # on Ctrl-C too: the CLI then says how to finish the run
         sampler.stop()
         progress.stop()
@@ -302,18 +297,30 @@ def _print_summary(s: dict[str, Any]) -> None:
     console = terminal.console()
     c = s["counts"]
     state = f"{s['held_by']} running" if s["held_by"] else "no engine running"
+    unborn = f", {s['unborn']} children not made yet" if s.get("unborn") else ""
     console.print(f"[bold]{s['run_dir']}[/] (seed {s['seed']}, {state}): "
                   f"{c['done']} done, {c['failed']} failed, {c['running']} running, "
-                  f"{c['pending']} pending of {s['total']} agents; generation "
+                  f"{c['pending']} pending{unborn} of {s['total']} agents; generation "
                   f"{s['generation']} of {s['generations']}")
     if s["mean_train_s"] is not None:
         per = s["wall_per_agent_per_worker_s"]
-        console.print(f"training {s['mean_train_s']:.1f} s per agent; wall clock "
-                      f"{(s['wall_s'] or 0) / 60:.1f} min, {(per or 0) / 60:.2f} min per agent "
-                      f"per worker ({s['workers']} workers)")
+        console.print(f"training: {s['mean_train_s']:.1f} s per agent (one agent's training, "
+                      "mean)")
+        console.print(f"wall clock: {(s['wall_s'] or 0) / 60:.1f} min; "
+                      f"{(per or 0) / 60:.2f} min per finished agent per worker (the run's "
+                      f"wall clock x {s['workers']} workers / agents finished: trainings and "
+                      "everything between them)")
     if s["hardware"]:
         console.print(f"trained on: {hardware_line(s['hardware'])}")
-    gens = Table(title="generations")
+    b = s.get("brain")
+    if b:
+        shot = (f"; held-out zero-shot {number(b['held_out_zero_shot'])} at "
+                f"v{b['probed_version']:05d}" if b["held_out_zero_shot"] is not None else "")
+        damaged = f" ({b['damaged']} damaged)" if b["damaged"] else ""
+        console.print(f"brain: {b['versions']} versions{damaged}, current v{b['current']:05d} "
+                      f"({(b['env_steps'] or 0) / 1e6:.1f}M env steps merged){shot}")
+    gens = Table(title="generations (of the aging window: an agent's is the window's when it "
+                       "was made, not its number of mutations)")
     for col in ("generation", "agents", "done", "failed", "best fitness"):
         gens.add_column(col, justify="right")
     for g in s["per_generation"]:
@@ -322,12 +329,13 @@ def _print_summary(s: dict[str, Any]) -> None:
     console.print(gens)
     if s["best"]:
         best = Table(title="best agents")
-        for col in ("id", "fitness", "speed m/s", "return", "gen", "lineage (to the ancestor)"):
+        for col in ("id", "fitness", "speed m/s", "return", "window gen", "mutations",
+                    "lineage (to the ancestor)"):
             best.add_column(col)
         for b in s["best"]:
             best.add_row(b["id"], number(b["fitness"]), number(b["forward_speed"]),
                          number(b["mean_return"], 1), str(b["generation"]),
-                         " <- ".join(b["lineage"]))
+                         str(b["mutations"]), " <- ".join(b["lineage"]))
         console.print(best)
     if len(s["nodes"]) > 1 or any(n["node"].startswith("ray:") for n in s["nodes"]):
         nodes = Table(title="nodes" + (f" ({s['slots_now']} slots now)"
@@ -339,7 +347,8 @@ def _print_summary(s: dict[str, Any]) -> None:
                           number(n["mean_train_s"], 1))
         console.print(nodes)
     elif s["slots_now"] is not None:
-        console.print(f"{s['slots_now']} training slots now")
+        console.print(f"{s['slots_now']} training slots now (trainings the engine's executor "
+                      "runs at once)")
     for f in s["failures"][:10]:
         console.print(f"[red]failed[/] {f['id']}: {f['failure']}")
     if len(s["failures"]) > 10:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -22,6 +23,19 @@ from darlei.formatting import number
 
 DeviceOption = typer.Option(None, "--device", help="Torch device: auto, cpu, cuda or cuda:N "
                             "(default: train.device of the config).")
+
+
+def _notes_in_one_line(show):
+    """warnings.showwarning that prints darlei's RetimedWarning as `darlei: note: ...` on
+    stderr (one line, no source location) and leaves the others to `show`."""
+    from darlei.tasks.body import RetimedWarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, RetimedWarning):
+            typer.echo(f"darlei: note: {message}", err=True)
+        else:
+            show(message, category, filename, lineno, file, line)
+    return showwarning
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -59,8 +73,10 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         out_dir = out if out is not None else Path(f"train-{name}")
         check_outputs(Output(out_dir, "dir", "--out" if out is not None else "the output folder"))
         try:
-            result = api.train(model, run, out=out_dir, init=init,
-                               progress=not json_)  # --json: the JSON alone
+            with warnings.catch_warnings():
+                warnings.showwarning = _notes_in_one_line(warnings.showwarning)
+                result = api.train(model, run, out=out_dir, init=init,
+                                   progress=not json_)  # --json: the JSON alone
         except TrainingInterrupted as e:
             raise Interrupted(f"training interrupted after {e.result.env_steps} env steps; "
                               f"checkpoint saved to {e.checkpoint}") from None
@@ -112,14 +128,15 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             return
         typer.echo(f"{int(stats['episodes'])} episodes: return {stats['mean_return']:.1f}  "
                    f"length {stats['mean_episode_length']:.1f}  "
-                   f"speed {stats['forward_speed']:.3f} m/s")
+                   f"speed {number(stats['forward_speed'])} m/s")
 
     @bench_app.command("train")
     def bench_train(
         json_: bool = typer.Option(False, "--json", metavar="",
                                    help="Print the report as JSON on stdout."),
-        steps: int = typer.Option(300_000, "--steps", min=1, max=10**9,
-                                  help="Env steps per trainer."),
+        steps: int | None = typer.Option(None, "--steps", min=1, max=10**9,
+                                         help="Env steps per trainer (default 300,000; with "
+                                         "--networks the preset's)."),
         envs: int = typer.Option(256, "--envs", min=1, max=16_384,
                                  help="Parallel envs of both trainers."),
         horizon: int = typer.Option(32, "--horizon", min=1, max=4096,
@@ -131,13 +148,39 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
             "--model", help="Creature (default: the bundled quadruped).")] = None,
         vec_env: str = typer.Option("auto", "--vec-env", help="SB3 vector env: auto (probe "
                                     "both, take the faster), dummy or subproc."),
+        networks: str | None = typer.Option(
+            None, "--networks", help="Instead of SB3: these policy networks side by side "
+            "(e.g. mlp,limbs) on the preset's task and batch (docs/brain.md)."),
+        preset: str = typer.Option("population", "--preset", help="--networks: the preset "
+                                   "whose task, PPO and budget they train with."),
+        set_: list[str] | None = SetOption,
+        repeats: int = typer.Option(3, "--repeats", min=1, max=100, help="--networks: rounds "
+                                    "(the networks take turns; the median is reported)."),
+        threads: int = typer.Option(1, "--threads", min=1, max=4096, help="--networks: torch "
+                                    "and simulation threads (1: as each of 2 evolution workers "
+                                    "on 2 cores)."),
     ) -> None:
-        """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget."""
+        """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget; or,
+        with --networks, policy networks side by side."""
+        check_outputs(out and Output(out, "file", "--out"))
+        if networks is not None:
+            from darlei.bench.networks import print_network_report, run_network_bench
+
+            report = run_network_bench(tuple(n.strip() for n in networks.split(",")),
+                                       preset=preset, model=model, steps=steps, seed=seed,
+                                       threads=threads, repeats=repeats,
+                                       sets=tuple(set_ or ()), progress=not json_)
+            if out is not None:
+                out.write_text(json.dumps(report, indent=1))
+            if json_:
+                typer.echo(json.dumps(report))
+            else:
+                print_network_report(report)
+            return
         from darlei.bench.train import print_report, run_bench
 
-        check_outputs(out and Output(out, "file", "--out"))
-        report = run_bench(steps=steps, envs=envs, horizon=horizon, seed=seed, model=model,
-                           progress=not json_, vec_env=vec_env)
+        report = run_bench(steps=steps or 300_000, envs=envs, horizon=horizon, seed=seed,
+                           model=model, progress=not json_, vec_env=vec_env)
         if out is not None:
             out.write_text(json.dumps(report, indent=1))
         if json_:

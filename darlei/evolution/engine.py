@@ -48,6 +48,7 @@ from darlei.errors import (
     utf8_refusal,
 )
 from darlei.evolution import selection, strategies
+from darlei.evolution.brain import PROBE_JOB, RunBrain
 from darlei.execution.backoff import MachineFaults
 from darlei.execution.batch import worker_config
 from darlei.execution.executors import Executor, Handle, Job, Outcome, local_executor
@@ -56,7 +57,7 @@ from darlei.formatting import duration
 from darlei.io import write_atomic
 from darlei.registry import SELECTIONS
 from darlei.seeding import derive_seed, rng
-from darlei.store import retrains
+from darlei.store import brains, retrains
 from darlei.store.artifacts import CRASH_LOG, TRAINING_ARTIFACTS, EngineLock, RunLayout
 from darlei.store.db import Store
 from darlei.store.records import AgentRecord
@@ -107,6 +108,8 @@ class Snapshot:
     """(agent id, env steps done) of every running training that reported progress."""
     steps_per_s: float | None = None
     """Env steps per second of all running trainings together (None before any report)."""
+    slots: int = 0
+    """Trainings the executor runs at once (0: unknown)."""
 
     @property
     def finished(self) -> int:
@@ -119,10 +122,17 @@ class Snapshot:
 
     @property
     def eta_s(self) -> float | None:
-        """Seconds left at the measured throughput (None before it is measured)."""
+        """Seconds left at the measured throughput (None before it is measured): the mean rate
+        of a running training times the trainings that will run at once (the slots, or the
+        agents left when fewer), so slots that wait (the last initial agents train before any
+        child is made) do not stretch the estimate of the rest of the run."""
         if not self.steps_per_s:
             return None
-        return max(0.0, self.steps_total - self.steps_done) / self.steps_per_s
+        rate = self.steps_per_s
+        running = len(self.in_flight)
+        if self.slots and running:
+            rate *= max(running, min(self.slots, self.total - self.finished)) / running
+        return max(0.0, self.steps_total - self.steps_done) / rate
 
     def progress_line(self) -> str:
         """'12/25 agents, 3.4M/25.0M env steps, 24.1k steps/s, ETA 14.2 min'."""
@@ -190,6 +200,10 @@ class Engine:
         ev = config.evolution
         self.total = selection.total_agents(ev)
         self._job_config = worker_config(config, executor.threads_per_worker)
+        self.brain = RunBrain(self.layout, store, config) if ev.brain == "shared" else None
+        """The population brain of a brain run (evolution.brain=shared), else None."""
+        self.probe_jobs: dict[str, tuple[int, str]] = {}
+        """Running probes of the brain: job name -> (version, held-out body)."""
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -198,9 +212,14 @@ class Engine:
         for r in lost:  # their trainings died with the last engine: lost, not failed
             self.store.mark_pending(r.id, lost=True)
         self._emit(f"resumed ({len(lost)} lost trainings re-queued)" if resumed else "started")
+        if self.brain is not None:
+            self.brain.start(self.store.agents())
+            self._brain_events()
         trained = False
         while True:
             while not self.faults.wait_s() and self.executor.free_slots() > 0:
+                if self._submit_probe():
+                    continue
                 rec = self._next_pending() or self._make_child()
                 if rec is None:
                     break
@@ -211,6 +230,10 @@ class Engine:
                     time.sleep(min(pause, 1.0))
                     self._emit()
                     continue
+                if self.brain is not None and self.executor.free_slots() > 0:
+                    self.brain.finish(self.store.agents())
+                    if self.brain.pending_probes():
+                        continue  # the last version's probes, then the run is done
                 if self.executor.free_slots() > 0:
                     break  # a free slot found nothing to run or to make: the run is done
                 self.executor.wait(1.0)  # no room now (a cluster between nodes): wait for it
@@ -238,8 +261,15 @@ class Engine:
         if not gfile.exists():
             gfile.write_text(rec.genome_json)
         parent, note = self._parent_policy(rec)
+        version = None
+        if self.brain is not None:
+            current = self.brain.current()
+            self._brain_events()
+            parent, version = current.data, current.version
+            note = f", from brain v{version:05d}"
         try:
-            job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent))
+            job = Job(rec.id, self._job(rec, derive_seed(seed, "train", rec.id), adir, parent,
+                                        version))
         except ResourceError as e:  # no memory to build its MJCF here: the machine's, it waits
             self.event = self.faults.fault(e.errno or 0, str(e), f"{rec.id} (its MJCF)")
             return
@@ -253,14 +283,90 @@ class Engine:
         self.in_flight[rec.id] = handle
         self.event = f"{rec.id} started on {handle.worker}{note}"
 
-    def _job(self, rec: AgentRecord, seed: int, out: Path, parent: bytes) -> TrainJob:
-        """The training job of `rec` with `seed`, its artifacts in `out`."""
+    def _job(self, rec: AgentRecord, seed: int, out: Path, parent: bytes,
+             brain_version: int | None = None) -> TrainJob:
+        """The training job of `rec` with `seed`, its artifacts in `out` (a brain run's: from
+        brain version `brain_version`, whose bytes `parent` holds)."""
         from darlei.morphology.mjcf import genome_xml
 
-        return make_job(self._job_config, seed, genome_xml(rec.genome_json,
-                                                           self.config.morphology),
-                        name=rec.id, out_dir=str(out), parent_checkpoint=parent,
-                        parent_id=(rec.parent_id or "") if parent else "")
+        xml = genome_xml(rec.genome_json, self.config.morphology)
+        if brain_version is None:
+            return make_job(self._job_config, seed, xml, name=rec.id, out_dir=str(out),
+                            parent_checkpoint=parent,
+                            parent_id=(rec.parent_id or "") if parent else "")
+        self._check_body(xml)
+        return make_job(self._brain_config(), seed, xml, name=rec.id, out_dir=str(out),
+                        parent_checkpoint=parent, parent_id=f"brain v{brain_version:05d}",
+                        brain_version=brain_version)
+
+    def _brain_config(self) -> cfg.RunConfig:
+        """A brain run's job config: the zero-shot measure of the starting brain is on."""
+        train = dataclasses.replace(self._job_config.train,
+                                    zero_shot_steps=self.config.evolution.brain_zero_shot_steps)
+        return dataclasses.replace(self._job_config, train=train)
+
+    def _check_body(self, xml: str) -> None:
+        """ModelError before any training for a body the brain's network cannot take (more
+        limbs or joints per limb than it was built for)."""
+        from darlei.tasks.tokens import layout_from_xml
+
+        opts = self.config.ppo.network_options
+        layout_from_xml(xml, max_joints=getattr(opts, "max_joints", 2),
+                        max_limbs=getattr(opts, "max_limbs", None))
+
+    # -- the population brain (evolution.brain=shared) -----------------------------------------
+
+    def _brain_events(self) -> None:
+        """Show what the brain had to say (a damaged version, a merge skipped)."""
+        assert self.brain is not None
+        for line in self.brain.events:
+            self._emit(line)
+        self.brain.events.clear()
+
+    def _submit_probe(self) -> bool:
+        """Submit one pending probe of the brain on a held-out body; False when none waits."""
+        if self.brain is None:
+            return False
+        running = set(self.probe_jobs.values())
+        todo = [p for p in self.brain.pending_probes() if p not in running]
+        if not todo:
+            return False
+        version, body = todo[0]
+        data = self.brain.probe_data(version)
+        self._brain_events()
+        if data is None:
+            brains.record_probe(self.store, version, body, None, None,
+                                f"brain v{version:05d} is damaged")
+            return True
+        xml = dict(self.brain.held_out())[body]
+        name = PROBE_JOB.format(version=version, body=body)
+        job = make_job(self._brain_config(), derive_seed(self.config.seed, "probe", body), xml,
+                       name=name, parent_checkpoint=data, parent_id=f"brain v{version:05d}",
+                       brain_version=version, zero_shot_only=True)
+        self.in_flight[name] = self.executor.submit(Job(name, job))
+        self.probe_jobs[name] = (version, body)
+        self.event = f"probing brain v{version:05d} on held-out body {body}"
+        return True
+
+    def _record_probe(self, o: Outcome) -> None:
+        """Store a probe's zero-shot fitness; after a machine fault the probe stays pending (it
+        runs again after the pause, or the run stops: MachineFaults), any other failure is
+        stored."""
+        self.in_flight.pop(o.agent_id, None)
+        version, body = self.probe_jobs.pop(o.agent_id)
+        if o.machine_errno:
+            self.event = self.faults.fault(o.machine_errno, o.error or "",
+                                           f"the brain's probe on {body} on {o.worker}")
+            return
+        if o.ok:
+            self.faults.success()
+            brains.record_probe(self.store, version, body, float(o.result.fitness),
+                                int(o.result.env_steps))
+            self.event = (f"brain v{version:05d} on held-out {body}: zero-shot fitness "
+                          f"{o.result.fitness:.4g}")
+        else:
+            brains.record_probe(self.store, version, body, None, None, o.error or "failed")
+            self.event = f"probe of brain v{version:05d} on {body} failed: {o.error}"
 
     def _parent_policy(self, rec: AgentRecord) -> tuple[bytes, str]:
         """(the bytes of the parent's checkpoint, a note for the event line) for a child that
@@ -283,6 +389,9 @@ class Engine:
         if o.agent_id in self.finalist_jobs:
             self._record_finalist(o)
             return
+        if o.agent_id in self.probe_jobs:
+            self._record_probe(o)
+            return
         self.in_flight.pop(o.agent_id, None)
         if o.ok:
             result: TrainResult = o.result
@@ -295,6 +404,12 @@ class Engine:
             self.store.mark_done(o.agent_id, result, o.finished_at)
             self.faults.success()
             self.event = f"{o.agent_id} done: fitness {result.fitness:.4g}"
+            if self.brain is not None:
+                merged = self.brain.merge(self.store.agent(o.agent_id))
+                self.brain.events = [e for e in self.brain.events if e != merged]
+                zero = result.zero_shot_fitness
+                shot = f" (zero-shot {zero:.4g})" if math.isfinite(zero) else ""
+                self.event += f"{shot}; {merged}" if merged else shot
             return
         if o.detail:
             self._log_crash(o)
@@ -496,7 +611,7 @@ class Engine:
             self._slots_max = max(self._slots_max, self._slots_seen)
             self.store.set_live(slots=self._slots_seen, max_slots=self._slots_max)
         snap = snapshot(self.store, self.config, self.started, self.event,
-                        self.executor.progress())
+                        self.executor.progress(), self._slots_seen)
         if self.on_progress is not None:
             self.on_progress(snap)
         return snap
@@ -549,8 +664,9 @@ class Engine:
 
 
 def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "",
-             progress: dict[str, JobProgress] | None = None) -> Snapshot:
-    """Where the run in `store` stands now (`progress`: the executor's running jobs)."""
+             progress: dict[str, JobProgress] | None = None, slots: int = 0) -> Snapshot:
+    """Where the run in `store` stands now (`progress`: the executor's running jobs, `slots`
+    how many it runs at once)."""
     with store.snapshot():
         records, counts = store.agents(), store.counts()
     progress = progress or {}
@@ -571,7 +687,7 @@ def snapshot(store: Store, config: cfg.RunConfig, started: float, event: str = "
                     steps_settled=sum(p for p, r in zip(planned, records, strict=True)
                                       if r.status in ("done", "failed")),
                     in_flight=tuple((a, p.env_steps) for a, p in sorted(progress.items())),
-                    steps_per_s=sum(rates) if rates else None)
+                    steps_per_s=sum(rates) if rates else None, slots=slots)
 
 
 def _budget(config: cfg.RunConfig, generation: int) -> int:
@@ -631,12 +747,15 @@ def evolve(run_dir: Path, config: cfg.RunConfig | None = None, *, resume: bool =
 
 def _check(config: cfg.RunConfig) -> None:
     """What the config's own checks cannot know: a backend that cannot run on this machine
-    fails now, not once per agent inside the workers; morphology values no genome may hold."""
+    fails now, not once per agent inside the workers; morphology values no genome may hold; a
+    fitness measure reading a figure its trainings will not have."""
     from darlei.morphology.validate import check_config
+    from darlei.rl.fitness import check_measure
     from darlei.sim import resolve_backend
 
     check_config(config.morphology)
     resolve_backend(config.task.backend)
+    check_measure(config.train)
 
 
 def _check_memory(config: cfg.RunConfig, pool: list[AgentRecord]) -> None:
