@@ -162,7 +162,7 @@ def test_initial_pool_is_unique_deterministic_and_seeded_per_candidate():
     assert again == first
     calls = []
     initial_pool(CFG, 2, seed=8, progress=lambda d, t: calls.append((d, t)))
-    assert calls[-1] == (20, 20)
+    assert calls[-1] == (22, 22)  # 20 candidates grown, then the 2 creatures checked
 
 
 def test_pool_fills_with_duplicates_when_too_few_unique_bodies():
