@@ -294,7 +294,7 @@ def test_workers_end_with_a_killed_engine(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay_s", [0.4, 1.2, 2.4])
+@pytest.mark.parametrize("delay_s", [0.4, 1.2, 2.4, 5.0])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
 def test_sigterm_and_sighup_while_the_command_starts(tmp_path, signum, delay_s):
     """While torch and MuJoCo load (before a handler of the command's own could run): one
@@ -305,5 +305,7 @@ def test_sigterm_and_sighup_while_the_command_starts(tmp_path, signum, delay_s):
     time.sleep(delay_s)
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
-    line = last_line(subprocess.CompletedProcess([], proc.returncode, "", err), 128 + signum)
+    # once training has begun, the bar's last frame stands above the line (as for Ctrl-C)
+    said = "\n".join(line for line in err.splitlines() if not line.startswith("train "))
+    line = last_line(subprocess.CompletedProcess([], proc.returncode, "", said), 128 + signum)
     assert signal.Signals(signum).name in line, line
