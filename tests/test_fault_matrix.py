@@ -297,10 +297,12 @@ def test_workers_end_with_a_killed_engine(tmp_path):
 @pytest.mark.parametrize("delay_s", [0.4, 1.2, 2.4, 5.0])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
 def test_sigterm_and_sighup_while_the_command_starts(tmp_path, signum, delay_s):
-    """While torch and MuJoCo load (before a handler of the command's own could run): one
-    line and the signal's status, as Ctrl-C there is (tests/test_chaos.py)."""
+    """While torch and MuJoCo load (before a handler of the command's own could run), and
+    once training runs: one line and the signal's status, as Ctrl-C there is
+    (tests/test_chaos.py)."""
     proc = subprocess.Popen([*DARLEI, "train", str(REPO / "darlei" / "assets" / "quadruped.xml"),
-                             "--preset", "smoke", "--out", str(tmp_path / "t")],
+                             "--preset", "smoke", "--set", "train.total_steps=1000000",
+                             "--out", str(tmp_path / "t")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     time.sleep(delay_s)
     proc.send_signal(signum)
