@@ -1,11 +1,12 @@
 """The exceptions darlei raises for problems a user can fix.
 
-The CLI turns every `DarleiError` into a one-line message and a non-zero exit; anything else is
-a bug and keeps its traceback.
+The CLI turns every `DarleiError` into a one-line message and a non-zero exit (75 for a
+`ResourceError`, 2 for the others); anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
+import os
 import reprlib
 from typing import Any
 
@@ -23,6 +24,25 @@ def shown(value: Any, limit: int = 80) -> str:
     r.maxstring = r.maxother = r.maxlong = limit
     text = r.repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def not_utf8(text: str | os.PathLike[str]) -> str | None:
+    """`text` as its bytes read (`runs/bad\\xff\\xfename`) when it holds bytes that are not
+    UTF-8 (a name Python took from the system with surrogate escapes); None when it is UTF-8.
+    darlei writes its paths into UTF-8 text (TensorBoard logs, configs, reports), where such a
+    name cannot go."""
+    text = os.fspath(text)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return os.fsencode(text).decode("utf-8", "backslashreplace")
+    return None
+
+
+def utf8_refusal(shown: str, what: str) -> str:
+    """The one line that refuses a name `not_utf8` showed as `shown`."""
+    return (f"{what} {shown} is not valid UTF-8: darlei writes its paths into UTF-8 files "
+            "(TensorBoard logs, configs, reports); give it a UTF-8 name")
 
 
 class DarleiError(Exception):
@@ -56,3 +76,19 @@ class CheckpointError(DarleiError):
 
 class RunError(DarleiError):
     """A run directory that is missing, locked by another engine, or inconsistent."""
+
+
+class ResourceError(DarleiError, OSError):
+    """The machine ran out of something (memory, threads, file descriptors, disk space): a fault
+    of neither the input nor a body (`darlei/faults.py` tells them apart). An OSError with the
+    errno of what ran out; the CLI exits 75 with what to free."""
+
+    def __init__(self, code: int, message: str) -> None:
+        OSError.__init__(self, code, message)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+    def __reduce__(self) -> tuple[type, tuple[int, str]]:
+        return (type(self), (self.errno, self.message))

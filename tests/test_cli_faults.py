@@ -372,6 +372,17 @@ def test_path_problems(tmp_path):
     assert "is a directory, not a file" in problem(Output(tmp_path / "d", "file", "--out"))
     assert "which is a file" in problem(Output(tmp_path / "f" / "a" / "b", "dir", "--out"))
     assert "broken symbolic link" in problem(Output(tmp_path / "dangling", "dir", "--out"))
+    # loops were described as broken links, and what lies under them as under a file
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    (tmp_path / "self").symlink_to(tmp_path / "self")
+    for name in ("a", "self"):
+        for kind in ("dir", "file"):
+            assert problem(Output(tmp_path / name, kind, "--out")) == (
+                f"--out {tmp_path / name} is a loop of symbolic links"), (name, kind)
+    assert problem(Output(tmp_path / "a" / "run" / "x", "dir", "--out")) == (
+        f"--out {tmp_path / 'a' / 'run' / 'x'} lies under {tmp_path / 'a'}, a loop of "
+        "symbolic links")
 
 
 def test_the_boundary_names_a_path_error_the_checks_missed(tmp_path):
@@ -383,3 +394,13 @@ def test_the_boundary_names_a_path_error_the_checks_missed(tmp_path):
     assert machine_error(denied, ["sample"]) == (f"permission denied: {tmp_path / 'x'}",
                                                  EXIT_ERROR)
     assert machine_error(OSError(errno.EACCES, "denied"), []) is None  # no path: a bug
+
+
+def test_a_closed_stdout_ends_the_command_quietly(world):
+    """`darlei status RUN | head -1` exited 1 with nothing said (click's answer to EPIPE); now
+    quietly with 141, 128 + SIGPIPE, as a command killed by the closed pipe reports."""
+    proc = subprocess.Popen([sys.executable, "-m", "darlei", "status", str(world["run"])],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 141 and err == b"", err

@@ -120,8 +120,8 @@ def test_refusals(tmp_path: Path) -> None:
         evolve(tmp_path / "held", tiny())
     with pytest.raises(RunError, match="no run in"):
         evolve(tmp_path / "empty", resume=True)
-    with pytest.raises(RunError, match="cannot change evolution.population"):
-        evolve(tmp_path / "x", tiny(), execution={"population": 3})
+    with pytest.raises(ConfigError, match="not evolution.population: set it in the config"):
+        evolve(tmp_path / "x", tiny(), execution={"population": 3})  # a new run: no "resumed"
     assert main(["evolve", "--run-dir", str(tmp_path / "y"), "--resume", "--seed", "3"]) == 2
     assert main(["status", str(tmp_path / "nothing")]) == 2
     with pytest.raises(ConfigError):
@@ -167,6 +167,60 @@ def test_a_crashed_attempt_leaves_its_traceback_in_the_agents_crash_log(tmp_path
     log = (RunLayout(run).agent_dir(agent) / CRASH_LOG).read_text()
     assert "on cpu:0: ValueError: boom (at x.py:1)" in log and log.rstrip().endswith(
         "ValueError: boom")
+
+
+def test_a_new_run_says_how_far_its_sampling_is(tmp_path: Path) -> None:
+    """Sampling P creatures (from 10 x P candidates) took minutes in silence for a large P."""
+    seen: list[tuple[int, int]] = []
+
+    def no_executor(config: cfg.RunConfig):
+        raise RunError("no executor in this test")
+
+    with pytest.raises(RunError, match="no executor"):
+        evolve(tmp_path / "run", tiny(1, population=3), make_executor=no_executor,
+               on_sampling=lambda done, total: seen.append((done, total)))
+    assert seen[0] == (1, 33) and seen[-1] == (33, 33)  # 30 candidates grown, 3 checked
+
+
+def _fault_executor(target: str):
+    from darlei.execution.executors import LocalExecutor
+
+    return lambda config: LocalExecutor(1, target=f"tests.fault_jobs:{target}")
+
+
+def test_a_machine_that_keeps_failing_stops_the_run_and_fails_no_body(tmp_path: Path) -> None:
+    """Out of memory in every training (a real MuJoCo allocation under a real address-space
+    limit): each agent goes back to the queue, and after three faults in a row the run stops
+    with a ResourceError; before, each was stored as failed ("MJCF does not compile") and the
+    resumed run had nothing to select from."""
+    import errno
+
+    from darlei.errors import ResourceError
+    from darlei.execution.backoff import MachineFaults
+
+    run = tmp_path / "run"
+    events: list[str] = []
+    with pytest.raises(ResourceError, match="out of memory.*3 times in a row") as e:
+        evolve(run, tiny(1, population=2, gens=1), make_executor=_fault_executor("memory_always"),
+               faults=MachineFaults(pause_s=0.05), on_progress=lambda s: events.append(s.event))
+    assert e.value.errno == errno.ENOMEM and "Could not allocate memory" in str(e.value)
+    assert any("back to the queue, the machine's fault" in ev for ev in events)
+    with Store.open(run, readonly=True) as store:
+        records = store.agents()
+    assert {r.status for r in records} == {"pending"}
+    assert sum(r.lost_attempts for r in records) == 3
+    assert all(r.failed_attempts == 0 and r.failure is None for r in records)
+
+
+@pytest.mark.slow
+def test_a_machine_fault_is_retried_and_spends_no_retry(tmp_path: Path) -> None:
+    from darlei.execution.backoff import MachineFaults
+
+    run = tmp_path / "run"
+    evolve(run, tiny(1, population=2, gens=1), make_executor=_fault_executor("memory_once"),
+           faults=MachineFaults(pause_s=0.05))
+    records = check_run(run)
+    assert all(r.lost_attempts == 1 and r.failed_attempts == 0 for r in records)
 
 
 @pytest.mark.slow

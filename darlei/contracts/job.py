@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from darlei import config as cfg
-from darlei.errors import ConfigError
+from darlei.errors import ConfigError, not_utf8, utf8_refusal
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,8 @@ class TrainJob:
             raise ConfigError("a training job names a parent but carries no parent checkpoint")
         if self.zero_shot_only and self.config.train.zero_shot_steps < 1:
             raise ConfigError("a zero-shot job needs train.zero_shot_steps >= 1")
+        if self.out_dir is not None and (shown := not_utf8(self.out_dir)) is not None:
+            raise ConfigError(utf8_refusal(shown, "the output folder"))
 
     @property
     def seed(self) -> int:

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from gymnasium import spaces
+from gymnasium import error, spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -65,6 +65,10 @@ def to_autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
                       f"AutoresetMode), got {shown(value)}")
 
 
+class ResetNeeded(EnvError, error.ResetNeeded):
+    """`step()` before the first `reset()` (gymnasium's error, and darlei's)."""
+
+
 class LocomotionVectorEnv(VectorEnv):
     """N envs of one creature in one darlei world (module docstring)."""
 
@@ -82,6 +86,8 @@ class LocomotionVectorEnv(VectorEnv):
         self.render_mode, self._size = render_mode, (width, height)
         self.task = build_task(xml, config, seed, device)
         self._seed, self._fresh = seed, True
+        self._was_reset = False
+        """Whether reset() was called: a step before it read a task that was never reset."""
         self._frames: EnvFrames | None = None
         task = self.task
         self.num_envs = task.num_envs
@@ -121,7 +127,7 @@ class LocomotionVectorEnv(VectorEnv):
             self._close_task()
             self.task = build_task(self.xml, self.config, seed, self.device)
             self._seed = seed
-        self._fresh = False
+        self._fresh, self._was_reset = False, True
         self._ended[:] = False
         self._any_ended = False
         return _np(self.task.reset()), {}
@@ -173,6 +179,8 @@ class LocomotionVectorEnv(VectorEnv):
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env once with (N, act_dim) actions in [-1, 1] (clipped by the task)."""
         self._check_open()
+        if not self._was_reset:
+            raise ResetNeeded("call reset() before step(): the envs have not been reset")
         a = torch.as_tensor(np.asarray(actions, dtype=np.float32), device=self.task.device)
         self._fresh = False
         if self.mode is AutoresetMode.SAME_STEP:

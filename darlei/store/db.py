@@ -32,7 +32,7 @@ import darlei
 from darlei import config as cfg
 from darlei.contracts.result import TrainResult
 from darlei.errors import ConfigError, RunError, one_line
-from darlei.store import health
+from darlei.store import health, shm
 from darlei.store.artifacts import RunLayout
 from darlei.store.records import (
     RESULT_COLUMNS,
@@ -158,9 +158,15 @@ class Store:
         if readonly:
             conn = health.connect_readonly(path)
         else:
+            shm.check_room(path)  # a full disk of small blocks: SIGBUS in SQLite's -shm
             conn = sqlite3.connect(path, timeout=10)
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=NORMAL")
+            try:
+                conn.execute("PRAGMA journal_mode=WAL")
+                shm.reserve(path)
+                conn.execute("PRAGMA synchronous=NORMAL")
+            except BaseException:
+                conn.close()
+                raise
         conn.row_factory = sqlite3.Row
         return conn
 
@@ -287,6 +293,8 @@ class Store:
             _check_status(r.status)
         marks = ", ".join("?" for _ in _FIELDS)
         names = ", ".join(_q(n) for n in _FIELDS)
+        if len(records) > 100:  # an initial population: its WAL may outgrow the -shm's reserve
+            shm.reserve(self.layout.db, sum(2 * len(r.genome_json) + 512 for r in records))
         with self._write() as c:
             c.executemany(f"INSERT INTO agents ({names}) VALUES ({marks})",
                           [_row(r) for r in records])
@@ -319,6 +327,9 @@ class Store:
 
     def mark_done(self, id: str, result: TrainResult, finished_at: float | None = None) -> int:
         """Record a finished training; returns the agent's completion order."""
+        if result.checkpoint:  # kept relative to the run directory (RunLayout.stored_path)
+            result = dataclasses.replace(
+                result, checkpoint=self.layout.stored_path(result.checkpoint, id))
         values: dict[str, Any] = result_columns(result)
         with self._write() as c:
             nxt = c.execute('SELECT COALESCE(MAX("order") + 1, 0) FROM agents').fetchone()[0]
@@ -445,8 +456,11 @@ def _record(row: sqlite3.Row, layout: RunLayout) -> AgentRecord:
     if row["status"] not in STATUSES:
         raise _bad_status(row["id"], row["status"], layout)
     values = {n: row[n] for n in keys}
-    return AgentRecord(**{n: values[n] for n in _OWN if n in values},
-                       result=result_from_columns(values))
+    result = result_from_columns(values)
+    if result is not None and result.checkpoint:  # absolute, for a reader anywhere
+        result = dataclasses.replace(
+            result, checkpoint=layout.read_path(result.checkpoint, str(values["id"])))
+    return AgentRecord(**{n: values[n] for n in _OWN if n in values}, result=result)
 
 
 def _row(record: AgentRecord) -> tuple[Any, ...]:

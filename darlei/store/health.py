@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from darlei.errors import RunError, one_line
+from darlei.store import shm
 
 DAMAGE_CODES = {11: "SQLITE_CORRUPT", 26: "SQLITE_NOTADB"}
 """Primary SQLite result codes that mean the file itself is damaged (not busy, full or locked)."""
@@ -47,13 +48,20 @@ def connect_readonly(db: Path) -> sqlite3.Connection:
     quiet = _quiet(db)
     if quiet and _disk_full(db.parent):
         return _connect_ro(db, immutable=True)
+    if not quiet and not _engine_holds(db):  # this reader may be the one to make the -shm
+        shm.check_room(db)
     conn = _connect_ro(db, immutable=False)
-    if quiet:
-        try:
-            conn.execute("PRAGMA schema_version").fetchone()  # opens the -shm
-        except sqlite3.OperationalError:
-            conn.close()
-            return _connect_ro(db, immutable=True)
+    try:
+        conn.execute("PRAGMA schema_version").fetchone()  # opens the -shm
+        shm.reserve(db, least=0)
+    except sqlite3.OperationalError:
+        conn.close()
+        if not quiet:
+            raise
+        return _connect_ro(db, immutable=True)
+    except BaseException:
+        conn.close()
+        raise
     return conn
 
 
@@ -66,8 +74,6 @@ def _connect_ro(db: Path, *, immutable: bool) -> sqlite3.Connection:
 
 def _quiet(db: Path) -> bool:
     """Whether every page of the store is in its file and no engine writes it now."""
-    from darlei.store.artifacts import EngineLock, RunLayout
-
     wal = db.with_name(db.name + "-wal")
     try:
         if wal.stat().st_size > 0:
@@ -76,7 +82,13 @@ def _quiet(db: Path) -> bool:
         pass
     except OSError:
         return False
-    return not EngineLock(RunLayout(db.parent)).held()
+    return not _engine_holds(db)
+
+
+def _engine_holds(db: Path) -> bool:
+    from darlei.store.artifacts import EngineLock, RunLayout
+
+    return EngineLock(RunLayout(db.parent)).held()
 
 
 def _disk_full(folder: Path) -> bool:
@@ -147,7 +159,11 @@ class StoreHealth:
 
 
 def check(db: Path) -> StoreHealth:
-    """Check every table of the store at `db` with SQLite's integrity check; never writes."""
+    """Check every table of the store at `db` with SQLite's integrity check; never writes.
+
+    A file SQLite calls damaged or no database is `unreadable`; an error of the machine (a
+    full disk where SQLite cannot make the -shm, another program's lock) is raised, for the
+    CLI to say what it is: the store may well be whole."""
     db = Path(db)
     try:
         with closing(connect_readonly(db)) as conn:
@@ -155,8 +171,20 @@ def check(db: Path) -> StoreHealth:
                 "SELECT name FROM sqlite_schema WHERE type = 'table' ORDER BY name")]
             tables = tuple(_check_table(conn, name) for name in names)
     except sqlite3.DatabaseError as e:
+        if _of_the_machine(e, db):
+            raise
         return StoreHealth(db, unreadable=one_line(e))
     return StoreHealth(db, tables)
+
+
+def _of_the_machine(error: sqlite3.DatabaseError, db: Path) -> bool:
+    """Whether a read failed for the machine's reason, not the file's: another program's lock,
+    or a full disk (SQLite reports the -shm it cannot make as an I/O error)."""
+    code = getattr(error, "sqlite_errorcode", None)  # Python >= 3.11
+    text = str(error).lower()
+    primary = code & 0xFF if code is not None else (
+        5 if "locked" in text else 13 if "full" in text else 10 if "disk i/o" in text else 0)
+    return primary in (5, 6) or (primary in (10, 13) and _disk_full(db.parent))
 
 
 def damage_error(db: Path, error: BaseException, run_dir: Path | None = None) -> RunError | None:
