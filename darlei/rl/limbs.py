@@ -102,14 +102,11 @@ class TokenNorm(nn.Module):
         feat = net.column_features(obs)  # (O,) or (N, O) indices into mean/var
         m, v = mean.to(obs.dtype)[feat], var.to(obs.dtype)[feat]
         y = (obs - m) / torch.sqrt(v + self.torso.eps)
-        if net.multi:
+        if self.torso.clip is not None:
+            y = y.clamp(-self.torso.clip, self.torso.clip)
+        if net.multi:  # the body-index column passes through
             y = torch.cat([y[:, :-1], obs[:, -1:]], dim=1)
-        clip = self.torso.clip
-        if clip is None:
-            return y
-        if net.multi:
-            return torch.cat([y[:, :-1].clamp(-clip, clip), y[:, -1:]], dim=1)
-        return y.clamp(-clip, clip)
+        return y
 
 
 class AttentionBlock(nn.Module):
