@@ -177,3 +177,20 @@ def test_zero_shot_measures_the_starting_policy_apart_from_the_budget() -> None:
         assert runner.env_steps == task.num_envs * CONFIG.ppo.horizon
     finally:
         task.close()
+
+
+def test_a_vector_env_user_drives_it_with_the_limbs_network() -> None:
+    """darlei.make_vec_env's task gives its token layouts: another learner's loop can build the
+    network over limbs on them and act."""
+    import darlei
+
+    env = darlei.make_vec_env(None, 4)
+    try:
+        obs, _ = env.reset(seed=0)
+        net = LimbsActorCritic(env.task.token_layouts(), CONFIG.ppo, CONFIG.ppo.network_options)
+        actions = net.act(torch.as_tensor(obs, dtype=torch.float32))
+        assert actions.shape == (4, env.single_action_space.shape[0])
+        obs, reward, *_ = env.step(actions.numpy())
+        assert np.isfinite(reward).all()
+    finally:
+        env.close()
