@@ -56,6 +56,8 @@ def machine_errno(error: BaseException | None) -> int:
     seen: set[int] = set()
     while error is not None and id(error) not in seen:
         seen.add(id(error))
+        if isinstance(error, ResourceError) and error.errno in MACHINE:
+            return error.errno  # already told apart (EAGAIN included: a thread could not start)
         if isinstance(error, MemoryError):
             return errno.ENOMEM
         if isinstance(error, OSError) and error.errno is not None:

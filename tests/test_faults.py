@@ -62,3 +62,20 @@ def test_a_resource_error_says_what_ran_out_and_the_limit_in_force() -> None:
     with pytest.raises(ResourceError, match="too many open files"):
         faults.reraise_machine(caught(fault_jobs.out_of_descriptors))
     faults.reraise_machine(ValueError("not the machine"))  # returns
+
+
+def test_a_resource_error_of_a_thread_that_cannot_start_is_the_machines() -> None:
+    """The engine's ResourceError(EAGAIN) after three workers died of libgomp's 'Thread
+    creation failed' is a machine fault at the CLI too (it was taken for a bug)."""
+    import errno
+
+    from darlei.errors import ResourceError
+    from darlei.faults import machine_errno
+
+    e = ResourceError(errno.EAGAIN, "no thread could start (worker cpu:0 died (exit code 1): "
+                      "libgomp: Thread creation failed) (training g0005 on cpu:0, 3 times)")
+    assert machine_errno(e) == errno.EAGAIN
+    from darlei.cli import machine_error
+
+    text, code = machine_error(e, ["evolve", "--run-dir", "runs/x"])
+    assert code == 75 and text.startswith("no thread could start")

@@ -308,8 +308,7 @@ def _run(args: list[str], stopped: list[int]) -> int:
         _say(f"darlei: {text}")
         return EXIT_INTERRUPTED
     except ResourceError as e:  # the machine ran out of something: exit 75, what to free
-        known = machine_error(e, args)
-        assert known is not None
+        known = machine_error(e, args) or (one_line(e), EXIT_RESOURCE)
         print(f"darlei: error: {known[0]}", file=sys.stderr)
         return known[1]
     except DarleiError as e:
