@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
@@ -164,27 +165,24 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
         """Our PPO against Stable-Baselines3 PPO on the same creature, task and budget; or,
         with --networks, policy networks side by side."""
         check_outputs(out and Output(out, "file", "--out"))
-        if networks is not None:
-            from darlei.bench.networks import print_network_report, run_network_bench
 
-            report = run_network_bench(tuple(n.strip() for n in networks.split(",")),
-                                       preset=preset, model=model, steps=steps, seed=seed,
-                                       threads=threads, repeats=repeats,
-                                       sets=tuple(set_ or ()), progress=not json_)
+        def emit(report: dict, show: Callable[[dict], None]) -> None:
             if out is not None:
                 out.write_text(json.dumps(report, indent=1))
             if json_:
                 typer.echo(json.dumps(report))
             else:
-                print_network_report(report)
+                show(report)
+
+        if networks is not None:
+            from darlei.bench.networks import print_network_report, run_network_bench
+
+            emit(run_network_bench(tuple(n.strip() for n in networks.split(",")),
+                                   preset=preset, model=model, steps=steps, seed=seed,
+                                   threads=threads, repeats=repeats, sets=tuple(set_ or ()),
+                                   progress=not json_), print_network_report)
             return
         from darlei.bench.train import print_report, run_bench
 
-        report = run_bench(steps=steps or 300_000, envs=envs, horizon=horizon, seed=seed,
-                           model=model, progress=not json_, vec_env=vec_env)
-        if out is not None:
-            out.write_text(json.dumps(report, indent=1))
-        if json_:
-            typer.echo(json.dumps(report))
-        else:
-            print_report(report)
+        emit(run_bench(steps=steps or 300_000, envs=envs, horizon=horizon, seed=seed,
+                       model=model, progress=not json_, vec_env=vec_env), print_report)
