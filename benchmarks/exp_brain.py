@@ -12,7 +12,9 @@ with seeds of their own (`derive_seed(seed, "exp_brain", ...)`), on 2 local work
   MLP, the independent run's from scratch with the MLP, so the body's merit and the brain's are
   told apart;
 - 20 held-out random bodies (never in either run): the final brain zero-shot, version 0 (an
-  untrained policy) zero-shot, and each body trained from scratch with the MLP for the budget.
+  untrained policy) zero-shot, each body trained from scratch with the MLP for the budget, and
+  the final brain fine-tuned on it for the budget, as it is and with version 0's exploration
+  noise.
 
 `report` prints the tables and the goals, and writes the figures the docs quote to
 docs/data/brain/exp_brain.json (with the per-training figures, so the tables regenerate):
@@ -20,6 +22,7 @@ docs/data/brain/exp_brain.json (with the per-training figures, so the tables reg
     python benchmarks/exp_brain.py retrain --brain runs/repeats/brain-s1 \\
         --independent runs/repeats/aging-s1 [--best 5] [--seeds 3] [--held-out 20] [--workers 2]
     python benchmarks/exp_brain.py report [--json benchmarks/results/exp_brain.json]
+    python benchmarks/exp_brain.py across docs/data/brain/exp_brain-s*.json   # over seeds
 """
 
 from __future__ import annotations
@@ -37,6 +40,14 @@ ZERO_SHOT_STEPS = 16_384
 """Env steps of each zero-shot measurement on a held-out body (two of the budget's windows)."""
 EARLY = 25_000
 """The issue's 'within 25k steps': a brain child's fitness at the first update past it."""
+HELD_MODES = ("final brain zero-shot", "untrained zero-shot", "scratch", "final brain fine-tuned",
+              "final brain fine-tuned, fresh exploration")
+"""How each held-out body is measured: the last brain version and version 0 zero-shot, the MLP
+from scratch, the last brain version fine-tuned for the budget (the brain as a new body's
+start), and the same with version 0's exploration noise (evolution.brain_exploration=fresh's
+start; for a 'merged' brain, whose noise shrank with every merge, it tells the two apart)."""
+CURVE_AT = (EARLY, 50_000, 100_000)
+"""Env steps at which the report reads both runs' children off their curves."""
 
 
 def _load(path: Path) -> dict:
@@ -67,6 +78,7 @@ def plan(args: argparse.Namespace) -> tuple[list, dict]:
     from darlei.execution.batch import worker_config
     from darlei.morphology.mjcf import genome_xml, to_xml
     from darlei.morphology.sample import initial_pool
+    from darlei.rl.brain import with_exploration_of
     from darlei.seeding import derive_seed
     from darlei.store import brains
     from darlei.store.db import Store
@@ -105,6 +117,7 @@ def plan(args: argparse.Namespace) -> tuple[list, dict]:
                         parent_id=f"brain v{v:05d}", brain_version=v),
                         {"group": "brain best", "agent": rec.id, "mode": "from brain",
                          "run_fitness": rec.fitness, "version": v}))
+    fresh_noise = with_exploration_of(brain_bytes(final.version), brain_bytes(0))
     held = initial_pool(brain_cfg.morphology, args.held_out, derive_seed(seed, "exp_brain_held"),
                         id_prefix="x")
     for g in held:
@@ -118,6 +131,16 @@ def plan(args: argparse.Namespace) -> tuple[list, dict]:
                  "version": version}))
         items.append((f"held/{g.id}/scratch", make_job(mlp, s, xml, name=g.id),
                       {"group": "held-out", "agent": g.id, "mode": "scratch"}))
+        items.append((f"held/{g.id}/tuned", make_job(
+            limbs, s, xml, name=g.id, parent_checkpoint=brain_bytes(final.version),
+            parent_id=f"brain v{final.version:05d}", brain_version=final.version),
+            {"group": "held-out", "agent": g.id, "mode": "final brain fine-tuned",
+             "version": final.version}))
+        items.append((f"held/{g.id}/tuned-fresh", make_job(
+            limbs, s, xml, name=g.id, parent_checkpoint=fresh_noise,
+            parent_id=f"brain v{final.version:05d}", brain_version=final.version),
+            {"group": "held-out", "agent": g.id,
+             "mode": "final brain fine-tuned, fresh exploration", "version": final.version}))
     context = {"seed": seed, "brain_run": str(args.brain), "independent_run": str(args.independent),
                "final_version": final.version, "final_env_steps": final.env_steps,
                "budget": brain_cfg.train.total_steps, "zero_shot_steps": ZERO_SHOT_STEPS,
@@ -166,6 +189,19 @@ def _mean_se(values: list[float]) -> tuple[float, float]:
     return m, (statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan)
 
 
+def _difference(a: dict[str, list[float]], b: dict[str, list[float]]) -> dict:
+    """Mean of a's body means minus b's, its SE the root of the sum of squares (other bodies)."""
+    (ma, sa), (mb, sb) = (_mean_se([statistics.fmean(v) for v in g.values()]) for g in (a, b))
+    return {"mean": ma - mb, "se": math.hypot(sa, sb)}
+
+
+def _paired(a: dict[str, list[float]], b: dict[str, list[float]]) -> dict:
+    """Per body (the bodies both have) a's mean minus b's: mean, SE, and how many are above 0."""
+    d = [statistics.fmean(a[k]) - statistics.fmean(b[k]) for k in a if k in b]
+    m, se = _mean_se(d)
+    return {"mean": m, "se": se, "above": sum(x > 0 for x in d), "bodies": len(d)}
+
+
 def summarise(data: dict, independent_dir: Path | None, brain_dir: Path | None) -> dict:
     """The experiment's figures from its trainings (and the runs, for the early-fitness goal)."""
     rows = list(data["trainings"].values())
@@ -185,13 +221,26 @@ def summarise(data: dict, independent_dir: Path | None, brain_dir: Path | None) 
         m, se = _mean_se([statistics.fmean(v) for v in agents.values()])
         groups[key] = {"mean": m, "se": se, "agents": agents}
     held = {}
-    for mode in ("final brain zero-shot", "untrained zero-shot", "scratch"):
+    for mode in HELD_MODES:
         agents = per_agent("held-out", mode)
         m, se = _mean_se([statistics.fmean(v) for v in agents.values()])
         held[mode] = {"mean": m, "se": se, "agents": agents}
     zs = [r["zero_shot"] for r in rows if r["mode"] == "from brain" and r.get("zero_shot") is not None]
     out = {"context": data.get("context", {}), "groups": groups, "held_out": held,
-           "best_zero_shot_mean": statistics.fmean(zs) if zs else None}
+           "best_zero_shot_mean": statistics.fmean(zs) if zs else None,
+           "brain_minus_independent": _difference(groups["brain_best_from_brain"]["agents"],
+                                                  groups["independent_best_scratch"]["agents"]),
+           "brain_lift": _paired(groups["brain_best_from_brain"]["agents"],
+                                 groups["brain_best_scratch"]["agents"]),
+           "held_out_minus_scratch": _paired(held["final brain zero-shot"]["agents"],
+                                             held["scratch"]["agents"]),
+           "held_out_minus_untrained": _paired(held["final brain zero-shot"]["agents"],
+                                               held["untrained zero-shot"]["agents"]),
+           "held_out_tuned_minus_scratch": _paired(held["final brain fine-tuned"]["agents"],
+                                                   held["scratch"]["agents"]),
+           "held_out_fresh_minus_scratch": _paired(
+               held["final brain fine-tuned, fresh exploration"]["agents"],
+               held["scratch"]["agents"])}
     ind = groups["independent_best_scratch"]["mean"]
     out["goal_best_ratio"] = groups["brain_best_from_brain"]["mean"] / ind if ind else None
     sc = held["scratch"]["mean"]
@@ -206,21 +255,41 @@ def early_goal(independent_dir: Path, brain_dir: Path) -> dict:
     EARLY env steps (their fitness at the first update past it, from their curve.json)."""
     from darlei.analysis.run import open_run
 
-    ind = open_run(independent_dir)
-    median = statistics.median(r.fitness for r in ind.agents if r.generation > 0
-                               and r.status == "done" and r.fitness is not None)
-    run = open_run(brain_dir)
-    early = []
-    for r in run.agents:
-        if r.generation == 0 or r.status != "done":
-            continue
-        at = next((c["fitness"] for c in run.curve(r.id) if c["env_steps"] >= EARLY), None)
-        if at is not None and math.isfinite(at):
-            early.append(at)
+    runs = {"independent": children(open_run(independent_dir)), "brain": children(open_run(brain_dir))}
+    median = runs["independent"]["median"]
+    early = runs["brain"]["at"][EARLY]
     reach = sum(f >= median for f in early)
     return {"independent_median_child": median, "brain_children": len(early),
             "reached": reach, "fraction": reach / len(early) if early else None,
-            "brain_median_at_25k": statistics.median(early) if early else None}
+            "brain_median_at_25k": statistics.median(early) if early else None,
+            "children": {name: {"fitness": c["fitness"], "median": c["median"],
+                                "speed": c["speed"],
+                                "median_at": {str(k): statistics.median(v) if v else None
+                                              for k, v in c["at"].items()}}
+                         for name, c in runs.items()}}
+
+
+def children(run) -> dict:
+    """A run's done children: their fitness (mean, SE), median, forward speed (mean, SE) and
+    their fitness on their curve at each of CURVE_AT env steps (the first update past it)."""
+    kids = [r for r in run.agents if r.generation > 0 and r.status == "done"
+            and r.fitness is not None]
+    speeds = [r.result.forward_speed for r in kids
+              if r.result is not None and math.isfinite(r.result.forward_speed)]
+    at: dict[int, list[float]] = {k: [] for k in CURVE_AT}
+    for r in kids:
+        curve = run.curve(r.id)
+        for k in CURVE_AT:
+            f = next((c["fitness"] for c in curve if c["env_steps"] >= k), None)
+            if f is not None and math.isfinite(f):
+                at[k].append(f)
+    fit = [r.fitness for r in kids]
+    return {"fitness": _mean_se(fit), "median": statistics.median(fit) if fit else math.nan,
+            "speed": _mean_se(speeds), "at": at}
+
+
+def _pm(x: dict) -> str:
+    return f"{x['mean']:+.3f} +- {x['se']:.3f}"
 
 
 def report(args: argparse.Namespace) -> None:
@@ -234,9 +303,22 @@ def report(args: argparse.Namespace) -> None:
                         "started from"), ("brain_best_scratch", "brain run's, from scratch (MLP)"),
                        ("independent_best_scratch", "independent run's, from scratch (MLP)")):
         print(f"  {label}: {g[key]['mean']:.3f} +- {g[key]['se']:.3f}")
+    print(f"  brain run's from the brain - independent run's: {_pm(s['brain_minus_independent'])}")
+    lift = s["brain_lift"]
+    print(f"  the brain's lift on its own 5 best (from the brain - from scratch, per body): "
+          f"{_pm(lift)} ({lift['above']} of {lift['bodies']} above 0)")
+    if s["best_zero_shot_mean"] is not None:
+        print(f"  their zero-shot fitness before fine-tuning: {s['best_zero_shot_mean']:.3f}")
     print(f"held-out bodies ({len(ctx.get('held_out', []))}):")
-    for mode in ("final brain zero-shot", "untrained zero-shot", "scratch"):
+    for mode in HELD_MODES:
         print(f"  {mode}: {h[mode]['mean']:.3f} +- {h[mode]['se']:.3f}")
+    for key, label in (("held_out_minus_scratch", "final brain zero-shot - scratch"),
+                       ("held_out_minus_untrained", "final brain zero-shot - untrained"),
+                       ("held_out_tuned_minus_scratch", "final brain fine-tuned - scratch"),
+                       ("held_out_fresh_minus_scratch",
+                        "final brain fine-tuned, fresh exploration - scratch")):
+        d = s[key]
+        print(f"  {label}, per body: {_pm(d)} ({d['above']} of {d['bodies']} above 0)")
     print(f"goal 1 (brain best >= 1.5x independent best): {s['goal_best_ratio']:.2f}x")
     print(f"goal 2 (held-out zero-shot >= 0.5x from scratch): {s['goal_held_out_ratio']:.2f}x")
     if "early" in s:
@@ -246,10 +328,58 @@ def report(args: argparse.Namespace) -> None:
               f"{e['independent_median_child']:.3f} within {EARLY:,} steps): {e['reached']} of "
               f"{e['brain_children']} (their median at 25k: "
               f"{'-' if at is None else f'{at:.3f}'})")
+        print("children of each run: fitness mean +- SE (median), forward speed m/s, median "
+              f"fitness at {' / '.join(f'{k:,}' for k in CURVE_AT)} env steps:")
+        for name, c in e["children"].items():
+            (fm, fs), (sm, ss) = c["fitness"], c["speed"]
+            meds = " / ".join("-" if v is None else f"{v:.3f}" for v in c["median_at"].values())
+            print(f"  {name}: {fm:.3f} +- {fs:.3f} ({c['median']:.3f}), {sm:.3f} +- {ss:.3f} m/s, "
+                  f"{meds}")
     _save(args.data, {"summary": s, "trainings": {k: {kk: vv for kk, vv in v.items()
                                                       if kk != "curve"}
                                                   for k, v in data["trainings"].items()}})
     print(f"wrote {args.data}")
+
+
+def across(paths: list[Path]) -> dict:
+    """The experiment over seeds, from the committed data of `report` (one file per seed):
+    per seed the brain's 5 best minus the independent run's, the goals' ratios; over seeds the
+    mean of each, its SE between seeds and a paired t (n - 1 degrees of freedom)."""
+    per_seed = []
+    for path in paths:
+        s = json.loads(path.read_text())["summary"]
+        per_seed.append({"seed": s["context"].get("seed"), "file": path.name,
+                         "difference": s["brain_minus_independent"]["mean"],
+                         "best_ratio": s["goal_best_ratio"],
+                         "held_out_ratio": s["goal_held_out_ratio"],
+                         "early_fraction": (s.get("early") or {}).get("fraction")})
+    over = {}
+    for key in ("difference", "best_ratio", "held_out_ratio", "early_fraction"):
+        vals = [p[key] for p in per_seed if p[key] is not None]
+        m, se = _mean_se(vals)
+        over[key] = {"mean": m, "se": se, "seeds": len(vals),
+                     "t": m / se if key == "difference" and se and math.isfinite(se) else None}
+    return {"per_seed": per_seed, "across": over}
+
+
+def print_across(paths: list[Path]) -> None:
+    if not paths:
+        raise SystemExit("across: no data files given (docs/data/brain/exp_brain-s*.json)")
+    a = across(paths)
+    print("seed  brain 5 best - independent  x independent  held-out x scratch  early fraction")
+    for p in a["per_seed"]:
+        early = "-" if p["early_fraction"] is None else f"{p['early_fraction']:.2f}"
+        print(f"{p['seed']!s:>4}  {p['difference']:+26.3f}  {p['best_ratio']:13.2f}  "
+              f"{p['held_out_ratio']:18.2f}  {early:>14}")
+    o = a["across"]
+    d = o["difference"]
+    if d["seeds"] < 2:
+        print(f"one seed: no spread between runs yet (difference {d['mean']:+.3f})")
+    else:
+        print(f"over {d['seeds']} seeds: difference {d['mean']:+.3f} +- {d['se']:.3f} "
+              f"(t = {d['t']:.2f}, {d['seeds'] - 1} degrees of freedom); x independent "
+              f"{o['best_ratio']['mean']:.2f} +- {o['best_ratio']['se']:.2f}; held-out x scratch "
+              f"{o['held_out_ratio']['mean']:.2f} +- {o['held_out_ratio']['se']:.2f}")
 
 
 def main() -> None:
@@ -266,9 +396,13 @@ def main() -> None:
     p = sub.add_parser("report")
     p.add_argument("--json", type=Path, default=RESULTS)
     p.add_argument("--data", type=Path, default=DATA)
+    a = sub.add_parser("across", help="the experiment over seeds, from report's data files")
+    a.add_argument("data", type=Path, nargs="*")
     args = ap.parse_args()
     if args.command == "retrain":
         retrain(args)
+    elif args.command == "across":
+        print_across(args.data)
     else:
         report(args)
 

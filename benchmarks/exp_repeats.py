@@ -24,9 +24,13 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
   others at the end of the queue): every parent of a done child retrained with 2 new seeds
   (`darlei noise`'s seeds), for mutation effects against the parent's unselected fitness;
   then the run table again;
-- `evolve brain seed S` (seeds of `--brains`, right after the seed's aging run): the
+- `evolve brain seed S` (seeds of `--brains`: the first right after its aging run, the
+  others at the end of the queue, so as not to hold up the paired verdicts): the
   population-brain arm (`BRAIN_ARM`), then `brain experiment seed S`: benchmarks/exp_brain.py
   against the aging run of the seed, its figures into docs/data/brain/exp_brain-sS.json;
+- `evolve brainfresh seed S` (seeds of `--fresh`, right after the seed's brain arm): the brain
+  arm with `evolution.brain_exploration=fresh`, then `brainfresh experiment seed S` (its
+  figures into docs/data/brain/exp_brainfresh-sS.json);
 - `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
   its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
   best initial bodies retrained with 3 new seeds each, an initial body once, in the aging
@@ -77,8 +81,18 @@ BRAIN_ARM = ("--set", "ppo.network=limbs", "--set", "evolution.brain=shared")
 """The population-brain arm (issue #28, docs/brain.md): evolved like the aging arm, every agent
 starting from the run's brain; its experiment (benchmarks/exp_brain.py) sets it against the
 aging run of the same seed."""
-BRAIN_SEEDS = (1,)
-"""Seeds of the brain arm; each runs right after its seed's aging run."""
+BRAIN_SEEDS = (1, 2, 3)
+"""Seeds of the brain arm: the first right after its seed's aging run, the others (the spread
+between brain runs) after every verdict."""
+FRESH_SEEDS = (1,)
+"""Seeds of the brain arm with evolution.brain_exploration=fresh (`brainfresh`: the brain's
+exploration noise never merged, which in the seed-1 brain run shrank from 1 to 0.01-0.04 and
+stopped the children learning, docs/brain.md), each right after its seed's aging run and
+brain arm: the mend of the brain's failure is measured first."""
+BRAIN_ARMS = {
+    "brain": BRAIN_ARM,
+    "brainfresh": (*BRAIN_ARM, "--set", "evolution.brain_exploration=fresh"),
+}
 
 
 @dataclass(frozen=True)
@@ -94,6 +108,7 @@ class Settings:
     workers: int = WORKERS
     sets: tuple[str, ...] = ()
     """`--set` overrides of every evolution (a test's shorter trainings)."""
+    fresh: tuple[int, ...] = FRESH_SEEDS
 
 
 @dataclass(frozen=True)
@@ -116,14 +131,22 @@ def run_name(arm: str, seed: int) -> str:
 def queue(settings: Settings = Settings()) -> list[Item]:
     """The items in order: per seed the aging run, the random-search run and the seed's
     verdict, so paired verdicts accumulate seed by seed. The parents' retraining (an hour)
-    of the first seed of `parents` follows its aging run, so the mutation effects come early;
-    the others come after every verdict, so as not to hold up the paired verdict."""
+    of the first seed of `parents` follows its aging run, so the mutation effects come early,
+    and so do the first seed of `brains` and the seeds of `fresh`; the others come after every
+    verdict, so as not to hold up the paired verdict."""
     items, later = [], []
     for seed in settings.seeds:
         items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
         if seed in settings.brains:
-            items += [Item(f"evolve brain seed {seed}", "evolve", "brain", seed),
-                      Item(f"brain experiment seed {seed}", "brain", "brain", seed)]
+            brain = [Item(f"evolve brain seed {seed}", "evolve", "brain", seed),
+                     Item(f"brain experiment seed {seed}", "brain", "brain", seed)]
+            if seed == settings.brains[0]:
+                items += brain
+            else:
+                later += brain
+        if seed in settings.fresh:
+            items += [Item(f"evolve brainfresh seed {seed}", "evolve", "brainfresh", seed),
+                      Item(f"brainfresh experiment seed {seed}", "brain", "brainfresh", seed)]
         if seed in settings.parents:
             parents = Item(f"parents aging seed {seed}", "parents", "aging", seed)
             if seed == settings.parents[0]:
@@ -356,14 +379,15 @@ def verdict_has(seed: int, data: Path, root: Path, preset: str) -> bool:
 # --- the items ---------------------------------------------------------------------------
 
 
-def brain_data(settings: Settings, seed: int) -> Path:
-    """Where the brain experiment of `seed` writes its committed figures."""
-    return settings.data.parent / "brain" / f"exp_brain-s{seed}.json"
+def brain_data(settings: Settings, seed: int, arm: str = "brain") -> Path:
+    """Where the brain experiment of `seed` (of the brain arm `arm`) writes its committed
+    figures."""
+    return settings.data.parent / "brain" / f"exp_{arm}-s{seed}.json"
 
 
-def brain_results(settings: Settings, seed: int) -> Path:
+def brain_results(settings: Settings, seed: int, arm: str = "brain") -> Path:
     """Its resumable per-training file (under the runs: not committed)."""
-    return settings.runs / f"exp_brain-s{seed}.json"
+    return settings.runs / f"exp_{arm}-s{seed}.json"
 
 
 def state(item: Item, settings: Settings) -> str:
@@ -371,11 +395,12 @@ def state(item: Item, settings: Settings) -> str:
     if item.kind == "evolve":
         return evolution_state(item.run_dir(root))
     if item.kind == "brain":
-        waiting = [a for a in ("aging", "brain")
+        waiting = [a for a in ("aging", item.arm)
                    if evolution_state(item.run_dir(root, a)) != "finished"]
         if waiting:
             return "waiting for " + ", ".join(f"evolve {a} seed {item.seed}" for a in waiting)
-        return "finished" if brain_data(settings, item.seed).is_file() else "new or partial"
+        done = brain_data(settings, item.seed, item.arm).is_file()
+        return "finished" if done else "new or partial"
     needs = ["aging"] if item.kind == "parents" else list(ARMS)
     waiting = [a for a in needs if evolution_state(item.run_dir(root, a)) != "finished"]
     if waiting:
@@ -396,20 +421,20 @@ def do(item: Item, settings: Settings) -> None:
     root = settings.runs
     if item.kind == "brain":
         script = str(Path(__file__).resolve().parent / "exp_brain.py")
-        results = str(brain_results(settings, item.seed))
+        results = str(brain_results(settings, item.seed, item.arm))
         for command in ([sys.executable, script, "retrain", "--brain",
-                         str(item.run_dir(root, "brain")), "--independent",
+                         str(item.run_dir(root)), "--independent",
                          str(item.run_dir(root, "aging")), "--workers", str(settings.workers),
                          "--json", results],
                         [sys.executable, script, "report", "--json", results, "--data",
-                         str(brain_data(settings, item.seed))]):
+                         str(brain_data(settings, item.seed, item.arm))]):
             print(" ".join(command), flush=True)
             if subprocess.call(command) != 0:
                 raise SystemExit(f"{item.name}: {' '.join(command[1:3])} failed")
         return
     if item.kind == "evolve":
         run_dir = item.run_dir(root)
-        arm = BRAIN_ARM if item.arm == "brain" else ARMS[item.arm]
+        arm = BRAIN_ARMS[item.arm] if item.arm in BRAIN_ARMS else ARMS[item.arm]
         command = [sys.executable, "-m", "darlei", "evolve", "--run-dir", str(run_dir),
                    "--preset", settings.preset, "--seed", str(item.seed), *arm,
                    *(a for kv in settings.sets for a in ("--set", kv))]
@@ -477,12 +502,14 @@ def main() -> None:
                         help="seeds whose aging run's parents are retrained")
     parser.add_argument("--brains", type=_ints, default=BRAIN_SEEDS,
                         help="seeds of the population-brain arm (empty: none)")
+    parser.add_argument("--fresh", type=_ints, default=FRESH_SEEDS,
+                        help="seeds of the brain arm with fresh exploration (empty: none)")
     parser.add_argument("--workers", type=int, default=WORKERS, help="retraining workers")
     parser.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                         help="a config override of every evolution (repeatable)")
     args = parser.parse_args()
     settings = Settings(args.runs, args.data, args.preset, args.seeds, args.parents,
-                        args.brains, args.workers, tuple(args.sets))
+                        args.brains, args.workers, tuple(args.sets), args.fresh)
     items = queue(settings)
     if args.command == "plan":
         for item in items:

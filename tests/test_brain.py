@@ -80,6 +80,38 @@ def test_a_merge_steps_towards_the_child(tmp_path: Path) -> None:
     assert whole["env_steps"] == 100 and whole["extra"]["brain_version"] == 1
 
 
+def test_a_fresh_brain_keeps_its_exploration_noise(tmp_path: Path) -> None:
+    """evolution.brain_exploration=fresh: a merge steps every weight but the log standard
+    deviations, which stay the base's; with_exploration_of puts version 0's noise back."""
+    from darlei.morphology.mjcf import to_xml
+    from darlei.morphology.sample import initial_pool
+    from darlei.rl.brain import exploration_names, fresh_brain, with_exploration_of
+    from darlei.rl.checkpoint import checkpoint_bytes
+
+    config = brain_config()
+    xml = to_xml(initial_pool(config.morphology, 1, 0)[0], config.morphology)
+    v0 = fresh_brain(config, xml)
+    state = read_state(v0, "v0")
+    names = exploration_names(state["model"])
+    assert names == ["slot_log_std"]
+    moved = {k: v - 1.0 if v.is_floating_point() and not k.startswith(("obs_", "value_")) else v
+             for k, v in state["model"].items()}
+    child = checkpoint_bytes(moved, config, xml, obs_dim=state["obs_dim"],
+                             act_dim=state["act_dim"], env_steps=100, seed=3)
+    kept = read_state(merge(v0, v0, child, 1.0, 1, frozenset(names)), "v1")["model"]
+    stepped = read_state(merge(v0, v0, child, 1.0, 1), "v1")["model"]
+    torch.testing.assert_close(kept["slot_log_std"], state["model"]["slot_log_std"])
+    torch.testing.assert_close(stepped["slot_log_std"], moved["slot_log_std"])
+    other = next(k for k in moved if k not in names and moved[k].is_floating_point()
+                 and not k.startswith(("obs_", "value_")))
+    torch.testing.assert_close(kept[other], moved[other])
+    back = read_state(with_exploration_of(merge(v0, v0, child, 1.0, 1), v0), "v1")["model"]
+    torch.testing.assert_close(back["slot_log_std"], state["model"]["slot_log_std"])
+    torch.testing.assert_close(back[other], moved[other])
+    with pytest.raises(ConfigError, match="evolution.brain_exploration must be one of"):
+        cfg.override(cfg.preset("smoke"), ["evolution.brain_exploration=frozen"])
+
+
 def test_a_brain_needs_a_body_agnostic_network_and_no_inheritance() -> None:
     with pytest.raises(ConfigError, match="evolution.brain must be 'none' unless ppo.network"):
         cfg.override(cfg.preset("smoke"), ["evolution.brain=shared"])
@@ -147,6 +179,23 @@ def test_a_brain_run_records_zero_shot_versions_and_probes(tmp_path: Path) -> No
 
     brief = summarize(run)["brain"]
     assert brief["versions"] == 8 and brief["current"] == 7 and brief["probed_version"] == 7
+
+
+@pytest.mark.slow
+def test_a_fresh_brain_run_learns_means_and_keeps_its_noise(tmp_path: Path) -> None:
+    """A whole run with brain_exploration=fresh: every version has version 0's log standard
+    deviations (every child starts exploring as from scratch), and its other weights move."""
+    run = tmp_path / "run"
+    evolve(run, brain_config(2, "evolution.brain_exploration=fresh", population=3, per_gen=2,
+                             gens=1))
+    check_run(run)
+    states = [read_state((run / brains.version_file(v.version)).read_bytes(), "v")["model"]
+              for v in versions_of(run)]
+    assert len(states) > 3
+    for st in states[1:]:
+        torch.testing.assert_close(st["slot_log_std"], states[0]["slot_log_std"])
+    assert any(not torch.equal(st[k], states[0][k]) for st in states[1:] for k in st
+               if k != "slot_log_std" and st[k].is_floating_point())
 
 
 @pytest.mark.slow

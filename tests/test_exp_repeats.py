@@ -28,13 +28,18 @@ _SPEC.loader.exec_module(exp)
 def test_the_queue_pairs_each_seed_then_judges_it():
     names = [i.name for i in exp.queue()]
     # the population-brain arm of seed 1 right after its aging run, then its experiment
-    assert names[:7] == ["evolve aging seed 1", "evolve brain seed 1", "brain experiment seed 1",
+    # and the fresh-exploration brain arm of seed 1 right after it
+    assert names[:9] == ["evolve aging seed 1", "evolve brain seed 1", "brain experiment seed 1",
+                         "evolve brainfresh seed 1", "brainfresh experiment seed 1",
                          "parents aging seed 1", "evolve random seed 1", "verdict seed 1",
                          "evolve aging seed 2"]
-    assert sum("brain" in n for n in names) == 2
-    # seed 0's parents after the last verdict: they do not hold up the paired verdict
-    assert names[-4:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
+    # the other brain seeds and seed 0's parents after the last verdict: they do not hold up
+    # the paired verdicts
+    assert names[-8:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
+                          "evolve brain seed 2", "brain experiment seed 2",
+                          "evolve brain seed 3", "brain experiment seed 3",
                           "parents aging seed 0"]
+    assert sum("brain" in n for n in names) == 2 * len(exp.BRAIN_SEEDS + exp.FRESH_SEEDS)
     assert sum(n.startswith("verdict") for n in names) == 5 == len(exp.SEEDS)
 
 
@@ -92,7 +97,8 @@ def test_a_parents_item_goes_from_waiting_to_finished(tmp_path):
 def test_a_whole_queue_on_the_smoke_preset(tmp_path):
     """Both arms of one seed, the parents and the verdict: real evolutions and retrainings."""
     args = ["--runs", str(tmp_path / "runs"), "--data", str(tmp_path / "data"), "--preset",
-            "smoke", "--seeds", "3", "--parents", "3", "--set", "train.total_steps=2048"]
+            "smoke", "--seeds", "3", "--parents", "3", "--brains", "", "--fresh", "", "--set",
+            "train.total_steps=2048"]
     script = str(ROOT / "benchmarks" / "exp_repeats.py")
     subprocess.run([sys.executable, script, "loop", *args], cwd=tmp_path, check=True)
     plan = subprocess.run([sys.executable, script, "plan", *args], cwd=tmp_path, check=True,
@@ -155,3 +161,20 @@ def test_the_brain_experiment_waits_for_both_runs_and_ends_with_its_data(tmp_pat
     data.parent.mkdir(parents=True)
     data.write_text("{}")
     assert exp.state(item, settings) == "finished"
+
+
+def test_the_fresh_brain_arm_has_its_own_runs_and_data(tmp_path):
+    settings = exp.Settings(runs=tmp_path / "runs", data=tmp_path / "data" / "population",
+                            preset="smoke", seeds=(4,), parents=(), brains=(), fresh=(4,))
+    names = [i.name for i in exp.queue(settings)]
+    assert names == ["evolve aging seed 4", "evolve brainfresh seed 4",
+                     "brainfresh experiment seed 4", "evolve random seed 4", "verdict seed 4"]
+    assert "evolution.brain_exploration=fresh" in exp.BRAIN_ARMS["brainfresh"]
+    item = exp.queue(settings)[2]
+    write_run(settings.runs / "aging-s4")
+    assert exp.state(item, settings) == "waiting for evolve brainfresh seed 4"
+    write_run(settings.runs / "brainfresh-s4")
+    assert exp.state(item, settings) == "new or partial"
+    assert exp.brain_data(settings, 4, "brainfresh") == (
+        tmp_path / "data" / "brain" / "exp_brainfresh-s4.json")
+    assert exp.brain_results(settings, 4, "brainfresh") == tmp_path / "runs" / "exp_brainfresh-s4.json"

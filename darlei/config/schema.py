@@ -37,6 +37,10 @@ MAX_STEPS = 10**12
 """The most env steps a training may be given: ~12 days at 1M steps/s (the paper: 30M)."""
 BRAIN_MODES = ("none", "shared")
 """What `evolution.brain` may name: no population brain, or one shared by every body."""
+BRAIN_EXPLORATION = ("merged", "fresh")
+"""What `evolution.brain_exploration` may name: the brain's exploration noise (its policy's
+log standard deviations) stepped by every merge like any weight, or never stepped, so every
+child starts from the initial noise (ppo.init_log_std) as one trained from scratch does."""
 INHERIT_MODES = ("none", "parent")
 """What `evolution.inherit` may name: a child trains from scratch, or from its parent's policy."""
 """The torch device names `train.device` accepts."""
@@ -411,6 +415,10 @@ class EvolutionConfig:
     every agent starts from its current version and what it learned flows back into it."""
     brain_rate: float = 0.5
     """How far a finished training moves the brain: brain += rate x (trained - started from)."""
+    brain_exploration: str = "merged"
+    """How the brain keeps its exploration noise (BRAIN_EXPLORATION): 'merged' steps it like
+    every weight, so it shrinks with every child's training (the experiment's run: sigma 1 ->
+    0.16 after 50 merges, 0.01-0.04 after 600, docs/brain.md); 'fresh' never steps it."""
     brain_zero_shot_steps: int = 8192
     """Env steps each agent's starting brain acts on its body before fine-tuning, to record
     its zero-shot fitness (0: not measured)."""
@@ -440,6 +448,7 @@ class EvolutionConfig:
                    "tournament has a runner-up to be close to)", self.finalist_seeds)
         c.one_of("inherit", INHERIT_MODES)
         c.one_of("brain", BRAIN_MODES)
+        c.one_of("brain_exploration", BRAIN_EXPLORATION)
         c.positive("brain_rate")
         c.at_most(1, "brain_rate")
         c.at_least(0, "brain_zero_shot_steps", "brain_held_out")

@@ -9,7 +9,8 @@ its trained weights, applied to the version current when it finishes:
 
 Reptile's update, run asynchronously: with rate 1 and one worker the brain is simply the last
 child's policy (sequential fine-tuning), a smaller rate averages the directions many bodies
-pull in. Every weight takes that step. The normalisers' running statistics (mean, variance,
+pull in. Every weight takes that step (but the exploration noise of a brain with
+evolution.brain_exploration=fresh, which stays version 0's). The normalisers' running statistics (mean, variance,
 count: per token feature, the same quantities for every body) do not: a step of a variance can
 turn it negative. The samples the child added to them are recovered exactly from its and its
 start's statistics and merged into the brain's with weight rate x their number, so the brain's
@@ -62,9 +63,30 @@ def read_state(data: bytes, what: str) -> dict[str, Any]:
     return ck
 
 
-def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int) -> bytes:
+def exploration_names(state: dict[str, Any]) -> list[str]:
+    """The exploration parameters of a policy's state dict: its log standard deviations (every
+    network of darlei/rl/network_catalog.py names them `...log_std`)."""
+    return sorted(name for name in state if name.endswith("log_std"))
+
+
+def with_exploration_of(data: bytes, source: bytes) -> bytes:
+    """The checkpoint `data` with the exploration parameters of `source` (a brain version with
+    version 0's noise: what a child of evolution.brain_exploration=fresh starts from)."""
+    d, s = read_state(data, "the checkpoint"), read_state(source, "the exploration's source")
+    model = dict(d["model"])
+    for name in exploration_names(model):
+        model[name] = s["model"][name].clone()
+    return checkpoint_bytes(model, cfg.from_dict(d["config"]), str(d["xml"]),
+                            obs_dim=int(d["obs_dim"]), act_dim=int(d["act_dim"]),
+                            env_steps=int(d.get("env_steps", 0)), seed=int(d["seed"]),
+                            extra=d.get("extra") or {})
+
+
+def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int,
+          keep: frozenset[str] = frozenset()) -> bytes:
     """Version `version`: `base` (the current version) plus `rate` x (`child`, a training's
-    checkpoint, minus `start`, the version it started from), for the child's body."""
+    checkpoint, minus `start`, the version it started from), for the child's body; the
+    parameters named in `keep` stay the base's (the exploration noise of a 'fresh' brain)."""
     b, s, c = (read_state(data, what) for data, what in (
         (base, "the current brain version"), (start, "the brain version the child started "
                                               "from"), (child, "the child's checkpoint")))
@@ -78,7 +100,7 @@ def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int) ->
         if value.shape != sv.shape or value.shape != cv.shape:
             raise CheckpointError(f"the child's {name} has shape {tuple(cv.shape)}, the brain's "
                                   f"{tuple(value.shape)}")
-        if value.is_floating_point():
+        if value.is_floating_point() and name not in keep:
             out[name] = value + rate * (cv.to(value.dtype) - sv.to(value.dtype))
         else:
             out[name] = value.clone()
