@@ -98,7 +98,7 @@ def test_a_fresh_brain_keeps_its_exploration_noise(tmp_path: Path) -> None:
              for k, v in state["model"].items()}
     child = checkpoint_bytes(moved, config, xml, obs_dim=state["obs_dim"],
                              act_dim=state["act_dim"], env_steps=100, seed=3)
-    kept = read_state(merge(v0, v0, child, 1.0, 1, frozenset(names)), "v1")["model"]
+    kept = read_state(merge(v0, v0, child, 1.0, 1, keep_exploration=True), "v1")["model"]
     stepped = read_state(merge(v0, v0, child, 1.0, 1), "v1")["model"]
     torch.testing.assert_close(kept["slot_log_std"], state["model"]["slot_log_std"])
     torch.testing.assert_close(stepped["slot_log_std"], moved["slot_log_std"])

@@ -123,7 +123,7 @@ class RunBrain:
     def merge(self, rec: AgentRecord) -> str:
         """Merge the finished training of `rec` into the current version; what happened, in one
         line (a merge that cannot be made is said and skipped: the run goes on)."""
-        from darlei.rl.brain import exploration_names, merge, read_state
+        from darlei.rl.brain import merge
 
         started = rec.result.brain_version if rec.result is not None else None
         if started is None:
@@ -140,9 +140,8 @@ class RunBrain:
         try:
             base = self.current()
             version = max(by_version) + 1
-            keep = (frozenset(exploration_names(read_state(base.data, "the brain")["model"]))
-                    if self.ev.brain_exploration == "fresh" else frozenset())
-            data = merge(base.data, start_data, child, self.ev.brain_rate, version, keep)
+            data = merge(base.data, start_data, child, self.ev.brain_rate, version,
+                         keep_exploration=self.ev.brain_exploration == "fresh")
         except CheckpointError as e:
             return self._skip(rec, str(e))
         steps = by_version[base.version].env_steps + int(rec.env_steps or 0)

@@ -9,10 +9,10 @@ its trained weights, applied to the version current when it finishes:
 
 Reptile's update, run asynchronously: with rate 1 and one worker the brain is simply the last
 child's policy (sequential fine-tuning), a smaller rate averages the directions many bodies
-pull in. Every weight takes that step (but the exploration noise of a brain with
-evolution.brain_exploration=fresh, which stays version 0's). The normalisers' running statistics (mean, variance,
-count: per token feature, the same quantities for every body) do not: a step of a variance can
-turn it negative. The samples the child added to them are recovered exactly from its and its
+pull in. Every weight takes that step, but the exploration noise of a brain with
+evolution.brain_exploration=fresh, which stays version 0's. The normalisers' running statistics
+(mean, variance, count: per token feature, the same quantities for every body) do not: a step
+of a variance can turn it negative. The samples the child added to them are recovered exactly from its and its
 start's statistics and merged into the brain's with weight rate x their number, so the brain's
 statistics are those of every sample its children saw. Versions are checkpoints
 (darlei/rl/checkpoint.py) of the body last merged, so `darlei play` drives that body and
@@ -83,10 +83,10 @@ def with_exploration_of(data: bytes, source: bytes) -> bytes:
 
 
 def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int,
-          keep: frozenset[str] = frozenset()) -> bytes:
+          keep_exploration: bool = False) -> bytes:
     """Version `version`: `base` (the current version) plus `rate` x (`child`, a training's
-    checkpoint, minus `start`, the version it started from), for the child's body; the
-    parameters named in `keep` stay the base's (the exploration noise of a 'fresh' brain)."""
+    checkpoint, minus `start`, the version it started from), for the child's body; with
+    `keep_exploration` the exploration parameters stay the base's (a 'fresh' brain)."""
     b, s, c = (read_state(data, what) for data, what in (
         (base, "the current brain version"), (start, "the brain version the child started "
                                               "from"), (child, "the child's checkpoint")))
@@ -94,6 +94,7 @@ def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int,
     if names != set(s["model"]) or names != set(c["model"]):
         raise CheckpointError("the child's network has other parameters than the brain's "
                               "(ppo settings differ?)")
+    keep = set(exploration_names(b["model"])) if keep_exploration else set()
     out: dict[str, torch.Tensor] = {}
     for name, value in b["model"].items():
         sv, cv = s["model"][name], c["model"][name]
