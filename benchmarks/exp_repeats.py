@@ -25,11 +25,11 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
   (`darlei noise`'s seeds), for mutation effects against the parent's unselected fitness;
   then the run table again;
 - `evolve brain seed S` (seeds of `--brains`: the first right after its aging run, the
-  others at the end of the queue, so as not to hold up the paired verdicts): the
-  population-brain arm (`BRAIN_ARM`), then `brain experiment seed S`: benchmarks/exp_brain.py
+  others at the end of the queue, so as not to hold up the paired verdicts): the first
+  population-brain arm (`BRAIN_ARMS`, `evolution.brain_exploration=merged`), then `brain experiment seed S`: benchmarks/exp_brain.py
   against the aging run of the seed, its figures into docs/data/brain/exp_brain-sS.json;
-- `evolve brainfresh seed S` (seeds of `--fresh`, right after the seed's brain arm): the brain
-  arm with `evolution.brain_exploration=fresh`, then `brainfresh experiment seed S` (its
+- `evolve brainfresh seed S` (seeds of `--fresh`, placed as those of `--brains`, the first
+  right after the `brain` arm): the brain arm with `evolution.brain_exploration=fresh`, then `brainfresh experiment seed S` (its
   figures into docs/data/brain/exp_brainfresh-sS.json);
 - `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
   its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
@@ -81,16 +81,16 @@ BRAIN_ARM = ("--set", "ppo.network=limbs", "--set", "evolution.brain=shared")
 """The population-brain arm (issue #28, docs/brain.md): evolved like the aging arm, every agent
 starting from the run's brain; its experiment (benchmarks/exp_brain.py) sets it against the
 aging run of the same seed."""
-BRAIN_SEEDS = (1, 2, 3)
-"""Seeds of the brain arm: the first right after its seed's aging run, the others (the spread
-between brain runs) after every verdict."""
-FRESH_SEEDS = (1,)
-"""Seeds of the brain arm with evolution.brain_exploration=fresh (`brainfresh`: the brain's
-exploration noise never merged, which in the seed-1 brain run shrank from 1 to 0.01-0.04 and
-stopped the children learning, docs/brain.md), each right after its seed's aging run and
-brain arm: the mend of the brain's failure is measured first."""
+BRAIN_SEEDS = (1,)
+"""Seeds of the first brain arm (`brain`: evolution.brain_exploration=merged, the default until
+its seed-1 run showed the brain's exploration noise shrinking from 1 to 0.01-0.04 and the
+children no longer learning, docs/brain.md), right after its seed's aging run."""
+FRESH_SEEDS = (1, 2, 3)
+"""Seeds of the brain arm as it is now (`brainfresh`: evolution.brain_exploration=fresh, the
+noise never merged): the first right after its seed's aging run and `brain` arm, the others
+(the spread between brain runs) after every verdict."""
 BRAIN_ARMS = {
-    "brain": BRAIN_ARM,
+    "brain": (*BRAIN_ARM, "--set", "evolution.brain_exploration=merged"),
     "brainfresh": (*BRAIN_ARM, "--set", "evolution.brain_exploration=fresh"),
 }
 
@@ -145,8 +145,12 @@ def queue(settings: Settings = Settings()) -> list[Item]:
             else:
                 later += brain
         if seed in settings.fresh:
-            items += [Item(f"evolve brainfresh seed {seed}", "evolve", "brainfresh", seed),
-                      Item(f"brainfresh experiment seed {seed}", "brain", "brainfresh", seed)]
+            fresh = [Item(f"evolve brainfresh seed {seed}", "evolve", "brainfresh", seed),
+                     Item(f"brainfresh experiment seed {seed}", "brain", "brainfresh", seed)]
+            if seed == settings.fresh[0]:
+                items += fresh
+            else:
+                later += fresh
         if seed in settings.parents:
             parents = Item(f"parents aging seed {seed}", "parents", "aging", seed)
             if seed == settings.parents[0]:

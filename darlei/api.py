@@ -270,6 +270,6 @@ def zero_shot(checkpoint: str | Path, source: Body, *, steps: int = 8192,
 
     path = Path(checkpoint)
     data = read_checkpoint(path)
-    run = cfg.from_dict(data["config"])
+    run = cfg.from_stored(data["config"])
     _, xml = body(source, config=run)
     return measure(path.read_bytes(), xml, run, seed, steps)

@@ -322,3 +322,30 @@ def test_a_plugins_plain_checks_and_failing_defaults_are_one_line() -> None:
     finally:
         FITNESS.remove("asserting")
         FITNESS.remove("bad_default")
+
+
+def test_a_stored_config_from_before_a_changed_default_keeps_its_behaviour(tmp_path):
+    """evolution.brain_exploration came with the default 'fresh'; a complete dump written
+    before it (it has brain_rate, not the key) meant 'merged', and reads so wherever stored
+    configs are read (a run's store here); a user's partial config takes the new default."""
+    import sqlite3
+
+    from darlei.store.db import Store
+
+    old = cfg.to_dict(cfg.preset("smoke"))
+    del old["evolution"]["brain_exploration"]
+    assert cfg.from_stored(old).evolution.brain_exploration == "merged"
+    assert cfg.from_dict(old).evolution.brain_exploration == "fresh"
+    assert cfg.from_stored({"evolution": {"brain": "none"}}).evolution.brain_exploration == "fresh"
+    new = cfg.to_dict(cfg.override(cfg.preset("smoke"), ["evolution.brain_exploration=merged"]))
+    assert cfg.from_stored(new).evolution.brain_exploration == "merged"
+    run = tmp_path / "run"
+    with Store.create(run, cfg.preset("smoke")) as store:
+        db = store.layout.db
+    text = cfg.dump_yaml(cfg.preset("smoke")).replace("  brain_exploration: fresh\n", "")
+    assert "brain_exploration" not in text and "brain_rate" in text
+    with sqlite3.connect(db) as conn:  # the store of a run made before the knob
+        conn.execute("UPDATE meta SET value = ? WHERE key = 'config'", (text,))
+    conn.close()
+    with Store.open(run, readonly=True) as store:
+        assert store.config().evolution.brain_exploration == "merged"

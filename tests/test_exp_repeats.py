@@ -36,8 +36,8 @@ def test_the_queue_pairs_each_seed_then_judges_it():
     # the other brain seeds and seed 0's parents after the last verdict: they do not hold up
     # the paired verdicts
     assert names[-8:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
-                          "evolve brain seed 2", "brain experiment seed 2",
-                          "evolve brain seed 3", "brain experiment seed 3",
+                          "evolve brainfresh seed 2", "brainfresh experiment seed 2",
+                          "evolve brainfresh seed 3", "brainfresh experiment seed 3",
                           "parents aging seed 0"]
     assert sum("brain" in n for n in names) == 2 * len(exp.BRAIN_SEEDS + exp.FRESH_SEEDS)
     assert sum(n.startswith("verdict") for n in names) == 5 == len(exp.SEEDS)
@@ -170,6 +170,7 @@ def test_the_fresh_brain_arm_has_its_own_runs_and_data(tmp_path):
     assert names == ["evolve aging seed 4", "evolve brainfresh seed 4",
                      "brainfresh experiment seed 4", "evolve random seed 4", "verdict seed 4"]
     assert "evolution.brain_exploration=fresh" in exp.BRAIN_ARMS["brainfresh"]
+    assert "evolution.brain_exploration=merged" in exp.BRAIN_ARMS["brain"]  # not the default
     item = exp.queue(settings)[2]
     write_run(settings.runs / "aging-s4")
     assert exp.state(item, settings) == "waiting for evolve brainfresh seed 4"

@@ -86,5 +86,5 @@ def read_run_table(path: Path) -> RunTable:
         if result is not None:
             result = TrainResult.from_dict({**result, "curve": [], "checkpoint": None})
         records.append(AgentRecord(**a, result=result))
-    return RunTable(name=data["name"], config=cfg.from_dict(data["config"]), records=records,
+    return RunTable(name=data["name"], config=cfg.from_stored(data["config"]), records=records,
                     retrains=[Retrain(**r) for r in data["retrains"]])

@@ -16,6 +16,7 @@ from darlei.config.compare import first_difference, leaves, show
 from darlei.config.overrides import (
     dump_yaml,
     from_dict,
+    from_stored,
     load_yaml,
     load_yaml_dict,
     merge,
@@ -48,6 +49,7 @@ __all__ = [
     "FILTER_PARENT_MODES", "FRICTION_CONES", "INHERIT_MODES", "LR_SCHEDULES",
     "POPULATION_STEPS", "PRESETS", "EvolutionConfig", "MorphologyConfig", "PPOConfig",
     "RunConfig", "TaskConfig", "TrainConfig", "build", "dump_yaml", "first_difference", "from_dict",
+    "from_stored",
     "leaves", "load_yaml", "load_yaml_dict", "merge", "override", "parse_assignment", "plain",
     "preset", "set_path", "show", "to_dict",
 ]

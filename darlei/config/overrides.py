@@ -203,6 +203,24 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     return _from_dict(RunConfig, data)
 
 
+WRITTEN_BEFORE = {("evolution", "brain_exploration"): ("brain_rate", "merged")}
+"""Keys whose default differs from what a darlei before them did: (section, key) -> (a key
+written beside it since then, the value a complete dump without the key meant). Every stored
+config (a run's, a checkpoint's, an exported table's) is a complete dump (`to_dict`), so one
+that has the sibling and lacks the key was written before the key existed."""
+
+
+def from_stored(data: dict[str, Any]) -> RunConfig:
+    """A RunConfig from a complete dump that an earlier darlei may have written: a key added
+    since with a new default takes the value that darlei's behaviour had (WRITTEN_BEFORE)."""
+    if isinstance(data, dict):
+        for (section, key), (sibling, old) in WRITTEN_BEFORE.items():
+            part = data.get(section)
+            if isinstance(part, dict) and sibling in part and key not in part:
+                data = {**data, section: {**part, key: old}}
+    return from_dict(data)
+
+
 def plain(value: Any) -> Any:
     """`value` with dataclasses as dicts and tuples as lists: what YAML and JSON can hold; an
     extension's config appears under the extension's name (`task: {world: variable,

@@ -415,10 +415,11 @@ class EvolutionConfig:
     every agent starts from its current version and what it learned flows back into it."""
     brain_rate: float = 0.5
     """How far a finished training moves the brain: brain += rate x (trained - started from)."""
-    brain_exploration: str = "merged"
-    """How the brain keeps its exploration noise (BRAIN_EXPLORATION): 'merged' steps it like
-    every weight, so it shrinks with every child's training (the experiment's run: sigma 1 ->
-    0.16 after 50 merges, 0.01-0.04 after 600, docs/brain.md); 'fresh' never steps it."""
+    brain_exploration: str = "fresh"
+    """How the brain keeps its exploration noise (BRAIN_EXPLORATION): 'fresh' never steps it,
+    so every child starts exploring as from scratch; 'merged' (the first brain runs') steps it
+    like every weight, so it shrinks with every child's training (sigma 1 -> 0.16 after 50
+    merges, 0.01-0.04 after 600) and the children stop learning (docs/brain.md)."""
     brain_zero_shot_steps: int = 8192
     """Env steps each agent's starting brain acts on its body before fine-tuning, to record
     its zero-shot fitness (0: not measured)."""

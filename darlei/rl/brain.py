@@ -76,7 +76,7 @@ def with_exploration_of(data: bytes, source: bytes) -> bytes:
     model = dict(d["model"])
     for name in exploration_names(model):
         model[name] = s["model"][name].clone()
-    return checkpoint_bytes(model, cfg.from_dict(d["config"]), str(d["xml"]),
+    return checkpoint_bytes(model, cfg.from_stored(d["config"]), str(d["xml"]),
                             obs_dim=int(d["obs_dim"]), act_dim=int(d["act_dim"]),
                             env_steps=int(d.get("env_steps", 0)), seed=int(d["seed"]),
                             extra=d.get("extra") or {})
@@ -109,7 +109,7 @@ def merge(base: bytes, start: bytes, child: bytes, rate: float, version: int,
         merged = merge_statistics(*(tuple(m[f"{prefix}{k}"] for k in _STATS)
                                     for m in (b["model"], s["model"], c["model"])), rate)
         out.update({f"{prefix}{k}": v for k, v in zip(_STATS, merged, strict=True)})
-    config = cfg.from_dict(b["config"])
+    config = cfg.from_stored(b["config"])
     steps = int(b.get("env_steps", 0)) + int(c.get("env_steps", 0))
     return checkpoint_bytes(out, config, str(c["xml"]), obs_dim=int(c["obs_dim"]),
                             act_dim=int(c["act_dim"]), env_steps=steps, seed=int(b["seed"]),

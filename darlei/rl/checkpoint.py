@@ -122,7 +122,7 @@ def load_policy(path: Path, *, obs_dim: int | None = None, act_dim: int | None =
             raise CheckpointError(f"checkpoint {path} has {name} {data[name]}, the task has {want}"
                                   " (a checkpoint of another creature?)")
     try:
-        config = cfg.from_dict(data["config"])
+        config = cfg.from_stored(data["config"])
     except ConfigError as e:
         raise CheckpointError(f"checkpoint {path} holds a config this darlei cannot read: {e}") from None
     net = _network(path, data, config)

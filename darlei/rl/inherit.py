@@ -158,7 +158,7 @@ def read_parent(data: bytes, what: str = "the parent's checkpoint") -> ParentPol
                                                                                  dict):
         raise CheckpointError(f"{what} is not a darlei checkpoint")
     try:
-        config = cfg.from_dict(ck["config"])
+        config = cfg.from_stored(ck["config"])
         task = config.task
         return ParentPolicy(dict(ck["model"]), layout(str(ck["xml"]), task.full_foot_wrench,
                                                       world_obs_size(task)), config.ppo.network)

@@ -226,7 +226,7 @@ class Store:
     def config(self) -> cfg.RunConfig:
         """The run's stored config (its seed inside)."""
         try:
-            return cfg.from_dict(yaml.safe_load(self._meta("config")) or {})
+            return cfg.from_stored(yaml.safe_load(self._meta("config")) or {})
         except (yaml.YAMLError, ConfigError) as e:
             raise RunError(f"the config stored in {self.layout.db} is unreadable: {e}") from None
 
