@@ -137,20 +137,11 @@ def queue(settings: Settings = Settings()) -> list[Item]:
     items, later = [], []
     for seed in settings.seeds:
         items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
-        if seed in settings.brains:
-            brain = [Item(f"evolve brain seed {seed}", "evolve", "brain", seed),
-                     Item(f"brain experiment seed {seed}", "brain", "brain", seed)]
-            if seed == settings.brains[0]:
-                items += brain
-            else:
-                later += brain
-        if seed in settings.fresh:
-            fresh = [Item(f"evolve brainfresh seed {seed}", "evolve", "brainfresh", seed),
-                     Item(f"brainfresh experiment seed {seed}", "brain", "brainfresh", seed)]
-            if seed == settings.fresh[0]:
-                items += fresh
-            else:
-                later += fresh
+        for arm, seeds in (("brain", settings.brains), ("brainfresh", settings.fresh)):
+            if seed in seeds:
+                pair = [Item(f"evolve {arm} seed {seed}", "evolve", arm, seed),
+                        Item(f"{arm} experiment seed {seed}", "brain", arm, seed)]
+                (items if seed == seeds[0] else later).extend(pair)
         if seed in settings.parents:
             parents = Item(f"parents aging seed {seed}", "parents", "aging", seed)
             if seed == settings.parents[0]:
