@@ -46,6 +46,11 @@ HELD_MODES = ("final brain zero-shot", "untrained zero-shot", "scratch", "final 
 from scratch, the last brain version fine-tuned for the budget (the brain as a new body's
 start), and the same with version 0's exploration noise (evolution.brain_exploration=fresh's
 start; for a 'merged' brain, whose noise shrank with every merge, it tells the two apart)."""
+PAIRED = (("held_out_minus_scratch", "final brain zero-shot", "scratch"),
+          ("held_out_minus_untrained", "final brain zero-shot", "untrained zero-shot"),
+          ("held_out_tuned_minus_scratch", "final brain fine-tuned", "scratch"),
+          ("held_out_fresh_minus_scratch", "final brain fine-tuned, fresh exploration", "scratch"))
+"""The held-out comparisons made body by body: (summary key, mode, minus mode)."""
 CURVE_AT = (EARLY, 50_000, 100_000)
 """Env steps at which the report reads both runs' children off their curves."""
 
@@ -225,22 +230,15 @@ def summarise(data: dict, independent_dir: Path | None, brain_dir: Path | None) 
         agents = per_agent("held-out", mode)
         m, se = _mean_se([statistics.fmean(v) for v in agents.values()])
         held[mode] = {"mean": m, "se": se, "agents": agents}
-    zs = [r["zero_shot"] for r in rows if r["mode"] == "from brain" and r.get("zero_shot") is not None]
+    zs = [r["zero_shot"] for r in rows
+          if r["mode"] == "from brain" and r.get("zero_shot") is not None]
     out = {"context": data.get("context", {}), "groups": groups, "held_out": held,
            "best_zero_shot_mean": statistics.fmean(zs) if zs else None,
            "brain_minus_independent": _difference(groups["brain_best_from_brain"]["agents"],
                                                   groups["independent_best_scratch"]["agents"]),
            "brain_lift": _paired(groups["brain_best_from_brain"]["agents"],
                                  groups["brain_best_scratch"]["agents"]),
-           "held_out_minus_scratch": _paired(held["final brain zero-shot"]["agents"],
-                                             held["scratch"]["agents"]),
-           "held_out_minus_untrained": _paired(held["final brain zero-shot"]["agents"],
-                                               held["untrained zero-shot"]["agents"]),
-           "held_out_tuned_minus_scratch": _paired(held["final brain fine-tuned"]["agents"],
-                                                   held["scratch"]["agents"]),
-           "held_out_fresh_minus_scratch": _paired(
-               held["final brain fine-tuned, fresh exploration"]["agents"],
-               held["scratch"]["agents"])}
+           **{key: _paired(held[a]["agents"], held[b]["agents"]) for key, a, b in PAIRED}}
     ind = groups["independent_best_scratch"]["mean"]
     out["goal_best_ratio"] = groups["brain_best_from_brain"]["mean"] / ind if ind else None
     sc = held["scratch"]["mean"]
@@ -255,7 +253,8 @@ def early_goal(independent_dir: Path, brain_dir: Path) -> dict:
     EARLY env steps (their fitness at the first update past it, from their curve.json)."""
     from darlei.analysis.run import open_run
 
-    runs = {"independent": children(open_run(independent_dir)), "brain": children(open_run(brain_dir))}
+    runs = {"independent": children(open_run(independent_dir)),
+            "brain": children(open_run(brain_dir))}
     median = runs["independent"]["median"]
     early = runs["brain"]["at"][EARLY]
     reach = sum(f >= median for f in early)
@@ -312,13 +311,9 @@ def report(args: argparse.Namespace) -> None:
     print(f"held-out bodies ({len(ctx.get('held_out', []))}):")
     for mode in HELD_MODES:
         print(f"  {mode}: {h[mode]['mean']:.3f} +- {h[mode]['se']:.3f}")
-    for key, label in (("held_out_minus_scratch", "final brain zero-shot - scratch"),
-                       ("held_out_minus_untrained", "final brain zero-shot - untrained"),
-                       ("held_out_tuned_minus_scratch", "final brain fine-tuned - scratch"),
-                       ("held_out_fresh_minus_scratch",
-                        "final brain fine-tuned, fresh exploration - scratch")):
+    for key, a, b in PAIRED:
         d = s[key]
-        print(f"  {label}, per body: {_pm(d)} ({d['above']} of {d['bodies']} above 0)")
+        print(f"  {a} - {b}, per body: {_pm(d)} ({d['above']} of {d['bodies']} above 0)")
     print(f"goal 1 (brain best >= 1.5x independent best): {s['goal_best_ratio']:.2f}x")
     print(f"goal 2 (held-out zero-shot >= 0.5x from scratch): {s['goal_held_out_ratio']:.2f}x")
     if "early" in s:

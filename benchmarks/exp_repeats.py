@@ -26,11 +26,12 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
   then the run table again;
 - `evolve brain seed S` (seeds of `--brains`: the first right after its aging run, the
   others at the end of the queue, so as not to hold up the paired verdicts): the first
-  population-brain arm (`BRAIN_ARMS`, `evolution.brain_exploration=merged`), then `brain experiment seed S`: benchmarks/exp_brain.py
-  against the aging run of the seed, its figures into docs/data/brain/exp_brain-sS.json;
+  population-brain arm (`BRAIN_ARMS`, `evolution.brain_exploration=merged`), then
+  `brain experiment seed S`: benchmarks/exp_brain.py against the aging run of the seed, its
+  figures into docs/data/brain/exp_brain-sS.json;
 - `evolve brainfresh seed S` (seeds of `--fresh`, placed as those of `--brains`, the first
-  right after the `brain` arm): the brain arm with `evolution.brain_exploration=fresh`, then `brainfresh experiment seed S` (its
-  figures into docs/data/brain/exp_brainfresh-sS.json);
+  right after the `brain` arm): the brain arm with `evolution.brain_exploration=fresh`, then
+  `brainfresh experiment seed S` (its figures into docs/data/brain/exp_brainfresh-sS.json);
 - `verdict seed S` (after both arms of the seed): the 5 best of each run, the best of each of
   its 5 most distinct lineages (`darlei.analysis.frames.distinct_lineage_bests`) and the 5
   best initial bodies retrained with 3 new seeds each, an initial body once, in the aging

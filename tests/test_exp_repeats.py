@@ -178,4 +178,5 @@ def test_the_fresh_brain_arm_has_its_own_runs_and_data(tmp_path):
     assert exp.state(item, settings) == "new or partial"
     assert exp.brain_data(settings, 4, "brainfresh") == (
         tmp_path / "data" / "brain" / "exp_brainfresh-s4.json")
-    assert exp.brain_results(settings, 4, "brainfresh") == tmp_path / "runs" / "exp_brainfresh-s4.json"
+    assert exp.brain_results(settings, 4, "brainfresh") == (
+        tmp_path / "runs" / "exp_brainfresh-s4.json")
