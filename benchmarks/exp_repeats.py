@@ -508,6 +508,7 @@ def main() -> None:
                         args.brains, args.workers, tuple(args.sets), args.fresh)
     items = queue(settings)
     if args.command == "plan":
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `plan | head` ends quietly
         for item in items:
             print(f"{item.name:<32} {state(item, settings)}")
         return
