@@ -37,7 +37,11 @@ committed data under `--data` (docs/data/population/, its README.md says what ea
   best initial bodies retrained with 3 new seeds each, an initial body once, in the aging
   run's store (generation 0 is the same in both arms: checked, genome and fitness); then the
   seed's entry of `verdict.json` and both run tables. `python benchmarks/exp_population.py
-  tables docs/data/population/verdict.json` prints the docs' tables from it.
+  tables docs/data/population/verdict.json` prints the docs' tables from it;
+- `evolve sharing seed S`, then `sharing verdict seed S` (seeds of `--sharing`, at the end of
+  the queue): fitness sharing (`EXTRA_ARMS`), its groups retrained as the verdict's (an
+  initial body that is the aging run's, in the aging store), then added to the seed's entry
+  of `verdict.json` beside the aging and random arms.
 """
 
 from __future__ import annotations
@@ -90,6 +94,10 @@ FRESH_SEEDS = (1, 2, 3)
 """Seeds of the brain arm as it is now (`brainfresh`: evolution.brain_exploration=fresh, the
 noise never merged): the first right after its seed's aging run and `brain` arm, the others
 (the spread between brain runs) after every verdict."""
+EXTRA_ARMS = {"sharing": ("--set", "evolution.selection=fitness_sharing")}
+"""Arms judged beside the pair, at fewer seeds, after everything else (`sharing verdict`)."""
+SHARING_SEEDS = (1, 2, 3)
+"""Seeds of the fitness-sharing arm (the issue's "at 3 seeds if the time allows")."""
 BRAIN_ARMS = {
     "brain": (*BRAIN_ARM, "--set", "evolution.brain_exploration=merged"),
     "brainfresh": (*BRAIN_ARM, "--set", "evolution.brain_exploration=fresh"),
@@ -110,6 +118,7 @@ class Settings:
     sets: tuple[str, ...] = ()
     """`--set` overrides of every evolution (a test's shorter trainings)."""
     fresh: tuple[int, ...] = FRESH_SEEDS
+    sharing: tuple[int, ...] = SHARING_SEEDS
 
 
 @dataclass(frozen=True)
@@ -117,7 +126,8 @@ class Item:
     """One unit of the queue: what to do, and how to tell it is done."""
 
     name: str
-    kind: str  # "evolve", "parents", "verdict" or "brain" (the brain experiment)
+    kind: str  # "evolve", "parents", "verdict", "brain" (the brain experiment) or "judge"
+    # (an extra arm's groups added to its seed's verdict)
     arm: str
     seed: int
 
@@ -134,7 +144,8 @@ def queue(settings: Settings = Settings()) -> list[Item]:
     verdict, so paired verdicts accumulate seed by seed. The parents' retraining (an hour)
     of the first seed of `parents` follows its aging run, so the mutation effects come early,
     and so do the first seed of `brains` and the seeds of `fresh`; the others come after every
-    verdict, so as not to hold up the paired verdict."""
+    verdict, so as not to hold up the paired verdict; the extra arms (fitness sharing) come
+    last."""
     items, later = [], []
     for seed in settings.seeds:
         items.append(Item(f"evolve aging seed {seed}", "evolve", "aging", seed))
@@ -152,7 +163,10 @@ def queue(settings: Settings = Settings()) -> list[Item]:
         items += [Item(f"evolve {arm} seed {seed}", "evolve", arm, seed)
                   for arm in ARMS if arm != "aging"]
         items.append(Item(f"verdict seed {seed}", "verdict", "both", seed))
-    return items + later
+    extra = [item for seed in settings.sharing if seed in settings.seeds for item in (
+        Item(f"evolve sharing seed {seed}", "evolve", "sharing", seed),
+        Item(f"sharing verdict seed {seed}", "judge", "sharing", seed))]
+    return items + later + extra
 
 
 def evolution_state(run_dir: Path) -> str:
@@ -192,16 +206,22 @@ def same_body(a: AgentRecord, b: AgentRecord) -> bool:
             and json.loads(a.genome_json) == json.loads(b.genome_json))
 
 
-def verdict_groups(aging: list[AgentRecord], random: list[AgentRecord], best: int = BEST
-                   ) -> dict[str, dict[str, list[AgentRecord]]]:
-    """Arm -> group -> the chosen records (fittest first): each run's `best` best and best of
-    its `best` most distinct lineages, and the `best` best initial bodies (of the aging run)."""
+def arm_groups(records: list[AgentRecord], best: int = BEST) -> dict[str, list[AgentRecord]]:
+    """Group -> the chosen records of one run (fittest first): its `best` best and the best of
+    its `best` most distinct lineages."""
     from darlei.analysis import frames
 
-    return {"aging": {"best": frames.best_agents(aging, best),
-                      "lineages": frames.distinct_lineage_bests(aging, best)},
-            "random": {"best": frames.best_agents(random, best),
-                       "lineages": frames.distinct_lineage_bests(random, best)},
+    return {"best": frames.best_agents(records, best),
+            "lineages": frames.distinct_lineage_bests(records, best)}
+
+
+def verdict_groups(aging: list[AgentRecord], random: list[AgentRecord], best: int = BEST
+                   ) -> dict[str, dict[str, list[AgentRecord]]]:
+    """Arm -> group -> the chosen records: each run's `arm_groups`, and the `best` best
+    initial bodies (of the aging run)."""
+    from darlei.analysis import frames
+
+    return {"aging": arm_groups(aging, best), "random": arm_groups(random, best),
             "initial": {"best": frames.best_agents([r for r in aging if r.generation == 0],
                                                    best)}}
 
@@ -258,6 +278,9 @@ def retraining_of(item: Item, root: Path) -> Retraining:
     aging = _records(item.run_dir(root, "aging"))
     if item.kind == "parents":
         return parents_retraining(aging, item.seed)
+    if item.kind == "judge":
+        return verdict_retraining({item.arm: arm_groups(_records(item.run_dir(root)))}, aging,
+                                  item.seed)
     return verdict_retraining(verdict_groups(aging, _records(item.run_dir(root, "random"))),
                               aging, item.seed)
 
@@ -314,15 +337,17 @@ def export(run_dir: Path, data: Path) -> Path:
     return path
 
 
-def seed_verdict(seed: int, root: Path) -> SeedVerdict:
-    """The seed's groups with their retrainings, as `darlei.analysis.verdict` holds them."""
+def seed_verdict(seed: int, root: Path, extra: str | None = None) -> SeedVerdict:
+    """The seed's groups with their retrainings, as `darlei.analysis.verdict` holds them: the
+    aging, random and initial arms, or the extra arm `extra` alone."""
     from darlei.analysis import verdict as vd
     from darlei.experiments.noise import seeds_for
     from darlei.store.db import Store
 
-    runs = {arm: root / run_name(arm, seed) for arm in ARMS}
+    runs = {arm: root / run_name(arm, seed) for arm in (("aging", extra) if extra else ARMS)}
     records = {arm: _records(d) for arm, d in runs.items()}
-    groups = verdict_groups(records["aging"], records["random"])
+    groups = ({extra: arm_groups(records[extra])} if extra
+              else verdict_groups(records["aging"], records["random"]))
     aging_by_id = {r.id: r for r in records["aging"]}
     done: dict[str, dict[tuple[str, int], float]] = {}
     run_seed = {}
@@ -357,8 +382,10 @@ def verdict_path(data: Path) -> Path:
     return data / "verdict.json"
 
 
-def verdict_has(seed: int, data: Path, root: Path, preset: str) -> bool:
-    """verdict.json holds this seed as the stores give it now."""
+def verdict_has(seed: int, data: Path, root: Path, preset: str, extra: str | None = None
+                ) -> bool:
+    """verdict.json holds this seed's arms (or the extra arm `extra`) as the stores give them
+    now."""
     from darlei.analysis import verdict as vd
     from darlei.errors import RunError
 
@@ -369,7 +396,10 @@ def verdict_has(seed: int, data: Path, root: Path, preset: str) -> bool:
         v = vd.load(path)
     except RunError:
         return False
-    return v.preset == preset and v.seeds.get(seed) == seed_verdict(seed, root)
+    if v.preset != preset or seed not in v.seeds:
+        return False
+    now = seed_verdict(seed, root, extra).arms
+    return {a: v.seeds[seed].arms.get(a) for a in now} == now
 
 
 # --- the items ---------------------------------------------------------------------------
@@ -386,6 +416,15 @@ def brain_results(settings: Settings, seed: int, arm: str = "brain") -> Path:
     return settings.runs / f"exp_{arm}-s{seed}.json"
 
 
+def runs_needed(item: Item) -> list[str]:
+    """The arms whose finished runs a retraining item needs (and whose tables it exports)."""
+    if item.kind == "parents":
+        return ["aging"]
+    if item.kind == "judge":
+        return ["aging", item.arm]
+    return list(ARMS)
+
+
 def state(item: Item, settings: Settings) -> str:
     root = settings.runs
     if item.kind == "evolve":
@@ -397,7 +436,7 @@ def state(item: Item, settings: Settings) -> str:
             return "waiting for " + ", ".join(f"evolve {a} seed {item.seed}" for a in waiting)
         done = brain_data(settings, item.seed, item.arm).is_file()
         return "finished" if done else "new or partial"
-    needs = ["aging"] if item.kind == "parents" else list(ARMS)
+    needs = runs_needed(item)
     waiting = [a for a in needs if evolution_state(item.run_dir(root, a)) != "finished"]
     if waiting:
         return "waiting for " + ", ".join(f"evolve {a} seed {item.seed}" for a in waiting)
@@ -408,8 +447,10 @@ def state(item: Item, settings: Settings) -> str:
     if ended < asked:
         return f"{'new' if ended == 0 else 'partial'} ({ended} of {asked} retrainings)"
     exported = all(table_current(item.run_dir(root, a), settings.data) for a in needs)
-    if item.kind == "verdict":
-        exported = exported and verdict_has(item.seed, settings.data, root, settings.preset)
+    if item.kind in ("verdict", "judge"):
+        extra = item.arm if item.kind == "judge" else None
+        exported = exported and verdict_has(item.seed, settings.data, root, settings.preset,
+                                            extra)
     return "finished" if exported else f"to export ({asked} retrainings ended)"
 
 
@@ -430,7 +471,7 @@ def do(item: Item, settings: Settings) -> None:
         return
     if item.kind == "evolve":
         run_dir = item.run_dir(root)
-        arm = BRAIN_ARMS[item.arm] if item.arm in BRAIN_ARMS else ARMS[item.arm]
+        arm = {**ARMS, **BRAIN_ARMS, **EXTRA_ARMS}[item.arm]
         command = [sys.executable, "-m", "darlei", "evolve", "--run-dir", str(run_dir),
                    "--preset", settings.preset, "--seed", str(item.seed), *arm,
                    *(a for kv in settings.sets for a in ("--set", kv))]
@@ -445,16 +486,16 @@ def do(item: Item, settings: Settings) -> None:
     if state(item, settings).startswith("waiting"):
         raise SystemExit(f"{item.name}: {state(item, settings)}")
     retrain(item, settings)
-    needs = ["aging"] if item.kind == "parents" else list(ARMS)
-    for arm in needs:
+    for arm in runs_needed(item):
         export(item.run_dir(root, arm), settings.data)
-    if item.kind == "verdict":
+    if item.kind in ("verdict", "judge"):
         from darlei.analysis import verdict as vd
 
         path = verdict_path(settings.data)
         old = vd.load(path) if path.is_file() else None
-        v = vd.with_seed(old, seed_verdict(item.seed, root), preset=settings.preset, best=BEST,
-                         seeds_per_body=VERDICT_SEEDS)
+        extra = item.arm if item.kind == "judge" else None
+        v = vd.with_seed(old, seed_verdict(item.seed, root, extra), preset=settings.preset,
+                         best=BEST, seeds_per_body=VERDICT_SEEDS)
         vd.save(v, path)
         print(f"wrote seed {item.seed} into {path}", flush=True)
         print(vd.per_seed_table(v), flush=True)
@@ -500,12 +541,15 @@ def main() -> None:
                         help="seeds of the population-brain arm (empty: none)")
     parser.add_argument("--fresh", type=_ints, default=FRESH_SEEDS,
                         help="seeds of the brain arm with fresh exploration (empty: none)")
+    parser.add_argument("--sharing", type=_ints, default=SHARING_SEEDS,
+                        help="seeds of the fitness-sharing arm (empty: none)")
     parser.add_argument("--workers", type=int, default=WORKERS, help="retraining workers")
     parser.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                         help="a config override of every evolution (repeatable)")
     args = parser.parse_args()
     settings = Settings(args.runs, args.data, args.preset, args.seeds, args.parents,
-                        args.brains, args.workers, tuple(args.sets), args.fresh)
+                        args.brains, args.workers, tuple(args.sets), args.fresh,
+                        args.sharing)
     items = queue(settings)
     if args.command == "plan":
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `plan | head` ends quietly

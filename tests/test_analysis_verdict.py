@@ -106,3 +106,23 @@ def test_a_file_that_is_not_a_verdict_is_refused(tmp_path):
     out = subprocess.run([sys.executable, "benchmarks/exp_population.py", "tables",
                           str(tmp_path / "x.json")], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode != 0 and "not a population verdict" in out.stderr
+
+
+def test_an_arm_judged_later_joins_its_seed_and_only_its_seeds_compare():
+    v = vd.from_json(json.loads(FIXTURE.read_text()))
+    sharing = vd.Group(tuple(vd.Body(f"s{i}", f"sharing-s1/s{i}", 3, m + 0.2, (7, 8),
+                                     (m - 0.1, m + 0.1), "sharing-s1")
+                             for i, m in enumerate((2.6, 2.4))))
+    v = vd.with_seed(v, vd.SeedVerdict(1, {"sharing": vd.Arm("sharing-s1", {"best": sharing})}),
+                     preset=v.preset, best=v.best, seeds_per_body=v.seeds_per_body)
+    assert set(v.seeds[1].arms) == {"aging", "random", "initial", "sharing"}  # the pair kept
+    assert set(v.seeds[2].arms) == {"aging", "random", "initial"}
+    text = vd.markdown(v)
+    # seed 1: sharing 2.6, 2.4 -> 2.5 ± 0.1; aging 3.0 ± 0.1 minus it +0.5 ± 0.141
+    assert row(text, "| 1 |").endswith("| 2.500 ± 0.100 | 1.800 ± 0.300 | +1.000 ± 0.141 | "
+                                       "+0.300 ± 0.806 | +0.500 ± 0.141 |")
+    # seed 2 has no sharing run: its cells are empty, its seeds left out of the comparison
+    assert row(text, "| 2 |").endswith("| – | 1.500 ± 0.100 | +0.400 ± 0.141 | +0.000 ± 0.510 | "
+                                       "– |")
+    assert row(text, "| aging, 2 best - fitness sharing, 2 best |") == (
+        "| aging, 2 best - fitness sharing, 2 best | 1 | +0.500 | – | – | 1 | +0.50 |")

@@ -34,11 +34,14 @@ def test_the_queue_pairs_each_seed_then_judges_it():
                          "parents aging seed 1", "evolve random seed 1", "verdict seed 1",
                          "evolve aging seed 2"]
     # the other brain seeds and seed 0's parents after the last verdict: they do not hold up
-    # the paired verdicts
-    assert names[-8:] == ["evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
-                          "evolve brainfresh seed 2", "brainfresh experiment seed 2",
-                          "evolve brainfresh seed 3", "brainfresh experiment seed 3",
-                          "parents aging seed 0"]
+    # the paired verdicts; fitness sharing last
+    sharing = [f"{what} seed {s}" for s in exp.SHARING_SEEDS
+               for what in ("evolve sharing", "sharing verdict")]
+    assert names[-8 - len(sharing):] == [
+        "evolve aging seed 0", "evolve random seed 0", "verdict seed 0",
+        "evolve brainfresh seed 2", "brainfresh experiment seed 2", "evolve brainfresh seed 3",
+        "brainfresh experiment seed 3", "parents aging seed 0", *sharing]
+    assert exp.SHARING_SEEDS == (1, 2, 3)
     assert sum("brain" in n for n in names) == 2 * len(exp.BRAIN_SEEDS + exp.FRESH_SEEDS)
     assert sum(n.startswith("verdict") for n in names) == 5 == len(exp.SEEDS)
 
@@ -97,13 +100,13 @@ def test_a_parents_item_goes_from_waiting_to_finished(tmp_path):
 def test_a_whole_queue_on_the_smoke_preset(tmp_path):
     """Both arms of one seed, the parents and the verdict: real evolutions and retrainings."""
     args = ["--runs", str(tmp_path / "runs"), "--data", str(tmp_path / "data"), "--preset",
-            "smoke", "--seeds", "3", "--parents", "3", "--brains", "", "--fresh", "", "--set",
-            "train.total_steps=2048"]
+            "smoke", "--seeds", "3", "--parents", "3", "--brains", "", "--fresh", "",
+            "--sharing", "3", "--set", "train.total_steps=2048"]
     script = str(ROOT / "benchmarks" / "exp_repeats.py")
     subprocess.run([sys.executable, script, "loop", *args], cwd=tmp_path, check=True)
     plan = subprocess.run([sys.executable, script, "plan", *args], cwd=tmp_path, check=True,
                           capture_output=True, text=True).stdout
-    assert plan.count("finished") == 4, plan
+    assert plan.count("finished") == 6, plan
     again = subprocess.run([sys.executable, script, "next", *args], cwd=tmp_path)
     assert again.returncode == 3  # nothing left: nothing is trained again
 
@@ -114,12 +117,16 @@ def test_a_whole_queue_on_the_smoke_preset(tmp_path):
     (sv,) = v.seeds.values()
     aging = read_run_table(tmp_path / "data" / "runs" / "aging-s3.json.gz")
     random = read_run_table(tmp_path / "data" / "runs" / "random-s3.json.gz")
-    assert len(aging.records) == len(random.records) == 8
+    sharing = read_run_table(tmp_path / "data" / "runs" / "sharing-s3.json.gz")
+    assert len(aging.records) == len(random.records) == len(sharing.records) == 8
+    assert sharing.config.evolution.selection == "fitness_sharing"
+    assert set(sv.arms) == {"aging", "random", "initial", "sharing"}
     for arm, a in sv.arms.items():
         for group in a.groups.values():
             for body in group.bodies:
                 assert len(body.retrained) == 3, (arm, body)
-                source = aging if body.retrained_in == "aging-s3" else random
+                source = {"aging-s3": aging, "random-s3": random,
+                          "sharing-s3": sharing}[body.retrained_in]
                 rows = {(r.agent_id, r.seed): r.fitness for r in source.retrains}
                 assert [rows[(body.id, s)] for s in body.seeds] == list(body.retrained)
     # every parent of a done child has its 2 seeds in the exported table
@@ -146,6 +153,7 @@ def test_a_whole_queue_on_the_smoke_preset(tmp_path):
                               "tables", str(tmp_path / "data" / "verdict.json")], check=True,
                              capture_output=True, text=True).stdout
     assert "| 3 |" in printed and json.loads((tmp_path / "data" / "verdict.json").read_text())
+    assert "aging - fitness sharing, 5 best" in printed
 
 
 def test_the_brain_experiment_waits_for_both_runs_and_ends_with_its_data(tmp_path):
@@ -180,3 +188,40 @@ def test_the_fresh_brain_arm_has_its_own_runs_and_data(tmp_path):
         tmp_path / "data" / "brain" / "exp_brainfresh-s4.json")
     assert exp.brain_results(settings, 4, "brainfresh") == (
         tmp_path / "runs" / "exp_brainfresh-s4.json")
+
+
+def test_the_sharing_verdict_adds_its_arm_to_the_seed(tmp_path):
+    """The extra arm's groups are retrained in its own store (an initial body that is the aging
+    run's, in the aging store) and join the seed's entry without touching the pair's arms."""
+    from darlei.analysis import verdict as vd
+
+    settings = exp.Settings(runs=tmp_path / "runs", data=tmp_path / "data", preset="smoke",
+                            seeds=(4,), parents=(), brains=(), fresh=(), sharing=(4,))
+    items = exp.queue(settings)
+    assert [i.name for i in items][-2:] == ["evolve sharing seed 4", "sharing verdict seed 4"]
+    judge = items[-1]
+    assert exp.state(judge, settings) == "waiting for evolve aging seed 4, evolve sharing seed 4"
+    write_run(settings.runs / "aging-s4")
+    write_run(settings.runs / "random-s4", fresh=True)
+    write_run(settings.runs / "sharing-s4", fresh=True)
+    plan = exp.retraining_of(judge, settings.runs)
+    # its children in its own store; its initial bodies are the aging run's (same genome, same
+    # training): retrained there
+    assert plan.per_run == {"sharing-s4": ["g", "d", "h"], "aging-s4": ["b", "a"]}
+    for item in (items[-3], judge):  # the pair's verdict first, then sharing's
+        for name, ids in exp.retraining_of(item, settings.runs).per_run.items():
+            with Store.open(settings.runs / name) as store:
+                seed = store.config().seed
+                pairs = [(a, s) for a in ids for s in seeds_for(seed, a, exp.VERDICT_SEEDS)]
+                retrains.add_pending(store, pairs)
+                for a, s in pairs:
+                    retrains.record(store, a, s, train_result(fitness=1.0 + s % 7 / 10))
+        assert exp.state(item, settings).startswith("to export")
+        exp.do(item, settings)
+        assert exp.state(item, settings) == "finished"
+    v = vd.load(tmp_path / "data" / "verdict.json")
+    assert set(v.seeds[4].arms) == {"aging", "random", "initial", "sharing"}
+    assert v.seeds[4].arms["aging"] == exp.seed_verdict(4, settings.runs).arms["aging"]
+    assert exp.state(items[-3], settings) == "finished"  # the pair's verdict still holds
+    assert [x.body for x in v.seeds[4].arms["sharing"].groups["best"].bodies][:2] == [
+        "sharing-s4/g", "b"]

@@ -1,8 +1,9 @@
 """The population verdict over repeated runs: does the tournament beat random search?
 
-A run of each arm per seed; in each run, groups of bodies (its 5 best, the best of its 5 most
-distinct lineages, and the 5 best initial bodies, the same 100 in both arms of one seed), each
-body retrained with new seeds. A group's figure is the mean of its bodies' retrained means
+A run of each arm per seed (aging tournament and random search; fitness sharing at some seeds);
+in each run, groups of bodies (its 5 best, the best of its 5 most distinct lineages, and the 5
+best initial bodies, the same 100 in every arm of one seed), each body retrained with new
+seeds. A group's figure is the mean of its bodies' retrained means
 (the run's own training chose them, so it is biased upwards and reported aside), its standard
 error the spread of those means over the root of their number. Then:
 
@@ -39,10 +40,15 @@ COMPARISONS: tuple[tuple[str, str, str, str], ...] = (
     ("aging", "best", "initial", "best"),
     ("random", "best", "initial", "best"),
     ("aging", "lineages", "initial", "best"),
+    ("aging", "best", "sharing", "best"),
+    ("sharing", "best", "random", "best"),
+    ("sharing", "best", "initial", "best"),
 )
-"""(arm, group, arm, group) pairs the tables compare, a minus b; the first is the verdict."""
+"""(arm, group, arm, group) pairs the tables compare, a minus b; the first is the verdict.
+A comparison is made over the seeds that have both arms (fitness sharing runs at fewer)."""
 
-ARM_NAMES = {"aging": "aging", "random": "random search", "initial": "initial"}
+ARM_NAMES = {"aging": "aging", "random": "random search", "initial": "initial",
+             "sharing": "fitness sharing"}
 
 
 def label(arm: str, group: str, best: int) -> str:
@@ -183,12 +189,14 @@ def save(v: Verdict, path: Path) -> Path:
 
 def with_seed(v: Verdict | None, sv: SeedVerdict, *, preset: str, best: int,
               seeds_per_body: int) -> Verdict:
-    """`v` with the seed `sv.seed` set to `sv` (a new verdict when `v` is None)."""
+    """`v` with the seed `sv.seed`'s arms set to those of `sv` (a new verdict when `v` is
+    None); the seed's other arms are kept, so an arm judged later adds to its seed."""
     if v is not None and (v.preset, v.best, v.seeds_per_body) != (preset, best, seeds_per_body):
         raise RunError(f"the verdict holds {v.best} bodies x {v.seeds_per_body} seeds of preset "
                        f"{v.preset!r}, not {best} x {seeds_per_body} of {preset!r}")
     seeds = dict(v.seeds) if v is not None else {}
-    seeds[sv.seed] = sv
+    kept = seeds[sv.seed].arms if sv.seed in seeds else {}
+    seeds[sv.seed] = SeedVerdict(sv.seed, {**kept, **sv.arms})
     return Verdict(preset, best, seeds_per_body, dict(sorted(seeds.items())))
 
 
@@ -280,16 +288,22 @@ def per_seed_table(v: Verdict) -> str:
     """Per seed: each group's retrained mean ± SE and the verdict's differences."""
     cols = [("aging", "best"), ("random", "best"), ("aging", "lineages"),
             ("random", "lineages"), ("initial", "best")]
-    head = ("| seed | " + " | ".join(label(*c, v.best) for c in cols)
-            + f" | aging - random, {v.best} best | aging - random, lineages |")
-    lines = [head, "|" + "---|" * (len(cols) + 3)]
+    diffs = [("aging", "random", "best"), ("aging", "random", "lineages")]
+    if any("sharing" in sv.arms for sv in v.seeds.values()):
+        cols.insert(4, ("sharing", "best"))
+        diffs.append(("aging", "sharing", "best"))
+    head = ("| seed | " + " | ".join(label(*c, v.best) for c in cols) + " | "
+            + " | ".join(f"{arm_a} - {ARM_NAMES[arm_b]}, "
+                         + (f"{v.best} best" if group == "best" else group)
+                         for arm_a, arm_b, group in diffs) + " |")
+    lines = [head, "|" + "---|" * (len(cols) + len(diffs) + 1)]
     for sv in v.seeds.values():
         cells = []
         for arm, group in cols:
             g = group_of(sv, arm, group)
             cells.append(_pm(g.mean, g.se) if g is not None else "–")
-        for group in ("best", "lineages"):
-            a, b = group_of(sv, "aging", group), group_of(sv, "random", group)
+        for arm_a, arm_b, group in diffs:
+            a, b = group_of(sv, arm_a, group), group_of(sv, arm_b, group)
             if a is None or b is None:
                 cells.append("–")
                 continue
