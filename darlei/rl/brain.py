@@ -14,9 +14,9 @@ evolution.brain_exploration=fresh, which stays version 0's. The normalisers' run
 (mean, variance, count: per token feature, the same quantities for every body) do not: a step
 of a variance can turn it negative. The samples the child added to them are recovered exactly
 from its and its start's statistics and merged into the brain's with weight rate x their
-number, so the brain's statistics are those of every sample its children saw. Versions are checkpoints
-(darlei/rl/checkpoint.py) of the body last merged, so `darlei play` drives that body and
-`darlei train BODY --init` warm-starts any other from one.
+number, so the brain's statistics are those of every sample its children saw. Versions are
+checkpoints (darlei/rl/checkpoint.py) of the body last merged, so `darlei play` drives that
+body and `darlei train BODY --init` warm-starts any other from one.
 """
 
 from __future__ import annotations
